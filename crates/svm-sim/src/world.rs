@@ -1,0 +1,442 @@
+//! The simulated world: a scene, the robot in it, the wrist camera, contact and judging.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3};
+use serde::Serialize;
+use svm_kinematics::{LinkId, StretchJoints, StretchKinematics};
+
+use crate::geometry::{Role, TriangleSoup};
+use crate::material::{Material, MaterialKind};
+use crate::render::{Frame, Intrinsics, Lighting, LinkMesh, RenderRequest, Renderer};
+use crate::robot::{Imperfections, SimRobot, SimRobotError, VelocityCommand};
+use crate::scene::{GenerateSceneError, Interaction, Scene, TaskFamily};
+use crate::spec::SceneSpec;
+
+/// Gripper links rendered into the wrist camera, with the real SG3 meshes of the URDF.
+pub const GRIPPER_LINKS: [&str; 5] = [
+    "link_gripper_s3_body",
+    "link_gripper_finger_left",
+    "link_gripper_finger_right",
+    "link_gripper_fingertip_left",
+    "link_gripper_fingertip_right",
+];
+
+/// Links whose mesh vertices are checked against the scene for contact.
+const CONTACT_LINKS: [&str; 4] = [
+    "link_gripper_finger_left",
+    "link_gripper_finger_right",
+    "link_gripper_fingertip_left",
+    "link_gripper_fingertip_right",
+];
+
+/// Contact sample points kept per link.
+const CONTACT_POINTS_PER_LINK: usize = 80;
+
+/// Why the gripper meshes could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadMeshError {
+    #[error("URDF has no link `{0}`")]
+    MissingLink(String),
+    #[error("URDF link `{0}` has no visual mesh")]
+    NoMesh(String),
+    #[error("cannot read mesh {path}: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// The SG3 gripper's render meshes and contact points, in link frames.
+#[derive(Clone, Debug)]
+pub struct GripperModel {
+    pub meshes: Vec<(LinkId, LinkMesh)>,
+    pub contact_points: Vec<(LinkId, Point3<f64>)>,
+    /// The push-tool tip in the `link_grasp_center` frame: where the closed fingertip pads
+    /// reach furthest along the gripper's pointing axis (its x axis), found from the meshes.
+    pub push_tip_in_grasp: Point3<f64>,
+}
+
+fn load_stl(path: &std::path::Path) -> Result<Vec<stl_io::Triangle>, LoadMeshError> {
+    let read = |path: &std::path::Path| -> std::io::Result<Vec<stl_io::Triangle>> {
+        let mut file = std::fs::File::open(path)?;
+        Ok(stl_io::read_stl(&mut file)?.into_triangle_vec())
+    };
+    read(path).map_err(|source| LoadMeshError::Read {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+impl GripperModel {
+    /// Loads the gripper meshes named by the URDF's visuals.
+    pub fn load(kinematics: &StretchKinematics) -> Result<Self, LoadMeshError> {
+        let model = kinematics.model();
+        let mut meshes = Vec::new();
+        let mut contact_points = Vec::new();
+        for (i, name) in GRIPPER_LINKS.iter().enumerate() {
+            let link = model
+                .link_id(name)
+                .ok_or_else(|| LoadMeshError::MissingLink(name.to_string()))?;
+            let visual = model
+                .link(link)
+                .visuals
+                .first()
+                .ok_or_else(|| LoadMeshError::NoMesh(name.to_string()))?;
+            let triangles = load_stl(&visual.mesh_path)?;
+            let mut soup = TriangleSoup::default();
+            let tf = visual.link_from_mesh;
+            let scale = visual.scale;
+            let to_link = |v: &stl_io::Vertex| {
+                tf * Point3::new(
+                    v[0] as f64 * scale.x,
+                    v[1] as f64 * scale.y,
+                    v[2] as f64 * scale.z,
+                )
+            };
+            for t in &triangles {
+                let p = [
+                    to_link(&t.vertices[0]),
+                    to_link(&t.vertices[1]),
+                    to_link(&t.vertices[2]),
+                ];
+                let n = (p[1] - p[0]).cross(&(p[2] - p[0]));
+                let Some(n) = n.try_normalize(1e-18) else {
+                    continue;
+                };
+                soup.push(p, [n, n, n], 0);
+            }
+            if CONTACT_LINKS.contains(name) {
+                let all: Vec<Point3<f64>> = triangles
+                    .iter()
+                    .flat_map(|t| t.vertices.iter().map(to_link))
+                    .collect();
+                let stride = (all.len() / CONTACT_POINTS_PER_LINK).max(1);
+                contact_points.extend(all.iter().step_by(stride).map(|p| (link, *p)));
+            }
+            let fingertip = name.contains("fingertip");
+            let material = Material {
+                kind: MaterialKind::Gripper,
+                base: if fingertip {
+                    [0.035, 0.035, 0.04]
+                } else {
+                    [0.09, 0.09, 0.1]
+                },
+                accent: [0.0; 3],
+                frequency: 1.0,
+                seed: i as u32 + 11,
+            };
+            meshes.push((
+                link,
+                LinkMesh {
+                    name: name.to_string(),
+                    soup,
+                    material,
+                },
+            ));
+        }
+        // The push tip: with the gripper closed, the furthest fingertip vertex along the grasp
+        // frame's x axis (the fingers' pointing direction), on the gripper's mid-line.
+        let closed = StretchJoints {
+            gripper: svm_kinematics::stretch::GRIPPER_CLOSED,
+            ..StretchJoints::default()
+        };
+        let mut poses = Vec::new();
+        kinematics.base_from_links(&closed, &[], &mut poses);
+        let grasp_from_base = poses[kinematics.links.grasp_center.0].inverse();
+        let reach = meshes
+            .iter()
+            .filter(|(_, m)| m.name.contains("fingertip"))
+            .flat_map(|(link, m)| {
+                let grasp_from_link = grasp_from_base * poses[link.0];
+                m.soup
+                    .vertices
+                    .iter()
+                    .flat_map(move |t| t.iter().map(move |p| (grasp_from_link * p.cast::<f64>()).x))
+            })
+            .fold(0.0f64, f64::max);
+        Ok(Self {
+            meshes,
+            contact_points,
+            push_tip_in_grasp: Point3::new(reach, 0.0, 0.0),
+        })
+    }
+}
+
+/// Why a world could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    #[error(transparent)]
+    Scene(#[from] GenerateSceneError),
+    #[error(transparent)]
+    Robot(#[from] SimRobotError),
+}
+
+/// A tool-surface contact.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Contact {
+    /// Contact point on the tool (odom, true).
+    pub point: Point3<f64>,
+    pub solid: usize,
+    pub object: usize,
+    pub role: Role,
+    pub time_s: f64,
+}
+
+/// A success judgement from simulator truth.
+#[derive(Clone, Debug, Serialize)]
+pub struct Judgement {
+    pub success: bool,
+    /// Offsets of the judged point from the target region centre (u, v, normal), m.
+    pub offset_m: [f64; 3],
+    /// Distance from the judged point to the target point, m.
+    pub error_m: f64,
+    pub reason: String,
+}
+
+/// The whole simulated world of one episode.
+pub struct World {
+    pub scene: Scene,
+    pub robot: SimRobot,
+    pub spec: SceneSpec,
+    pub intrinsics: Intrinsics,
+    gripper: Arc<GripperModel>,
+    scene_soup: TriangleSoup,
+    solid_from_odom: Vec<Isometry3<f64>>,
+    solid_material: Vec<Material>,
+    renderer: Renderer,
+    poses: Vec<Isometry3<f64>>,
+    frame_count: u64,
+    time_s: f64,
+    contacts: Vec<Contact>,
+}
+
+impl World {
+    /// Generates the scene of `family`/`seed`, places the robot at its start pose and draws
+    /// the episode's imperfections from the same seed.
+    pub fn new(
+        spec: &SceneSpec,
+        family: TaskFamily,
+        seed: u64,
+        kinematics: Arc<StretchKinematics>,
+        gripper: Arc<GripperModel>,
+    ) -> Result<Self, WorldError> {
+        let scene = Scene::generate(spec, family, seed, &kinematics)?;
+        let imperfections = Imperfections::sample(&spec.imperfections, seed);
+        Self::with_scene(spec, scene, imperfections, kinematics, gripper)
+    }
+
+    /// A world around an existing scene with the given imperfections.
+    pub fn with_scene(
+        spec: &SceneSpec,
+        scene: Scene,
+        imperfections: Imperfections,
+        kinematics: Arc<StretchKinematics>,
+        gripper: Arc<GripperModel>,
+    ) -> Result<Self, WorldError> {
+        let robot = SimRobot::new(kinematics, scene.start, imperfections)?;
+        let mut scene_soup = TriangleSoup::default();
+        for (i, solid) in scene.solids.iter().enumerate() {
+            solid.tessellate(i as u32, &mut scene_soup);
+        }
+        let solid_from_odom = scene
+            .solids
+            .iter()
+            .map(|s| s.odom_from_solid.inverse())
+            .collect();
+        let solid_material = scene
+            .solids
+            .iter()
+            .map(|s| scene.materials[s.material])
+            .collect();
+        Ok(Self {
+            intrinsics: Intrinsics::from_spec(&spec.camera),
+            spec: spec.clone(),
+            scene,
+            robot,
+            gripper,
+            scene_soup,
+            solid_from_odom,
+            solid_material,
+            renderer: Renderer::new(),
+            poses: Vec::new(),
+            frame_count: 0,
+            time_s: 0.0,
+            contacts: Vec::new(),
+        })
+    }
+
+    /// Moves the robot (reported state) to `joints` directly, e.g. for `svm sim render
+    /// --joints`. The true base follows the reported one.
+    pub fn set_joints(&mut self, joints: StretchJoints) -> Result<(), WorldError> {
+        let imperfections = self.robot.imperfections().clone();
+        self.robot = SimRobot::new(self.robot.kinematics().clone(), joints, imperfections)?;
+        Ok(())
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    pub fn contacts(&self) -> &[Contact] {
+        &self.contacts
+    }
+
+    /// Renders the wrist camera from the true camera pose.
+    pub fn render(&mut self, frame: &mut Frame) {
+        self.robot.true_link_poses(&mut self.poses);
+        let odom_from_camera = self.poses[self.robot.kinematics().links.camera.0];
+        let robot: Vec<(Isometry3<f64>, &LinkMesh)> = self
+            .gripper
+            .meshes
+            .iter()
+            .map(|(link, mesh)| (self.poses[link.0], mesh))
+            .collect();
+        let request = RenderRequest {
+            intrinsics: self.intrinsics,
+            camera: &self.spec.camera,
+            odom_from_camera,
+            scene: &self.scene_soup,
+            solid_from_odom: &self.solid_from_odom,
+            solid_material: &self.solid_material,
+            robot: &robot,
+            lighting: Lighting {
+                direction: self.scene.light.direction,
+                intensity: self.scene.light.intensity,
+                ambient: self.scene.light.ambient,
+            },
+            noise_seed: self.scene.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ self.frame_count,
+        };
+        self.renderer.render(&request, frame);
+        self.frame_count += 1;
+    }
+
+    /// The true camera pose.
+    pub fn true_odom_from_camera(&self) -> Isometry3<f64> {
+        self.robot.true_odom_from_camera()
+    }
+
+    /// The target's true pixel in the current true view (evaluation only).
+    pub fn target_pixel(&self) -> Option<[f64; 2]> {
+        let camera_from_odom = self.true_odom_from_camera().inverse();
+        self.intrinsics
+            .project(&(camera_from_odom * self.scene.target.point))
+    }
+
+    /// Advances the robot `dt` seconds. A step that would push the gripper into a surface is
+    /// undone (the robot stops at the surface) and reported as a contact.
+    pub fn step(&mut self, command: &VelocityCommand, dt: f64) -> Option<Contact> {
+        let snapshot = self.robot.snapshot();
+        self.robot.step(command, dt);
+        self.time_s += dt;
+        self.robot.true_link_poses(&mut self.poses);
+        let mut deepest: Option<(f64, Point3<f64>, usize)> = None;
+        for (link, p) in &self.gripper.contact_points {
+            let world = self.poses[link.0] * p;
+            let (d, solid) = self.scene.signed_distance(&world);
+            if d < 0.0 && deepest.is_none_or(|(best, _, _)| d < best) {
+                deepest = Some((d, world, solid));
+            }
+        }
+        let (_, point, solid) = deepest?;
+        self.robot.restore(&snapshot);
+        let s = &self.scene.solids[solid];
+        let contact = Contact {
+            point,
+            solid,
+            object: s.object,
+            role: s.role,
+            time_s: self.time_s,
+        };
+        self.contacts.push(contact);
+        Some(contact)
+    }
+
+    /// True position of the grasp centre (`link_grasp_center`).
+    pub fn true_grasp_center(&self) -> Point3<f64> {
+        let mut poses = Vec::new();
+        self.robot.true_link_poses(&mut poses);
+        poses[self.robot.kinematics().links.grasp_center.0] * Point3::origin()
+    }
+
+    /// The true push-tool tip (see [`GripperModel::push_tip_in_grasp`]).
+    pub fn true_push_tip(&self) -> Point3<f64> {
+        let mut poses = Vec::new();
+        self.robot.true_link_poses(&mut poses);
+        poses[self.robot.kinematics().links.grasp_center.0] * self.gripper.push_tip_in_grasp
+    }
+
+    pub fn gripper(&self) -> &GripperModel {
+        &self.gripper
+    }
+
+    /// Judges a push: the contact must be on the target object inside its success region.
+    pub fn judge_push(&self, contact: &Contact) -> Judgement {
+        let region = &self.scene.target.region;
+        let offset_m = region.local(&contact.point);
+        let error_m = (contact.point - self.scene.target.point).norm();
+        let (success, reason) = if contact.object != self.scene.target.object {
+            (
+                false,
+                format!(
+                    "pushed {:?} solid {}, not the target",
+                    contact.role, contact.solid
+                ),
+            )
+        } else if !region.contains(&contact.point) {
+            (
+                false,
+                "touched the target outside its success region".to_string(),
+            )
+        } else {
+            (
+                true,
+                "pushed the target inside its success region".to_string(),
+            )
+        };
+        Judgement {
+            success,
+            offset_m,
+            error_m,
+            reason,
+        }
+    }
+
+    /// Judges a grasp: the grasp centre must be inside the target's capture region.
+    pub fn judge_grasp(&self) -> Judgement {
+        let g = self.true_grasp_center();
+        let region = &self.scene.target.region;
+        let offset_m = region.local(&g);
+        let error_m = (g - self.scene.target.point).norm();
+        let success = region.contains(&g);
+        Judgement {
+            success,
+            offset_m,
+            error_m,
+            reason: if success {
+                "grasp centre inside the capture region".into()
+            } else {
+                "grasp centre outside the capture region".into()
+            },
+        }
+    }
+
+    /// Judges the episode's outcome by its interaction: the last contact for a push, the
+    /// grasp centre for a grasp.
+    pub fn judge(&self) -> Judgement {
+        match self.scene.target.interaction {
+            Interaction::Grasp => self.judge_grasp(),
+            Interaction::Push => match self.contacts.last() {
+                Some(c) => self.judge_push(c),
+                None => Judgement {
+                    success: false,
+                    offset_m: [f64::NAN; 3],
+                    error_m: (self.true_push_tip() - self.scene.target.point).norm(),
+                    reason: "the tool never touched anything".into(),
+                },
+            },
+        }
+    }
+}

@@ -1,0 +1,280 @@
+//! `svm`: the SVM command-line interface.
+//!
+//! `svm sim …` looks at the simulated world; `svm bench …` measures it.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use svm_kinematics::StretchKinematics;
+use svm_sim::export;
+use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World};
+
+#[derive(Parser)]
+#[command(
+    name = "svm",
+    version,
+    about = "Servoing with Vision Models on a Stretch RE2"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Look at the simulated world.
+    #[command(subcommand)]
+    Sim(SimCommand),
+    /// Benchmarks that print numbers and ratios.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum SimCommand {
+    /// Render the wrist camera of a scene: rgb.png, depth.png (16-bit), mask.png, meta.json.
+    Render {
+        /// Task family (knob-cabinet, knob-drawer, handle-cabinet, light-button, book-push,
+        /// toggle-switch) or `all` for one sub-folder per family plus overview.png.
+        #[arg(long)]
+        task: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Joint values as JSON (inline, or a file path): URDF joint names, `wrist_extension`,
+        /// `base_x`, `base_y`, `base_theta`. Joints not given keep the family's start pose.
+        #[arg(long)]
+        joints: Option<String>,
+        /// Scene-distribution spec (TOML); default: the shipped config/scenes/default.toml.
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Forward kinematics of any URDF link: prints {"frame", "base_from_frame"}.
+    Fk {
+        /// URDF joint names to values as JSON (inline or a file path); missing joints are 0.
+        #[arg(long, default_value = "{}")]
+        joints: String,
+        /// URDF link name, e.g. gripper_camera_color_optical_frame.
+        #[arg(long)]
+        frame: String,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Wrist-camera render time per 640x480 frame, per family.
+    Render {
+        /// Frames per family.
+        #[arg(long, default_value_t = 60)]
+        frames: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write render.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Sim(SimCommand::Render {
+            task,
+            seed,
+            joints,
+            scenes,
+            out,
+        }) => sim_render(&task, seed, joints.as_deref(), scenes.as_deref(), &out),
+        Command::Sim(SimCommand::Fk { joints, frame }) => sim_fk(&joints, &frame),
+        Command::Bench(BenchCommand::Render { frames, seed, out }) => {
+            bench_render(frames, seed, out.as_deref())
+        }
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn load_spec(path: Option<&Path>) -> Result<SceneSpec> {
+    Ok(match path {
+        Some(p) => SceneSpec::load(p)?,
+        None => SceneSpec::default_spec()?,
+    })
+}
+
+fn load_robot() -> Result<(Arc<StretchKinematics>, Arc<GripperModel>)> {
+    let kinematics = Arc::new(StretchKinematics::load_default()?);
+    let gripper = Arc::new(GripperModel::load(&kinematics)?);
+    Ok((kinematics, gripper))
+}
+
+/// Parses `--joints`: inline JSON if it starts with `{`, else a JSON file.
+fn parse_joints(arg: &str) -> Result<BTreeMap<String, f64>> {
+    let text = if arg.trim_start().starts_with('{') {
+        arg.to_string()
+    } else {
+        std::fs::read_to_string(arg).with_context(|| format!("cannot read joints file {arg}"))?
+    };
+    serde_json::from_str(&text).with_context(|| {
+        format!("--joints must be a JSON object of joint names to numbers, got {text}")
+    })
+}
+
+fn families(task: &str) -> Result<Vec<TaskFamily>> {
+    if task == "all" {
+        return Ok(TaskFamily::ALL.to_vec());
+    }
+    Ok(vec![task.parse::<TaskFamily>()?])
+}
+
+fn sim_render(
+    task: &str,
+    seed: u64,
+    joints: Option<&str>,
+    scenes: Option<&Path>,
+    out: &Path,
+) -> Result<()> {
+    let families = families(task)?;
+    let spec = load_spec(scenes)?;
+    let joint_values = joints.map(parse_joints).transpose()?;
+    let (kinematics, gripper) = load_robot()?;
+    let mut tiles = Vec::new();
+    for family in &families {
+        let mut world = World::new(&spec, *family, seed, kinematics.clone(), gripper.clone())?;
+        if let Some(values) = &joint_values {
+            let joints = kinematics.joints_from_names(values, world.scene.start)?;
+            world.set_joints(joints)?;
+        }
+        let mut frame = Frame::new(
+            spec.camera.width,
+            spec.camera.height,
+            spec.camera.depth_scale_m,
+        );
+        world.render(&mut frame);
+        let dir = if families.len() == 1 {
+            out.to_path_buf()
+        } else {
+            out.join(family.name())
+        };
+        let meta = export::write_render(&world, &frame, &dir)?;
+        tiles.push(export::preview_tile(&frame, meta.target_pixel));
+        let pixel = meta
+            .target_pixel
+            .map(|[u, v]| format!("({u:.1}, {v:.1})"))
+            .unwrap_or_else(|| "off-image".into());
+        println!(
+            "{}: {} | target pixel {pixel} | gripper {:.1} % of the image | wrote {}",
+            world.scene.id,
+            meta.description,
+            100.0 * meta.gripper_fraction,
+            dir.display()
+        );
+    }
+    if families.len() > 1 {
+        let path = out.join("overview.png");
+        export::save_rgb(&export::overview(&tiles), &path)?;
+        println!("overview: {}", path.display());
+    }
+    Ok(())
+}
+
+fn sim_fk(joints: &str, frame: &str) -> Result<()> {
+    let kinematics = StretchKinematics::load_default()?;
+    let values = parse_joints(joints)?;
+    let positions = kinematics.urdf_positions_from_names(&values)?;
+    let model = kinematics.model();
+    let Some(link) = model.link_id(frame) else {
+        let mut names: Vec<&str> = model.links.iter().map(|l| l.name.as_str()).collect();
+        names.sort_unstable();
+        bail!(
+            "unknown link `{frame}`; links of the URDF: {}",
+            names.join(", ")
+        );
+    };
+    let mut poses = Vec::new();
+    model.forward_kinematics(&positions, &[], &mut poses);
+    let out = serde_json::json!({
+        "frame": frame,
+        "base_from_frame": export::matrix_rows(&poses[link.0]),
+    });
+    println!("{out}");
+    Ok(())
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+fn bench_render(frames: usize, seed: u64, out: Option<&Path>) -> Result<()> {
+    if frames == 0 {
+        bail!("--frames must be at least 1");
+    }
+    let spec = SceneSpec::default_spec()?;
+    let (kinematics, gripper) = load_robot()?;
+    let budget_ms = 1000.0 / 30.0;
+    println!(
+        "wrist camera render, {}x{}, {} rayon threads, {frames} frames per family",
+        spec.camera.width,
+        spec.camera.height,
+        rayon::current_num_threads()
+    );
+    println!("| family | p50 ms | p99 ms | max ms | mean ms | p50 / 33.3 ms budget |");
+    println!("|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    let mut all = Vec::new();
+    for family in TaskFamily::ALL {
+        let mut world = World::new(&spec, family, seed, kinematics.clone(), gripper.clone())?;
+        let mut frame = Frame::new(
+            spec.camera.width,
+            spec.camera.height,
+            spec.camera.depth_scale_m,
+        );
+        world.render(&mut frame); // warm-up: buffers and tables
+        let mut times = Vec::with_capacity(frames);
+        for _ in 0..frames {
+            let t0 = Instant::now();
+            world.render(&mut frame);
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        let mean = times.iter().sum::<f64>() / times.len() as f64;
+        all.extend_from_slice(&times);
+        times.sort_by(|a, b| a.total_cmp(b));
+        let (p50, p99, max) = (
+            percentile(&times, 0.5),
+            percentile(&times, 0.99),
+            percentile(&times, 1.0),
+        );
+        println!(
+            "| {family} | {p50:.2} | {p99:.2} | {max:.2} | {mean:.2} | {:.2} |",
+            p50 / budget_ms
+        );
+        rows.push(serde_json::json!({
+            "family": family.name(), "frames": frames,
+            "p50_ms": p50, "p99_ms": p99, "max_ms": max, "mean_ms": mean,
+        }));
+    }
+    all.sort_by(|a, b| a.total_cmp(b));
+    let p50 = percentile(&all, 0.5);
+    println!(
+        "all families: p50 {p50:.2} ms, p99 {:.2} ms = {:.1}x faster than the 33.3 ms frame budget at p50",
+        percentile(&all, 0.99),
+        budget_ms / p50
+    );
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let path = dir.join("render.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&rows)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}

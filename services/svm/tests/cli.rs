@@ -1,0 +1,283 @@
+//! The `svm` binary as a user runs it.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn svm(args: &[&str]) -> Output {
+    match Command::new(env!("CARGO_BIN_EXE_svm")).args(args).output() {
+        Ok(out) => out,
+        Err(e) => panic!("cannot run svm: {e}"),
+    }
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("svm-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn render_writes_images_and_meta_for_every_family() {
+    let dir = temp_dir("all");
+    let out = svm(&[
+        "sim",
+        "render",
+        "--task",
+        "all",
+        "--seed",
+        "4",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for family in [
+        "knob-cabinet",
+        "knob-drawer",
+        "handle-cabinet",
+        "light-button",
+        "book-push",
+        "toggle-switch",
+    ] {
+        let d = dir.join(family);
+        let rgb = image::open(d.join("rgb.png")).map(|i| i.to_rgb8());
+        assert!(
+            matches!(&rgb, Ok(i) if i.dimensions() == (640, 480)),
+            "{family}: rgb.png"
+        );
+        let depth = image::open(d.join("depth.png"));
+        assert!(
+            matches!(&depth, Ok(image::DynamicImage::ImageLuma16(i)) if i.dimensions() == (640, 480)),
+            "{family}: 16-bit depth.png"
+        );
+        let mask = image::open(d.join("mask.png")).map(|i| i.to_luma8());
+        assert!(
+            matches!(&mask, Ok(m) if m.pixels().any(|p| p.0[0] == 255)),
+            "{family}: mask.png"
+        );
+        let meta: serde_json::Value = std::fs::read_to_string(d.join("meta.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        assert_eq!(meta["scene_id"], format!("{family}/4"));
+        assert_eq!(meta["intrinsics"]["fx"], 383.0);
+        assert!(meta["target_pixel"].is_array(), "{family}: {meta}");
+        assert_eq!(
+            meta["odom_from_camera_true"].as_array().map(|r| r.len()),
+            Some(4)
+        );
+        assert_eq!(
+            meta["odom_from_camera_reported"]
+                .as_array()
+                .map(|r| r.len()),
+            Some(4)
+        );
+        assert!(meta["target_point_odom"].is_array());
+        // The depth at the target pixel is about the camera-to-target distance along z.
+        assert!(meta["valid_depth_fraction"].as_f64().unwrap_or(0.0) > 0.5);
+    }
+    assert!(dir.join("overview.png").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn render_with_joints_moves_the_view() {
+    let dir_a = temp_dir("start");
+    let dir_b = temp_dir("moved");
+    let a = svm(&[
+        "sim",
+        "render",
+        "--task",
+        "light-button",
+        "--seed",
+        "1",
+        "--out",
+        &dir_a.to_string_lossy(),
+    ]);
+    let b = svm(&[
+        "sim",
+        "render",
+        "--task",
+        "light-button",
+        "--seed",
+        "1",
+        "--joints",
+        r#"{"joint_wrist_yaw": 0.15}"#,
+        "--out",
+        &dir_b.to_string_lossy(),
+    ]);
+    assert!(
+        a.status.success() && b.status.success(),
+        "{}{}",
+        stderr(&a),
+        stderr(&b)
+    );
+    let pixel = |dir: &PathBuf| -> f64 {
+        let meta: serde_json::Value = std::fs::read_to_string(dir.join("meta.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        meta["target_pixel"][0].as_f64().unwrap_or(f64::NAN)
+    };
+    // Yawing the wrist by 0.15 rad swings the target sideways by tens of pixels.
+    assert!(
+        (pixel(&dir_a) - pixel(&dir_b)).abs() > 30.0,
+        "{} vs {}",
+        pixel(&dir_a),
+        pixel(&dir_b)
+    );
+    let _ = std::fs::remove_dir_all(&dir_a);
+    let _ = std::fs::remove_dir_all(&dir_b);
+}
+
+#[test]
+fn fk_prints_the_pose_of_a_link() {
+    let out = svm(&[
+        "sim",
+        "fk",
+        "--joints",
+        r#"{"joint_lift": 0.6, "joint_arm_l0": 0.05, "joint_wrist_pitch": -0.3}"#,
+        "--frame",
+        "link_lift",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+    assert_eq!(v["frame"], "link_lift");
+    let z = v["base_from_frame"][2][3].as_f64().unwrap_or(f64::NAN);
+    assert!((z - 0.795).abs() < 1e-6, "{v}");
+    assert_eq!(
+        v["base_from_frame"][3],
+        serde_json::json!([0.0, 0.0, 0.0, 1.0])
+    );
+}
+
+#[test]
+fn bad_input_gives_one_clear_error() {
+    let dir = temp_dir("bad");
+    let d = dir.to_string_lossy().into_owned();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["sim", "render", "--task", "knob-sofa", "--out", &d],
+            "unknown task family `knob-sofa`",
+        ),
+        (
+            vec![
+                "sim",
+                "render",
+                "--task",
+                "light-button",
+                "--joints",
+                r#"{"joint_lift": 1.5}"#,
+                "--out",
+                &d,
+            ],
+            "joint `joint_lift` = 1.5 is outside its limits",
+        ),
+        (
+            vec![
+                "sim",
+                "render",
+                "--task",
+                "light-button",
+                "--joints",
+                r#"{"joint_knee": 0.1}"#,
+                "--out",
+                &d,
+            ],
+            "unknown joint `joint_knee`",
+        ),
+        (
+            vec![
+                "sim",
+                "render",
+                "--task",
+                "light-button",
+                "--joints",
+                "{not json",
+                "--out",
+                &d,
+            ],
+            "--joints must be a JSON object",
+        ),
+        (
+            vec![
+                "sim",
+                "render",
+                "--task",
+                "light-button",
+                "--scenes",
+                "/nonexistent/scenes.toml",
+                "--out",
+                &d,
+            ],
+            "cannot read scene spec /nonexistent/scenes.toml",
+        ),
+        (
+            vec!["sim", "fk", "--frame", "link_tail"],
+            "unknown link `link_tail`",
+        ),
+        (
+            vec![
+                "sim",
+                "fk",
+                "--joints",
+                r#"{"joint_wrist_pitch": 2.0}"#,
+                "--frame",
+                "link_lift",
+            ],
+            "joint `joint_wrist_pitch` = 2 is outside its limits",
+        ),
+    ];
+    for (args, message) in cases {
+        let out = svm(&args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let err = stderr(&out);
+        assert!(err.contains(message), "{args:?}: {err}");
+        assert_eq!(
+            err.lines().filter(|l| l.starts_with("error")).count(),
+            1,
+            "{args:?}: {err}"
+        );
+    }
+    // A malformed spec names the file and the key.
+    let spec = std::env::temp_dir().join(format!("svm-cli-{}-spec.toml", std::process::id()));
+    let shipped = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/scenes/default.toml"
+    ))
+    .unwrap_or_default();
+    let _ = std::fs::write(&spec, shipped.replace("fx = 383.0", "fx = -1.0"));
+    let out = svm(&[
+        "sim",
+        "render",
+        "--task",
+        "light-button",
+        "--scenes",
+        &spec.to_string_lossy(),
+        "--out",
+        &d,
+    ]);
+    let err = stderr(&out);
+    assert!(
+        !out.status.success()
+            && err.contains("camera.fx")
+            && err.contains(&*spec.to_string_lossy()),
+        "{err}"
+    );
+    assert!(!dir.exists(), "nothing is written on bad input");
+    let _ = std::fs::remove_file(&spec);
+}
+
+#[test]
+fn bench_render_prints_a_table() {
+    let out = svm(&["bench", "render", "--frames", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("| knob-cabinet |") && text.contains("frame budget"),
+        "{text}"
+    );
+}
