@@ -441,6 +441,24 @@ pub fn zeroed_in_place<T: Pod>(slot: &mut std::mem::MaybeUninit<T>) -> &mut T {
     }
 }
 
+impl std::fmt::Debug for RgbdFrame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RgbdFrame")
+            .field("header", &self.header)
+            .finish_non_exhaustive()
+    }
+}
+
+impl std::fmt::Debug for InpaintedFrame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("InpaintedFrame")
+            .field("header", &self.header)
+            .field("source_count", &self.source_count)
+            .field("inpainted", &self.inpainted)
+            .finish_non_exhaustive()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -470,23 +488,5 @@ mod tests {
         let a = monotonic_ns();
         let b = monotonic_ns();
         assert!(a > 0 && b >= a);
-    }
-}
-
-impl std::fmt::Debug for RgbdFrame {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RgbdFrame")
-            .field("header", &self.header)
-            .finish_non_exhaustive()
-    }
-}
-
-impl std::fmt::Debug for InpaintedFrame {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("InpaintedFrame")
-            .field("header", &self.header)
-            .field("source_count", &self.source_count)
-            .field("inpainted", &self.inpainted)
-            .finish_non_exhaustive()
     }
 }
