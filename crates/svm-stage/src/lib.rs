@@ -109,16 +109,14 @@ fn is_large<T>() -> bool {
     size_of::<T>() > 64 * 1024
 }
 
+type TopicFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
 fn open_topic<T: Debug + ZeroCopySend + Pod>(
     node: &Node<ipc::Service>,
     service: &str,
-) -> Result<
-    (
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-        iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-    ),
-    StageError,
-> {
+) -> Result<(TopicFactory<T>, EventFactory), StageError> {
     let name: ServiceName = service.try_into().map_err(|e| StageError::Service {
         service: service.to_string(),
         message: format!("invalid service name: {e:?}"),
