@@ -20,4 +20,4 @@ pub use render::{Frame, Intrinsics, Renderer};
 pub use robot::{Imperfections, SimRobot, VelocityCommand};
 pub use scene::{Interaction, Scene, TargetTruth, TaskFamily, UnknownFamily};
 pub use spec::{LoadSpecError, SceneSpec};
-pub use world::{Contact, GripperModel, Judgement, World};
+pub use world::{Contact, GripperModel, Judgement, World, WorldError};

@@ -186,7 +186,17 @@ impl SimRobot {
 
     /// True `odom_from_link` for every link: true joints, arm sag, camera extrinsic error.
     pub fn true_link_poses(&self, out: &mut Vec<Isometry3<f64>>) {
-        let joints = self.true_joints();
+        self.link_poses_for_true_joints(&self.true_joints(), out);
+    }
+
+    /// `odom_from_link` for every link of a given true joint state (e.g. one received from the
+    /// robot process), with this robot's arm sag and camera extrinsic error.
+    pub fn link_poses_for_true_joints(
+        &self,
+        joints: &StretchJoints,
+        out: &mut Vec<Isometry3<f64>>,
+    ) {
+        let joints = *joints;
         let kin = &self.kinematics;
         kin.base_from_links(&joints, &[], out);
 

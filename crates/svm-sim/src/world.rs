@@ -287,6 +287,18 @@ impl World {
     /// Renders the wrist camera from the true camera pose.
     pub fn render(&mut self, frame: &mut Frame) {
         self.robot.true_link_poses(&mut self.poses);
+        self.render_poses(frame);
+    }
+
+    /// Renders the wrist camera for a true joint state received from elsewhere (the sim
+    /// camera process gets it from the robot process in `sim/world`).
+    pub fn render_true_joints(&mut self, true_joints: &StretchJoints, frame: &mut Frame) {
+        self.robot
+            .link_poses_for_true_joints(true_joints, &mut self.poses);
+        self.render_poses(frame);
+    }
+
+    fn render_poses(&mut self, frame: &mut Frame) {
         let odom_from_camera = self.poses[self.robot.kinematics().links.camera.0];
         let robot: Vec<(Isometry3<f64>, &LinkMesh)> = self
             .gripper

@@ -1,0 +1,87 @@
+//! The camera stage's `sim` backend: renders the wrist camera from the true robot state that
+//! the robot process publishes in `sim/world`, at the configured rate.
+
+use std::sync::Arc;
+
+use shm_types::{monotonic_ns, RgbdFrame, SimWorld, MAX_PIXELS};
+use svm_kinematics::StretchKinematics;
+use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World, WorldError};
+
+/// Renders frames for the episode announced in `sim/world`.
+pub struct SimCamera {
+    spec: SceneSpec,
+    kinematics: Arc<StretchKinematics>,
+    gripper: Arc<GripperModel>,
+    world: Option<(u64, u64, u32, World)>,
+    frame: Frame,
+    sequence: u64,
+}
+
+impl SimCamera {
+    pub fn new(
+        spec: SceneSpec,
+        kinematics: Arc<StretchKinematics>,
+        gripper: Arc<GripperModel>,
+    ) -> Self {
+        let c = &spec.camera;
+        let frame = Frame::new(c.width, c.height, c.depth_scale_m);
+        Self {
+            spec,
+            kinematics,
+            gripper,
+            world: None,
+            frame,
+            sequence: 0,
+        }
+    }
+
+    /// Renders the view of `truth` into `out` (a loaned sample), stamping it with the capture
+    /// time. Rebuilds the scene when the episode changes.
+    pub fn capture(&mut self, truth: &SimWorld, out: &mut RgbdFrame) -> Result<(), WorldError> {
+        let key = (truth.episode, truth.scene_seed, truth.family);
+        let stale = self
+            .world
+            .as_ref()
+            .is_none_or(|(e, s, f, _)| (*e, *s, *f) != key);
+        if stale {
+            let family = TaskFamily::ALL[(truth.family as usize).min(TaskFamily::ALL.len() - 1)];
+            let world = World::new(
+                &self.spec,
+                family,
+                truth.scene_seed,
+                self.kinematics.clone(),
+                self.gripper.clone(),
+            )?;
+            self.world = Some((key.0, key.1, key.2, world));
+        }
+        let Some((_, _, _, world)) = self.world.as_mut() else {
+            return Ok(());
+        };
+        let capture_ns = monotonic_ns();
+        world.render_true_joints(&svm_robot::true_joints(truth), &mut self.frame);
+        self.sequence += 1;
+        let k = world.intrinsics;
+        let h = &mut out.header;
+        h.sequence = self.sequence;
+        h.capture_ns = capture_ns;
+        h.width = k.width;
+        h.height = k.height;
+        h.intrinsics = shm_types::Intrinsics {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+        };
+        h.depth_scale_m = self.frame.depth_scale_m;
+        h.trace.capture_ns = capture_ns;
+        let n = (k.width * k.height) as usize;
+        let n = n.min(MAX_PIXELS);
+        out.rgb[..3 * n].copy_from_slice(&self.frame.rgb[..3 * n]);
+        out.depth[..n].copy_from_slice(&self.frame.depth[..n]);
+        Ok(())
+    }
+
+    pub fn sequence(&self) -> u64 {
+        self.sequence
+    }
+}

@@ -1,0 +1,206 @@
+//! The robot stage's `sim` backend: integrates commands on the simulated Stretch, stops by
+//! itself when a command's validity deadline passes, and reports what encoders and odometry
+//! say (plus, for the sim camera only, the true state in `sim/world`).
+
+use shm_types::{
+    RobotCommand, RobotState, SimWorld, COMMAND_JOINTS, ROBOT_FLAG_CONTACT,
+    ROBOT_FLAG_DEADLINE_STOP,
+};
+use svm_kinematics::{StretchJoints, SERVO_DOFS};
+use svm_sim::{Contact, TaskFamily, VelocityCommand, World};
+
+/// The simulated robot behind the robot stage.
+pub struct SimDriver {
+    world: World,
+    episode: u64,
+    command: VelocityCommand,
+    valid_until_ns: u64,
+    deadline_stopped: bool,
+    in_contact: bool,
+    sequence: u64,
+}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TickReport {
+    /// The command deadline passed during this tick.
+    pub deadline_passed: bool,
+    pub contact: Option<Contact>,
+}
+
+fn positions(j: &StretchJoints) -> [f64; 9] {
+    [
+        j.base_x,
+        j.base_y,
+        j.base_theta,
+        j.lift,
+        j.arm,
+        j.wrist_yaw,
+        j.wrist_pitch,
+        j.wrist_roll,
+        j.gripper,
+    ]
+}
+
+impl SimDriver {
+    pub fn new(world: World, episode: u64) -> Self {
+        Self {
+            world,
+            episode,
+            command: VelocityCommand::default(),
+            valid_until_ns: 0,
+            deadline_stopped: true,
+            in_contact: false,
+            sequence: 0,
+        }
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Takes a new command. Speed limits are applied again by the simulated robot.
+    pub fn on_command(&mut self, command: &RobotCommand) {
+        let mut joints = [0.0; SERVO_DOFS];
+        joints.copy_from_slice(&command.velocity[..SERVO_DOFS]);
+        self.command = VelocityCommand {
+            joints,
+            gripper: command.velocity[COMMAND_JOINTS - 1],
+        };
+        self.valid_until_ns = command.valid_until_ns;
+        if self.deadline_stopped && command.valid_until_ns > command.stamp_ns {
+            self.deadline_stopped = false;
+        }
+    }
+
+    /// Advances the robot by `dt` at time `now_ns`: after the deadline, the command is zero.
+    pub fn tick(&mut self, now_ns: u64, dt: f64) -> TickReport {
+        let mut report = TickReport::default();
+        if now_ns > self.valid_until_ns && !self.deadline_stopped {
+            self.deadline_stopped = true;
+            report.deadline_passed = true;
+        }
+        let command = if self.deadline_stopped {
+            VelocityCommand::default()
+        } else {
+            self.command
+        };
+        report.contact = self.world.step(&command, dt);
+        self.in_contact = report.contact.is_some();
+        self.sequence += 1;
+        report
+    }
+
+    /// The reported state (encoders, odometry).
+    pub fn state(&self, now_ns: u64) -> RobotState {
+        let v = self.world.robot.velocity();
+        let mut velocity = [0.0; 9];
+        velocity[..8].copy_from_slice(&v);
+        let mut flags = 0;
+        if self.deadline_stopped {
+            flags |= ROBOT_FLAG_DEADLINE_STOP;
+        }
+        if self.in_contact {
+            flags |= ROBOT_FLAG_CONTACT;
+        }
+        RobotState {
+            stamp_ns: now_ns,
+            sequence: self.sequence,
+            position: positions(&self.world.robot.reported()),
+            velocity,
+            flags,
+            _pad: 0,
+        }
+    }
+
+    /// Simulator truth for the sim camera.
+    pub fn sim_world(&self, now_ns: u64) -> SimWorld {
+        let family = TaskFamily::ALL
+            .iter()
+            .position(|f| *f == self.world.scene.family)
+            .unwrap_or(0) as u32;
+        SimWorld {
+            stamp_ns: now_ns,
+            episode: self.episode,
+            scene_seed: self.world.scene.seed,
+            family,
+            _pad: 0,
+            true_position: positions(&self.world.robot.true_joints()),
+        }
+    }
+}
+
+/// The true joint state carried in a [`SimWorld`].
+pub fn true_joints(world: &SimWorld) -> StretchJoints {
+    let p = world.true_position;
+    StretchJoints {
+        base_x: p[0],
+        base_y: p[1],
+        base_theta: p[2],
+        lift: p[3],
+        arm: p[4],
+        wrist_yaw: p[5],
+        wrist_pitch: p[6],
+        wrist_roll: p[7],
+        gripper: p[8],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+    use svm_kinematics::StretchKinematics;
+    use svm_sim::{GripperModel, SceneSpec};
+
+    fn driver() -> SimDriver {
+        let spec = SceneSpec::default_spec().ok();
+        let k = StretchKinematics::load_default().ok().map(Arc::new);
+        let (Some(spec), Some(k)) = (spec, k) else {
+            panic!("assets")
+        };
+        let g = GripperModel::load(&k).ok().map(Arc::new);
+        let Some(g) = g else { panic!("meshes") };
+        match World::new(&spec, TaskFamily::LightButton, 1, k, g) {
+            Ok(w) => SimDriver::new(w, 1),
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    #[test]
+    fn a_command_moves_the_robot_until_its_deadline() {
+        let mut d = driver();
+        let lift0 = d.state(0).position[3];
+        let mut cmd = RobotCommand {
+            stamp_ns: 1,
+            valid_until_ns: 300_000_000,
+            ..RobotCommand::default()
+        };
+        cmd.velocity[2] = -0.1;
+        d.on_command(&cmd);
+        let mut passed_at = None;
+        for i in 0..100u64 {
+            let now = i * 10_000_000;
+            if d.tick(now, 0.01).deadline_passed {
+                passed_at = Some(now);
+            }
+        }
+        assert_eq!(
+            passed_at,
+            Some(310_000_000),
+            "deadline noticed on the first tick after it"
+        );
+        let s = d.state(1_000_000_000);
+        assert!(s.position[3] < lift0 - 0.01, "it moved");
+        assert_eq!(s.velocity[2], 0.0, "and stopped by itself");
+        assert_ne!(s.flags & ROBOT_FLAG_DEADLINE_STOP, 0);
+    }
+
+    #[test]
+    fn the_reported_state_is_not_the_truth() {
+        let d = driver();
+        let reported = d.state(0).position;
+        let truth = d.sim_world(0).true_position;
+        assert_ne!(reported, truth, "imperfections separate the two");
+    }
+}

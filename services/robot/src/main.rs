@@ -1,0 +1,111 @@
+//! `svm-robot`: the robot stage. Backend `sim`: the simulated Stretch at 100 Hz.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use shm_types::{monotonic_ns, RobotCommand, RobotState, SimWorld};
+use svm_kinematics::StretchKinematics;
+use svm_robot::SimDriver;
+use svm_sim::{GripperModel, SceneSpec, TaskFamily, World};
+use svm_stage::{Flow, Stage, StageConfig, Wake};
+
+#[derive(Parser)]
+#[command(name = "svm-robot", about = "SVM robot stage")]
+struct Args {
+    /// Backend: `sim`.
+    #[arg(long, default_value = "sim")]
+    backend: String,
+    #[arg(long, default_value = "svm")]
+    prefix: String,
+    /// iceoryx2 domain (shared-memory file prefix); empty for the default.
+    #[arg(long, default_value = "")]
+    domain: String,
+    /// Scene of the simulated world.
+    #[arg(long)]
+    task: String,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long)]
+    scenes: Option<PathBuf>,
+    /// Control rate (Hz).
+    #[arg(long, default_value_t = 100.0)]
+    rate_hz: f64,
+}
+
+fn main() {
+    svm_stage::init_tracing();
+    if let Err(e) = run(Args::parse()) {
+        tracing::error!("{e:#}");
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    if args.backend != "sim" {
+        bail!("unknown robot backend `{}`; available: sim", args.backend);
+    }
+    if !(args.rate_hz >= 100.0 && args.rate_hz <= 1000.0) {
+        bail!("--rate-hz {} must lie in [100, 1000]", args.rate_hz);
+    }
+    let family: TaskFamily = args.task.parse()?;
+    let spec = match &args.scenes {
+        Some(p) => SceneSpec::load(p)?,
+        None => SceneSpec::default_spec()?,
+    };
+    let kinematics = Arc::new(StretchKinematics::load_default()?);
+    let gripper = Arc::new(GripperModel::load(&kinematics)?);
+    let world = World::new(&spec, family, args.seed, kinematics, gripper)?;
+    let mut driver = SimDriver::new(world, args.seed);
+
+    let mut config = StageConfig::new("robot", &args.backend);
+    config.prefix = args.prefix;
+    config.domain = args.domain;
+    let mut stage = Stage::start(config).context("robot stage")?;
+    let names = stage.names().clone();
+    let commands = stage.input::<RobotCommand>(&names.robot_command())?;
+    let mut states = stage.output::<RobotState>(&names.robot_state())?;
+    let mut truth = stage.output::<SimWorld>(&names.sim_world())?;
+    tracing::info!(scene = %driver.world().scene.id, pid = std::process::id(), "robot sim running");
+
+    let period = Duration::from_secs_f64(1.0 / args.rate_hz);
+    let dt = period.as_secs_f64();
+    let mut failure = None;
+    stage.run(&[commands.listener()], &[period], |wake, stats| {
+        let result = (|| -> Result<()> {
+            match wake {
+                Wake::Input(_) => {
+                    commands.drain(|c| driver.on_command(c))?;
+                }
+                Wake::Tick(_) => {
+                    let started = std::time::Instant::now();
+                    let now = monotonic_ns();
+                    let report = driver.tick(now, dt);
+                    if report.deadline_passed {
+                        tracing::warn!("command deadline passed: stopping");
+                    }
+                    let state = driver.state(now);
+                    states.publish(|s| *s = state)?;
+                    let world = driver.sim_world(now);
+                    truth.publish(|w| *w = world)?;
+                    stats.record(state.sequence, started.elapsed());
+                }
+            }
+            Ok(())
+        })();
+        match result {
+            Ok(()) => Flow::Continue,
+            Err(e) => {
+                failure = Some(e);
+                Flow::Stop
+            }
+        }
+    })?;
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}

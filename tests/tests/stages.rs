@@ -1,0 +1,202 @@
+//! The robot and camera stages as separate OS processes over iceoryx2, in a private service
+//! prefix and iceoryx2 domain: state at 100 Hz, frames from the sim camera, heartbeats with
+//! the children's PIDs, the command deadline, and a clean shutdown that leaves nothing behind.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use shm_types::{
+    monotonic_ns, RgbdFrame, RobotCommand, RobotState, StageHealth, ROBOT_FLAG_DEADLINE_STOP,
+};
+use svm_stage::{Stage, StageConfig};
+
+fn binary(name: &str) -> PathBuf {
+    // Test executables live in target/<profile>/deps; the workspace's binaries one level up.
+    let exe = std::env::current_exe().unwrap_or_default();
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .map(|d| d.to_path_buf())
+        .unwrap_or_default();
+    dir.join(name)
+}
+
+/// Children that are SIGTERMed (then killed) when dropped: only the PIDs this test started.
+struct Children(Vec<Child>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            // SAFETY: `kill` with a PID this test spawned and has not reaped yet.
+            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        for child in &mut self.0 {
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = child.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// A private iceoryx2 domain, whose management segment is removed when dropped (declare it
+/// first so that it drops after every node and child of the test).
+struct Domain(iceoryx2::config::Config);
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        // SAFETY: the domain is private to this test and every process using it has exited.
+        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&self.0) };
+    }
+}
+
+fn spawn(name: &str, args: &[&str]) -> Child {
+    let path = binary(name);
+    match Command::new(&path)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+    {
+        Ok(c) => c,
+        Err(e) => panic!(
+            "cannot start {} (build the workspace first): {e}",
+            path.display()
+        ),
+    }
+}
+
+fn shm_files(domain: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(domain))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn robot_and_camera_run_as_processes() -> Result<(), Box<dyn std::error::Error>> {
+    let prefix = format!("svmit{}", std::process::id());
+    let domain = format!("svmit{}_", std::process::id());
+    let common = ["--prefix", prefix.as_str(), "--domain", domain.as_str()];
+    let guard = Domain(svm_stage::iceoryx_config(&domain)?);
+    {
+        let mut robot_args = vec!["--task", "light-button", "--seed", "2"];
+        robot_args.extend_from_slice(&common);
+        let mut camera_args = vec!["--fps", "15"];
+        camera_args.extend_from_slice(&common);
+        let children = Children(vec![
+            spawn("svm-robot", &robot_args),
+            spawn("svm-camera", &camera_args),
+        ]);
+        let pids: Vec<u32> = children.0.iter().map(|c| c.id()).collect();
+
+        let mut config = StageConfig::new("test", "test");
+        config.prefix = prefix.clone();
+        config.domain = domain.clone();
+        let stage = Stage::start(config)?;
+        let names = stage.names().clone();
+        let states = stage.input::<RobotState>(&names.robot_state())?;
+        let frames = stage.input::<RgbdFrame>(&names.camera_rgbd())?;
+        let robot_health = stage.input::<StageHealth>(&names.health("robot"))?;
+        let camera_health = stage.input::<StageHealth>(&names.health("camera"))?;
+        let mut commands = stage.output::<RobotCommand>(&names.robot_command())?;
+
+        // Wait for the first frame (the camera builds its scene on the first sim/world).
+        let start = Instant::now();
+        let mut first_frame = None;
+        while first_frame.is_none() && start.elapsed() < Duration::from_secs(20) {
+            if let Some(f) = frames.latest()? {
+                first_frame = Some(f.header);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let Some(header) = first_frame else {
+            return Err("no frame from the camera process".into());
+        };
+        assert_eq!((header.width, header.height), (640, 480));
+        assert!(header.capture_ns > 0 && header.intrinsics.fx > 300.0);
+
+        // One second of traffic.
+        let t0 = Instant::now();
+        let (mut n_states, mut n_frames) = (0, 0);
+        let mut last_state: Option<RobotState> = None;
+        while t0.elapsed() < Duration::from_secs(1) {
+            n_states += states.drain(|s| last_state = Some(*s))?;
+            n_frames += frames.drain(|_| {})?;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(n_states >= 70, "robot/state at ~100 Hz: {n_states} in 1 s");
+        assert!(
+            (8..=20).contains(&n_frames),
+            "camera at 15 fps: {n_frames} in 1 s"
+        );
+        let mut health_pids = Vec::new();
+        robot_health.drain(|h| health_pids.push((h.stage.as_str().to_string(), h.pid)))?;
+        camera_health.drain(|h| health_pids.push((h.stage.as_str().to_string(), h.pid)))?;
+        assert!(
+            health_pids.contains(&("robot".to_string(), pids[0])),
+            "{health_pids:?} vs {pids:?}"
+        );
+        assert!(
+            health_pids.contains(&("camera".to_string(), pids[1])),
+            "{health_pids:?} vs {pids:?}"
+        );
+        assert!(pids.iter().all(|&p| p != std::process::id()));
+
+        // A command valid for 300 ms: the lift moves, then stops by itself.
+        let lift0 = last_state.map(|s| s.position[3]).unwrap_or(f64::NAN);
+        let now = monotonic_ns();
+        commands.publish(|c| {
+            c.stamp_ns = now;
+            c.valid_until_ns = now + 300_000_000;
+            c.velocity[2] = -0.1;
+        })?;
+        let deadline = Instant::now() + Duration::from_millis(300);
+        let mut moving = false;
+        let mut stopped_at = None;
+        while Instant::now() < deadline + Duration::from_secs(2) && stopped_at.is_none() {
+            if let Some(s) = states.latest()? {
+                if s.velocity[2] < -0.01 {
+                    moving = true;
+                }
+                if moving && s.velocity[2] == 0.0 && s.flags & ROBOT_FLAG_DEADLINE_STOP != 0 {
+                    stopped_at = Some((Instant::now(), s.position[3]));
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        assert!(moving, "the command moved the lift");
+        let Some((at, lift1)) = stopped_at else {
+            return Err("the robot did not stop after the command deadline".into());
+        };
+        // Stopping takes the deadline plus the deceleration (0.1 m/s at 0.5 m/s²: 0.2 s).
+        assert!(
+            at <= deadline + Duration::from_millis(400),
+            "stopped {:?} after the deadline",
+            at - deadline
+        );
+        assert!(lift1 < lift0 - 0.02, "lift {lift0} -> {lift1}");
+        drop(children);
+    }
+    // Our stage's node is dropped and the children exited on SIGTERM: nothing of the domain
+    // is left but its own management segment, which the guard removes.
+    let left: Vec<String> = shm_files(&domain)
+        .into_iter()
+        .filter(|f| !f.ends_with("global_mgmt"))
+        .collect();
+    assert_eq!(left, Vec::<String>::new());
+    drop(guard);
+    assert_eq!(shm_files(&domain), Vec::<String>::new());
+    Ok(())
+}
