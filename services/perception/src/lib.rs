@@ -1,0 +1,4 @@
+//! The perception stage's library: the `tracker:klt` backend for clicked targets.
+
+pub mod klt;
+pub mod tracker;

@@ -1,0 +1,202 @@
+//! The clicked-target tracker: the click plus N points sampled around it, tracked together
+//! by pyramidal LK with a forward–backward check; the target moves by the median motion of
+//! the inliers, and is lost when too few points survive.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::klt::{track_point_checked, Gray, LkParams, Pyramid};
+
+/// Tracker parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackerParams {
+    /// Points sampled around the click (the paper: 40).
+    pub points: usize,
+    /// Radius of the disc they are sampled in (pixels).
+    pub radius_px: f32,
+    /// Lost when fewer than this fraction of the points are inliers.
+    pub min_inlier_fraction: f32,
+    /// A point is an outlier when its motion is further than this from the median (pixels).
+    pub outlier_px: f32,
+    pub lk: LkParams,
+}
+
+impl Default for TrackerParams {
+    fn default() -> Self {
+        Self {
+            points: 40,
+            radius_px: 20.0,
+            min_inlier_fraction: 0.25,
+            outlier_px: 2.0,
+            lk: LkParams::default(),
+        }
+    }
+}
+
+/// The result of one update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackUpdate {
+    pub target: [f32; 2],
+    pub inliers: usize,
+    pub lost: bool,
+}
+
+/// Tracks one clicked target across frames.
+pub struct PointTracker {
+    params: TrackerParams,
+    previous: Pyramid,
+    target: [f32; 2],
+    points: Vec<[f32; 2]>,
+    rng: ChaCha8Rng,
+    lost: bool,
+}
+
+impl PointTracker {
+    /// Starts at `click` on `frame`.
+    pub fn new(frame: Gray, click: [f32; 2], params: TrackerParams, seed: u64) -> Self {
+        let previous = Pyramid::new(frame, params.lk.levels);
+        let mut tracker = Self {
+            params,
+            previous,
+            target: click,
+            points: Vec::new(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            lost: false,
+        };
+        tracker.points.push(click);
+        tracker.refill();
+        tracker
+    }
+
+    fn refill(&mut self) {
+        let (w, h) = (self.previous.levels[0].width as f32, self.previous.levels[0].height as f32);
+        let mut tries = 0;
+        while self.points.len() < self.params.points + 1 && tries < 10 * self.params.points {
+            tries += 1;
+            let r = self.params.radius_px * self.rng.random::<f32>().sqrt();
+            let a = self.rng.random::<f32>() * std::f32::consts::TAU;
+            let p = [self.target[0] + r * a.cos(), self.target[1] + r * a.sin()];
+            if p[0] > 8.0 && p[1] > 8.0 && p[0] < w - 8.0 && p[1] < h - 8.0 {
+                self.points.push(p);
+            }
+        }
+    }
+
+    pub fn target(&self) -> [f32; 2] {
+        self.target
+    }
+
+    pub fn points(&self) -> &[[f32; 2]] {
+        &self.points
+    }
+
+    /// Tracks into `frame`.
+    pub fn update(&mut self, frame: Gray) -> TrackUpdate {
+        let next = Pyramid::new(frame, self.params.lk.levels);
+        if self.lost {
+            self.previous = next;
+            return TrackUpdate { target: self.target, inliers: 0, lost: true };
+        }
+        let tracked: Vec<([f32; 2], [f32; 2])> = self
+            .points
+            .iter()
+            .filter_map(|&p| track_point_checked(&self.previous, &next, p, &self.params.lk).map(|q| (p, q)))
+            .collect();
+        let median = |mut v: Vec<f32>| -> f32 {
+            if v.is_empty() {
+                return 0.0;
+            }
+            v.sort_by(|a, b| a.total_cmp(b));
+            v[v.len() / 2]
+        };
+        let mx = median(tracked.iter().map(|(p, q)| q[0] - p[0]).collect());
+        let my = median(tracked.iter().map(|(p, q)| q[1] - p[1]).collect());
+        let inliers: Vec<[f32; 2]> = tracked
+            .iter()
+            .filter(|(p, q)| ((q[0] - p[0] - mx).powi(2) + (q[1] - p[1] - my).powi(2)).sqrt() <= self.params.outlier_px)
+            .map(|(_, q)| *q)
+            .collect();
+        let needed = ((self.params.points + 1) as f32 * self.params.min_inlier_fraction).ceil() as usize;
+        self.previous = next;
+        if inliers.len() < needed.max(3) {
+            self.lost = true;
+            return TrackUpdate { target: self.target, inliers: inliers.len(), lost: true };
+        }
+        self.target = [self.target[0] + mx, self.target[1] + my];
+        let count = inliers.len();
+        self.points = inliers;
+        // Keep the point count up by sampling new points around the target.
+        if self.points.len() < (self.params.points + 1) * 3 / 4 {
+            self.refill();
+        }
+        TrackUpdate { target: self.target, inliers: count, lost: false }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth random texture (sum of blobs), shifted by (dx, dy) with bilinear resampling.
+    fn texture(w: usize, h: usize, dx: f32, dy: f32, seed: u64) -> Gray {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let blobs: Vec<(f32, f32, f32, f32)> = (0..400)
+            .map(|_| (rng.random::<f32>() * w as f32, rng.random::<f32>() * h as f32, 3.0 + 6.0 * rng.random::<f32>(), 40.0 + 80.0 * rng.random::<f32>()))
+            .collect();
+        let mut data = vec![0.0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (px, py) = (x as f32 - dx, y as f32 - dy);
+                let mut v = 60.0;
+                for &(bx, by, r, a) in &blobs {
+                    let d2 = (px - bx).powi(2) + (py - by).powi(2);
+                    if d2 < 9.0 * r * r {
+                        v += a * (-d2 / (2.0 * r * r)).exp();
+                    }
+                }
+                data[y * w + x] = v.min(255.0);
+            }
+        }
+        Gray { width: w, height: h, data }
+    }
+
+    #[test]
+    fn known_translations_are_tracked_to_subpixel_accuracy() {
+        let params = LkParams::default();
+        for (dx, dy) in [(0.0, 0.0), (1.3, -0.7), (4.6, 2.2), (-9.4, 6.1), (15.0, -12.5)] {
+            let a = Pyramid::new(texture(320, 240, 0.0, 0.0, 1), params.levels);
+            let b = Pyramid::new(texture(320, 240, dx, dy, 1), params.levels);
+            let mut errors = Vec::new();
+            for p in [[100.0, 100.0], [160.0, 120.0], [220.0, 150.0], [140.0, 80.0]] {
+                if let Some(q) = track_point_checked(&a, &b, p, &params) {
+                    errors.push(((q[0] - p[0] - dx).powi(2) + (q[1] - p[1] - dy).powi(2)).sqrt());
+                }
+            }
+            assert!(errors.len() >= 3, "({dx}, {dy}): tracked {}", errors.len());
+            assert!(errors.iter().all(|&e| e < 0.2), "({dx}, {dy}): errors {errors:?}");
+        }
+    }
+
+    #[test]
+    fn the_tracker_follows_a_moving_target_and_detects_occlusion() {
+        let mut tracker = PointTracker::new(texture(320, 240, 0.0, 0.0, 2), [160.0, 120.0], TrackerParams::default(), 7);
+        let mut shift = [0.0f32, 0.0];
+        for step in 1..=8 {
+            shift = [step as f32 * 2.5, step as f32 * -1.5];
+            let u = tracker.update(texture(320, 240, shift[0], shift[1], 2));
+            assert!(!u.lost, "step {step}");
+            assert!(u.inliers >= 20, "step {step}: {} inliers", u.inliers);
+        }
+        let t = tracker.target();
+        assert!((t[0] - 160.0 - shift[0]).abs() < 0.5 && (t[1] - 120.0 - shift[1]).abs() < 0.5, "{t:?}");
+        // A flat occluder over the target region: the points fail and the track is lost.
+        let mut occluded = texture(320, 240, shift[0], shift[1], 2);
+        for y in 60..200 {
+            for x in 110..260 {
+                occluded.data[y * 320 + x] = 20.0;
+            }
+        }
+        let u = tracker.update(occluded);
+        assert!(u.lost, "{u:?}");
+    }
+}
