@@ -1,0 +1,130 @@
+//! Robot state as stages use it: [`StretchJoints`] from `robot/state` messages, and a short
+//! history interpolated at a frame's capture time (like tf), rather than trusting "latest".
+
+use std::collections::VecDeque;
+
+use shm_types::{RobotState, ROBOT_JOINTS};
+use svm_kinematics::StretchJoints;
+
+/// Joint positions in [`RobotState::position`] order.
+pub fn positions(j: &StretchJoints) -> [f64; ROBOT_JOINTS] {
+    [j.base_x, j.base_y, j.base_theta, j.lift, j.arm, j.wrist_yaw, j.wrist_pitch, j.wrist_roll, j.gripper]
+}
+
+/// The joint state in a position array of [`RobotState::position`] order.
+pub fn joints(p: &[f64; ROBOT_JOINTS]) -> StretchJoints {
+    StretchJoints {
+        base_x: p[0],
+        base_y: p[1],
+        base_theta: p[2],
+        lift: p[3],
+        arm: p[4],
+        wrist_yaw: p[5],
+        wrist_pitch: p[6],
+        wrist_roll: p[7],
+        gripper: p[8],
+    }
+}
+
+/// Why no state could be given for a time.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum StateLookupError {
+    #[error("no robot state received yet")]
+    Empty,
+    #[error("{0} ns is older than the robot-state history")]
+    TooOld(u64),
+    #[error("{ahead_ns} ns past the newest robot state")]
+    TooNew { ahead_ns: u64 },
+}
+
+/// The last few seconds of robot states, by stamp.
+#[derive(Clone, Debug)]
+pub struct StateHistory {
+    states: VecDeque<(u64, [f64; ROBOT_JOINTS])>,
+    capacity: usize,
+    /// How far past the newest state a lookup may extrapolate by holding it (ns).
+    pub max_ahead_ns: u64,
+}
+
+impl StateHistory {
+    /// Keeps `capacity` states (200 = 2 s at 100 Hz).
+    pub fn new(capacity: usize) -> Self {
+        Self { states: VecDeque::with_capacity(capacity), capacity: capacity.max(2), max_ahead_ns: 50_000_000 }
+    }
+
+    /// Adds a state; out-of-order states are dropped.
+    pub fn push(&mut self, state: &RobotState) {
+        if self.states.back().is_some_and(|(t, _)| *t >= state.stamp_ns) {
+            return;
+        }
+        if self.states.len() == self.capacity {
+            self.states.pop_front();
+        }
+        self.states.push_back((state.stamp_ns, state.position));
+    }
+
+    pub fn latest(&self) -> Option<(u64, StretchJoints)> {
+        self.states.back().map(|(t, p)| (*t, joints(p)))
+    }
+
+    /// The joint state at `stamp_ns`, linearly interpolated between the two states around it.
+    pub fn at(&self, stamp_ns: u64) -> Result<StretchJoints, StateLookupError> {
+        let (first, last) = match (self.states.front(), self.states.back()) {
+            (Some(f), Some(l)) => (f, l),
+            _ => return Err(StateLookupError::Empty),
+        };
+        if stamp_ns < first.0 {
+            return Err(StateLookupError::TooOld(stamp_ns));
+        }
+        if stamp_ns >= last.0 {
+            let ahead = stamp_ns - last.0;
+            if ahead > self.max_ahead_ns {
+                return Err(StateLookupError::TooNew { ahead_ns: ahead });
+            }
+            return Ok(joints(&last.1));
+        }
+        let i = self.states.partition_point(|(t, _)| *t <= stamp_ns);
+        let (t0, p0) = &self.states[i - 1];
+        let (t1, p1) = &self.states[i];
+        let f = (stamp_ns - t0) as f64 / (t1 - t0) as f64;
+        let mut p = [0.0; ROBOT_JOINTS];
+        for k in 0..ROBOT_JOINTS {
+            p[k] = p0[k] + (p1[k] - p0[k]) * f;
+        }
+        Ok(joints(&p))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(t: u64, lift: f64) -> RobotState {
+        let mut s = RobotState { stamp_ns: t, ..RobotState::default() };
+        s.position[3] = lift;
+        s
+    }
+
+    #[test]
+    fn interpolates_between_states() {
+        let mut h = StateHistory::new(10);
+        assert_eq!(h.at(5), Err(StateLookupError::Empty));
+        h.push(&state(100, 0.5));
+        h.push(&state(200, 0.7));
+        h.push(&state(150, 9.9)); // out of order: dropped
+        assert!((h.at(150).map(|j| j.lift).unwrap_or(0.0) - 0.6).abs() < 1e-12);
+        assert_eq!(h.at(50), Err(StateLookupError::TooOld(50)));
+        assert_eq!(h.at(200 + 10).map(|j| j.lift), Ok(0.7));
+        assert!(matches!(h.at(200 + 60_000_000), Err(StateLookupError::TooNew { .. })));
+    }
+
+    #[test]
+    fn keeps_only_its_capacity() {
+        let mut h = StateHistory::new(3);
+        for i in 0..10 {
+            h.push(&state(100 * (i + 1), i as f64));
+        }
+        assert_eq!(h.at(100), Err(StateLookupError::TooOld(100)));
+        assert_eq!(h.at(800).map(|j| j.lift), Ok(7.0));
+    }
+}
