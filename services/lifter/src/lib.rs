@@ -1,0 +1,227 @@
+//! The lifter: a 2D target and a depth image to a 3D point in the camera and odom frames.
+//!
+//! Depth is the median of the valid, unmasked pixels in a small window at (u, v). When the
+//! pixel lies in the gripper mask or has no valid depth, the depth of the most recent prior
+//! frame that saw the target is carried over by kinematics: that frame's 3D point (in odom)
+//! is expressed in the current camera and its depth used along the current pixel's ray.
+
+use nalgebra::{Isometry3, Point3};
+use shm_types::{DepthSource, Intrinsics, PixelTarget, PointTarget, TargetStatus};
+
+/// Reason codes of [`PointTarget::reason`].
+pub const REASON_NONE: u32 = 0;
+pub const REASON_PIXEL_NOT_VALID: u32 = 1;
+pub const REASON_OFF_IMAGE: u32 = 2;
+pub const REASON_NO_DEPTH: u32 = 3;
+pub const REASON_NO_POSE: u32 = 4;
+
+/// Human-readable reason.
+pub fn reason_text(reason: u32) -> &'static str {
+    match reason {
+        REASON_NONE => "",
+        REASON_PIXEL_NOT_VALID => "the 2D target is not valid (lost or occluded)",
+        REASON_OFF_IMAGE => "the 2D target is off the image",
+        REASON_NO_DEPTH => "no valid depth at the target and no prior frame saw it",
+        REASON_NO_POSE => "no robot state at the frame's capture time",
+        _ => "unknown",
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LifterParams {
+    /// The depth window is (2·half + 1)² pixels.
+    pub half_window: usize,
+    pub depth_min_m: f64,
+    pub depth_max_m: f64,
+}
+
+impl Default for LifterParams {
+    fn default() -> Self {
+        Self { half_window: 3, depth_min_m: 0.07, depth_max_m: 1.0 }
+    }
+}
+
+/// The depth image of one frame, as the lifter reads it.
+pub struct DepthView<'a> {
+    pub depth: &'a [u16],
+    pub mask: &'a [u8],
+    pub width: usize,
+    pub height: usize,
+    pub depth_scale_m: f64,
+    pub intrinsics: Intrinsics,
+}
+
+/// Lifts targets, remembering the last point that had its own depth.
+#[derive(Default)]
+pub struct Lifter {
+    pub params: LifterParams,
+    last_seen: Option<Point3<f64>>,
+}
+
+impl Lifter {
+    pub fn new(params: LifterParams) -> Self {
+        Self { params, last_seen: None }
+    }
+
+    /// Forgets the prior target (a new goal).
+    pub fn reset(&mut self) {
+        self.last_seen = None;
+    }
+
+    /// Median depth (m) of valid, unmasked pixels in the window, if any.
+    pub fn window_depth(&self, view: &DepthView<'_>, u: usize, v: usize) -> Option<f64> {
+        let hw = self.params.half_window as isize;
+        let mut values = Vec::with_capacity(((2 * hw + 1) * (2 * hw + 1)) as usize);
+        for dy in -hw..=hw {
+            for dx in -hw..=hw {
+                let (x, y) = (u as isize + dx, v as isize + dy);
+                if x < 0 || y < 0 || x >= view.width as isize || y >= view.height as isize {
+                    continue;
+                }
+                let i = y as usize * view.width + x as usize;
+                if view.mask[i] > 0 || view.depth[i] == 0 {
+                    continue;
+                }
+                let z = view.depth[i] as f64 * view.depth_scale_m;
+                if z >= self.params.depth_min_m && z <= self.params.depth_max_m {
+                    values.push(z);
+                }
+            }
+        }
+        if values.is_empty() {
+            return None;
+        }
+        values.sort_by(|a, b| a.total_cmp(b));
+        Some(values[values.len() / 2])
+    }
+
+    /// Lifts `pixel` with the frame's depth and camera pose (`None`: no pose at capture time).
+    pub fn lift(&mut self, pixel: &PixelTarget, view: &DepthView<'_>, odom_from_camera: Option<&Isometry3<f64>>) -> PointTarget {
+        let mut out = PointTarget {
+            frame_sequence: pixel.frame_sequence,
+            capture_ns: pixel.capture_ns,
+            goal_id: pixel.goal_id,
+            trace: pixel.trace,
+            status: TargetStatus::Invalid as u32,
+            ..PointTarget::default()
+        };
+        if TargetStatus::from_u32(pixel.status) != Some(TargetStatus::Valid) {
+            out.status = if pixel.status == TargetStatus::Lost as u32 { TargetStatus::Lost as u32 } else { TargetStatus::Invalid as u32 };
+            out.reason = REASON_PIXEL_NOT_VALID;
+            return out;
+        }
+        let (u, v) = (pixel.u, pixel.v);
+        if !(u.is_finite() && v.is_finite()) || u < 0.0 || v < 0.0 || u > (view.width - 1) as f64 || v > (view.height - 1) as f64 {
+            out.reason = REASON_OFF_IMAGE;
+            return out;
+        }
+        let Some(odom_from_camera) = odom_from_camera else {
+            out.reason = REASON_NO_POSE;
+            return out;
+        };
+        let (ui, vi) = (u.round() as usize, v.round() as usize);
+        let masked = view.mask[vi * view.width + ui] > 0;
+        let k = &view.intrinsics;
+        let ray = |z: f64| Point3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z);
+        let own = if masked { None } else { self.window_depth(view, ui, vi) };
+        let (point, source) = match own {
+            Some(z) => {
+                let p = ray(z);
+                self.last_seen = Some(odom_from_camera * p);
+                (p, DepthSource::Current)
+            }
+            None => {
+                let prior = self.last_seen.map(|q| odom_from_camera.inverse() * q);
+                match prior {
+                    Some(q) if q.z >= self.params.depth_min_m && q.z <= self.params.depth_max_m => (ray(q.z), DepthSource::PriorFrame),
+                    _ => {
+                        out.reason = REASON_NO_DEPTH;
+                        return out;
+                    }
+                }
+            }
+        };
+        let odom = odom_from_camera * point;
+        out.point_camera = point.coords.into();
+        out.point_odom = odom.coords.into();
+        out.depth_source = source as u32;
+        out.status = TargetStatus::Valid as u32;
+        out.reason = REASON_NONE;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    const W: usize = 64;
+    const H: usize = 48;
+
+    fn intrinsics() -> Intrinsics {
+        Intrinsics { fx: 50.0, fy: 50.0, cx: 32.0, cy: 24.0 }
+    }
+
+    fn pixel(u: f64, v: f64) -> PixelTarget {
+        PixelTarget { u, v, status: TargetStatus::Valid as u32, frame_sequence: 1, ..PixelTarget::default() }
+    }
+
+    #[test]
+    fn lifts_with_the_window_median() {
+        let mut depth = vec![5000u16; W * H]; // 0.5 m
+        depth[24 * W + 32] = 9000; // one outlier in the window
+        depth[25 * W + 32] = 0; // one hole
+        let mask = vec![0u8; W * H];
+        let view = DepthView { depth: &depth, mask: &mask, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
+        let pose = Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::identity());
+        let t = Lifter::default().lift(&pixel(42.0, 24.0), &view, Some(&pose));
+        assert_eq!(t.status, TargetStatus::Valid as u32);
+        assert_eq!(t.depth_source, DepthSource::Current as u32);
+        assert!((t.point_camera[2] - 0.5).abs() < 1e-9);
+        assert!((t.point_camera[0] - 0.1).abs() < 1e-9, "(42 - 32) / 50 * 0.5");
+        assert!((t.point_odom[0] - 1.1).abs() < 1e-9);
+    }
+
+    #[test]
+    fn masked_pixels_take_the_prior_frames_depth_through_kinematics() {
+        let mut lifter = Lifter::default();
+        let depth = vec![4000u16; W * H]; // 0.4 m
+        let clear = vec![0u8; W * H];
+        let first = DepthView { depth: &depth, mask: &clear, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
+        let pose0 = Isometry3::identity();
+        let seen = lifter.lift(&pixel(32.0, 24.0), &first, Some(&pose0));
+        assert_eq!(seen.depth_source, DepthSource::Current as u32);
+        // The camera moved 10 cm towards the target, and the gripper now covers it.
+        let masked = vec![255u8; W * H];
+        let zeros = vec![0u16; W * H];
+        let second = DepthView { depth: &zeros, mask: &masked, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
+        let pose1 = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
+        let t = lifter.lift(&pixel(32.0, 24.0), &second, Some(&pose1));
+        assert_eq!(t.status, TargetStatus::Valid as u32);
+        assert_eq!(t.depth_source, DepthSource::PriorFrame as u32);
+        assert!((t.point_camera[2] - 0.3).abs() < 1e-9, "{:?}", t.point_camera);
+        assert!((t.point_odom[2] - 0.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn invalid_inputs_are_marked_with_a_reason() {
+        let mut lifter = Lifter::default();
+        let depth = vec![0u16; W * H];
+        let mask = vec![0u8; W * H];
+        let view = DepthView { depth: &depth, mask: &mask, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
+        let pose = Isometry3::identity();
+        let t = lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose));
+        assert_eq!((t.status, t.reason), (TargetStatus::Invalid as u32, REASON_NO_DEPTH));
+        let t = lifter.lift(&pixel(-3.0, 10.0), &view, Some(&pose));
+        assert_eq!(t.reason, REASON_OFF_IMAGE);
+        let mut lost = pixel(10.0, 10.0);
+        lost.status = TargetStatus::Lost as u32;
+        let t = lifter.lift(&lost, &view, Some(&pose));
+        assert_eq!((t.status, t.reason), (TargetStatus::Lost as u32, REASON_PIXEL_NOT_VALID));
+        let far = vec![15000u16; W * H]; // 1.5 m: out of range
+        let view = DepthView { depth: &far, ..view };
+        assert_eq!(lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose)).reason, REASON_NO_DEPTH);
+        assert_eq!(lifter.lift(&pixel(10.0, 10.0), &view, None).reason, REASON_NO_POSE);
+    }
+}
