@@ -1,0 +1,4 @@
+//! The servo stage's library: whole-body PBVS and the task state machine.
+
+pub mod pbvs;
+pub mod task;

@@ -1,0 +1,195 @@
+//! Whole-body position-based visual servoing (Chaumette & Hutchinson): the tool point is
+//! driven onto a 3D goal in odom by damped least squares over the commanded joints, with
+//! joint weights, speed and joint limits, and a secondary task that keeps the camera's
+//! optical axis on the target.
+
+use nalgebra::{Point3, SMatrix, SVector, Vector3};
+use svm_kinematics::{LinkId, StretchJoints, StretchKinematics, SERVO_DOFS};
+
+/// Servo gains and limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PbvsParams {
+    /// Proportional gain on the position error (1/s).
+    pub gain: f64,
+    /// Largest tool speed commanded (m/s).
+    pub max_tool_speed: f64,
+    /// Gain of the camera-pointing task (1/s).
+    pub pointing_gain: f64,
+    /// Weight of the pointing rows relative to the position rows.
+    pub pointing_weight: f64,
+    /// Damping of the least-squares solve.
+    pub damping: f64,
+    /// Joint weights in [`svm_kinematics::Dof::ALL`] order: larger = used less.
+    pub joint_weights: [f64; SERVO_DOFS],
+    /// Fraction of each joint's speed limit the servo may use.
+    pub speed_fraction: f64,
+}
+
+impl Default for PbvsParams {
+    fn default() -> Self {
+        Self {
+            gain: 1.5,
+            max_tool_speed: 0.06,
+            pointing_gain: 1.0,
+            pointing_weight: 0.3,
+            damping: 0.01,
+            // Prefer the Cartesian joints (base forward, lift, arm); turning the base and the
+            // wrist moves the camera off the target.
+            joint_weights: [1.0, 20.0, 1.0, 1.0, 5.0, 5.0, 50.0],
+            speed_fraction: 0.8,
+        }
+    }
+}
+
+/// A tool point: a point fixed in a link's frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToolPoint {
+    pub link: LinkId,
+    pub point: Point3<f64>,
+}
+
+/// One servo step: joint velocities for `joints` that move `tool` towards `goal` (odom) while
+/// keeping the camera pointed at `look_at`. Returns the velocities ([`svm_kinematics::Dof`]
+/// order) and the remaining position error (m).
+pub fn servo_step(
+    kin: &StretchKinematics,
+    params: &PbvsParams,
+    joints: &StretchJoints,
+    tool: &ToolPoint,
+    goal: &Point3<f64>,
+    look_at: Option<&Point3<f64>>,
+    dt: f64,
+) -> ([f64; SERVO_DOFS], f64) {
+    let tool_pose = kin.odom_from_link(joints, tool.link);
+    let p = tool_pose * tool.point;
+    let error = goal - p;
+    let distance = error.norm();
+    let mut v = error * params.gain;
+    if v.norm() > params.max_tool_speed {
+        v *= params.max_tool_speed / v.norm();
+    }
+    let jac_tool = kin.jacobian(joints, tool.link, &tool.point);
+
+    // Rows: 3 for the tool position; 2 for the camera's optical axis (angular velocity about
+    // the camera's x and y axes), so that the target stays in view.
+    let mut a = SMatrix::<f64, 5, SERVO_DOFS>::zeros();
+    let mut b = SVector::<f64, 5>::zeros();
+    a.fixed_view_mut::<3, SERVO_DOFS>(0, 0).copy_from(&jac_tool.fixed_rows::<3>(0));
+    b.fixed_rows_mut::<3>(0).copy_from(&v);
+    if let Some(target) = look_at {
+        let camera = kin.odom_from_link(joints, kin.links.camera);
+        let axis = camera.rotation * Vector3::z();
+        let to_target = target.coords - camera.translation.vector;
+        if to_target.norm() > 1e-6 {
+            let want = to_target.normalize();
+            // Rotation that takes the optical axis onto the target direction.
+            let omega = axis.cross(&want) * params.pointing_gain;
+            let jac_cam = kin.jacobian(joints, kin.links.camera, &Point3::origin());
+            let cx = camera.rotation * Vector3::x();
+            let cy = camera.rotation * Vector3::y();
+            let jw = jac_cam.fixed_rows::<3>(3);
+            let w = params.pointing_weight;
+            for c in 0..SERVO_DOFS {
+                let col: Vector3<f64> = jw.column(c).into();
+                a[(3, c)] = w * cx.dot(&col);
+                a[(4, c)] = w * cy.dot(&col);
+            }
+            b[3] = w * cx.dot(&omega);
+            b[4] = w * cy.dot(&omega);
+        }
+    }
+
+    // Weighted damped least squares: dq = W⁻¹Aᵀ (A W⁻¹ Aᵀ + λ² I)⁻¹ b.
+    let winv = SMatrix::<f64, SERVO_DOFS, SERVO_DOFS>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / params.joint_weights[i]));
+    let aw = a * winv * a.transpose() + SMatrix::<f64, 5, 5>::identity() * params.damping.powi(2);
+    let Some(inv) = aw.try_inverse() else {
+        return ([0.0; SERVO_DOFS], distance);
+    };
+    let dq = winv * a.transpose() * inv * b;
+
+    // Speed limits (scaling the whole vector keeps the direction), then joint limits.
+    let limits = kin.limits();
+    let mut scale: f64 = 1.0;
+    for i in 0..SERVO_DOFS {
+        let max = limits.speed[i] * params.speed_fraction;
+        if dq[i].abs() > max {
+            scale = scale.min(max / dq[i].abs());
+        }
+    }
+    let mut out = [0.0; SERVO_DOFS];
+    for i in 0..SERVO_DOFS {
+        out[i] = dq[i] * scale;
+        if !out[i].is_finite() {
+            out[i] = 0.0;
+        }
+    }
+    clamp_to_joint_limits(kin, joints, &mut out, dt);
+    (out, distance)
+}
+
+/// Zeroes the velocity of any joint that would leave its limits within `dt`.
+pub fn clamp_to_joint_limits(kin: &StretchKinematics, joints: &StretchJoints, velocity: &mut [f64; SERVO_DOFS], dt: f64) {
+    let limits = kin.limits();
+    let positions = [f64::NAN, f64::NAN, joints.lift, joints.arm, joints.wrist_yaw, joints.wrist_pitch, joints.wrist_roll];
+    for (i, dof) in svm_kinematics::Dof::ALL.iter().enumerate() {
+        if let Some(range) = limits.position(*dof) {
+            let next = positions[i] + velocity[i] * dt;
+            if next < range.min || next > range.max {
+                velocity[i] = 0.0;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn kin() -> StretchKinematics {
+        match StretchKinematics::load_default() {
+            Ok(k) => k,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    fn start() -> StretchJoints {
+        StretchJoints { lift: 0.6, arm: 0.2, wrist_pitch: -0.1, ..StretchJoints::default() }
+    }
+
+    #[test]
+    fn a_step_reduces_the_error() {
+        let k = kin();
+        let tool = ToolPoint { link: k.links.grasp_center, point: Point3::origin() };
+        let mut j = start();
+        let p0 = k.odom_from_link(&j, tool.link) * tool.point;
+        let goal = p0 + Vector3::new(0.05, -0.08, 0.06);
+        let params = PbvsParams::default();
+        let mut last = f64::INFINITY;
+        for _ in 0..600 {
+            let (v, e) = servo_step(&k, &params, &j, &tool, &goal, Some(&goal), 0.01);
+            assert!(e <= last + 1e-9, "error grew: {e} > {last}");
+            last = e;
+            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|i| v[i] * 0.01);
+            j = StretchKinematics::step(&j, &delta);
+        }
+        assert!(last < 0.002, "remaining error {last}");
+    }
+
+    #[test]
+    fn speed_and_joint_limits_hold() {
+        let k = kin();
+        let tool = ToolPoint { link: k.links.grasp_center, point: Point3::origin() };
+        let j = start();
+        let params = PbvsParams { gain: 100.0, max_tool_speed: 10.0, ..PbvsParams::default() };
+        let far = Point3::new(3.0, -3.0, 3.0);
+        let (v, _) = servo_step(&k, &params, &j, &tool, &far, None, 0.01);
+        for i in 0..SERVO_DOFS {
+            assert!(v[i].abs() <= k.limits().speed[i] * params.speed_fraction + 1e-12, "joint {i}: {}", v[i]);
+        }
+        // At the top of the lift, a goal above gives no upward lift velocity.
+        let top = StretchJoints { lift: 1.1, ..start() };
+        let p = k.odom_from_link(&top, tool.link) * tool.point;
+        let (v, _) = servo_step(&k, &PbvsParams::default(), &top, &tool, &(p + Vector3::new(0.0, 0.0, 0.2)), None, 0.01);
+        assert!(v[2] <= 0.0, "lift {}", v[2]);
+    }
+}

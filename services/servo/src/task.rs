@@ -1,0 +1,383 @@
+//! The task state machine: idle → look-around → servo → primitive → done, or failed with a
+//! reason. It holds the latest target in odom and re-expresses it through the current
+//! kinematics every control period, so the loop closes at the servo rate while perception is
+//! slower; with the open-loop method it keeps the first estimate only.
+
+use nalgebra::{Point3, Vector3};
+use shm_types::{PointTarget, TargetStatus, TaskGoal, TaskPhase, GOAL_FLAG_OPEN_LOOP, INTERACTION_PUSH};
+use svm_kinematics::{StretchJoints, StretchKinematics, SERVO_DOFS};
+
+use crate::pbvs::{clamp_to_joint_limits, servo_step, PbvsParams, ToolPoint};
+
+/// Task parameters (`[servo]` in the pipeline config).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskParams {
+    /// Zero velocity while the target is older than this (s).
+    pub max_target_age_s: f64,
+    /// Fail when no valid target came for this long (s).
+    pub lost_timeout_s: f64,
+    /// Look-around: amplitude (m) of the vertical and lateral tool motion.
+    pub look_around_m: f64,
+    /// Standoff in front of the target where the servo phase ends (m).
+    pub push_standoff_m: f64,
+    pub grasp_standoff_m: f64,
+    /// Servo phase ends when within this distance (m) for `settle_s`.
+    pub arrive_tolerance_m: f64,
+    pub settle_s: f64,
+    /// Push: speed (m/s) and how far past the observed surface to go before giving up (m).
+    pub push_speed: f64,
+    pub push_beyond_m: f64,
+    pub retract_m: f64,
+    /// Grasp: how far behind the observed front face the grasp centre goes (m).
+    pub grasp_depth_m: f64,
+    pub close_speed: f64,
+    pub gripper_closed_rad: f64,
+    pub timeout_s: f64,
+    /// Validity of each command (s): the robot stops by itself after it.
+    pub command_validity_s: f64,
+    /// Push-tool tip in the `link_grasp_center` frame (m).
+    pub push_tip_in_grasp: [f64; 3],
+}
+
+impl Default for TaskParams {
+    fn default() -> Self {
+        Self {
+            max_target_age_s: 0.5,
+            lost_timeout_s: 3.0,
+            look_around_m: 0.015,
+            push_standoff_m: 0.04,
+            grasp_standoff_m: 0.05,
+            arrive_tolerance_m: 0.004,
+            settle_s: 0.3,
+            push_speed: 0.02,
+            push_beyond_m: 0.03,
+            retract_m: 0.03,
+            grasp_depth_m: 0.01,
+            close_speed: 0.6,
+            gripper_closed_rad: -0.01,
+            timeout_s: 60.0,
+            command_validity_s: 0.25,
+            // The SG3 fingertip pads reach 7.9 mm past link_grasp_center when closed.
+            push_tip_in_grasp: [0.0079, 0.0, 0.0],
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Step {
+    Idle,
+    LookAround { waypoint: usize, origin: Point3<f64> },
+    Servo,
+    Push { contact_at: Option<Point3<f64>> },
+    Grasp { closing_since: Option<u64> },
+    Done,
+    Failed,
+}
+
+/// What one control period produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepOutput {
+    /// Joint velocities ([`svm_kinematics::Dof`] order) then the gripper.
+    pub velocity: [f64; SERVO_DOFS + 1],
+    pub phase: TaskPhase,
+    pub error_m: f64,
+    pub reason: String,
+    /// The velocity is zero because the target is stale.
+    pub holding: bool,
+}
+
+/// The task of one goal.
+pub struct Task {
+    params: TaskParams,
+    pbvs: PbvsParams,
+    goal: Option<TaskGoal>,
+    step: Step,
+    started_ns: u64,
+    target: Option<(Point3<f64>, u64)>,
+    last_valid_ns: u64,
+    approach: Vector3<f64>,
+    settled_since: Option<u64>,
+    reason: String,
+}
+
+impl Task {
+    pub fn new(params: TaskParams, pbvs: PbvsParams) -> Self {
+        Self {
+            params,
+            pbvs,
+            goal: None,
+            step: Step::Idle,
+            started_ns: 0,
+            target: None,
+            last_valid_ns: 0,
+            approach: Vector3::zeros(),
+            settled_since: None,
+            reason: String::new(),
+        }
+    }
+
+    pub fn goal_id(&self) -> u64 {
+        self.goal.map(|g| g.goal_id).unwrap_or(0)
+    }
+
+    fn push_task(&self) -> bool {
+        self.goal.is_some_and(|g| g.interaction == INTERACTION_PUSH)
+    }
+
+    fn open_loop(&self) -> bool {
+        self.goal.is_some_and(|g| g.flags & GOAL_FLAG_OPEN_LOOP != 0)
+    }
+
+    /// Starts a new goal (goal id 0 cancels).
+    pub fn set_goal(&mut self, goal: &TaskGoal, now_ns: u64, kin: &StretchKinematics, joints: &StretchJoints) {
+        if goal.goal_id == 0 {
+            *self = Self::new(self.params, self.pbvs);
+            return;
+        }
+        let origin = kin.odom_from_link(joints, kin.links.grasp_center) * Point3::origin();
+        self.goal = Some(*goal);
+        self.step = Step::LookAround { waypoint: 0, origin };
+        self.started_ns = now_ns;
+        self.target = None;
+        self.last_valid_ns = now_ns;
+        self.settled_since = None;
+        self.reason.clear();
+    }
+
+    /// Takes a 3D target from the lifter.
+    pub fn on_target(&mut self, t: &PointTarget) {
+        if self.goal.is_none() || t.goal_id != self.goal_id() {
+            return;
+        }
+        if TargetStatus::from_u32(t.status) != Some(TargetStatus::Valid) {
+            return;
+        }
+        if self.open_loop() && self.target.is_some() {
+            // Open loop: the first estimate only; keep it fresh so it is never stale.
+            if let Some((_, stamp)) = self.target.as_mut() {
+                *stamp = t.capture_ns;
+            }
+            self.last_valid_ns = t.capture_ns;
+            return;
+        }
+        self.target = Some((Point3::from(t.point_odom), t.capture_ns));
+        self.last_valid_ns = t.capture_ns;
+    }
+
+    fn tool(&self, kin: &StretchKinematics) -> ToolPoint {
+        if self.push_task() {
+            let [x, y, z] = self.params.push_tip_in_grasp;
+            ToolPoint { link: kin.links.grasp_center, point: Point3::new(x, y, z) }
+        } else {
+            ToolPoint { link: kin.links.grasp_center, point: Point3::origin() }
+        }
+    }
+
+    fn fail(&mut self, reason: &str) {
+        self.step = Step::Failed;
+        self.reason = reason.to_string();
+    }
+
+    /// One control period at `now_ns` with the reported `joints`; `contact` from the robot.
+    pub fn step(&mut self, now_ns: u64, kin: &StretchKinematics, joints: &StretchJoints, contact: bool, dt: f64) -> StepOutput {
+        let mut out = StepOutput { velocity: [0.0; SERVO_DOFS + 1], phase: TaskPhase::Idle, error_m: f64::NAN, reason: String::new(), holding: false };
+        let elapsed = now_ns.saturating_sub(self.started_ns) as f64 * 1e-9;
+        if matches!(self.step, Step::LookAround { .. } | Step::Servo | Step::Push { .. } | Step::Grasp { .. }) && elapsed > self.params.timeout_s {
+            self.fail("timeout");
+        }
+        let tool = self.tool(kin);
+        let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
+        let age = |stamp: u64| now_ns.saturating_sub(stamp) as f64 * 1e-9;
+        let target = self.target;
+        let fresh_target = target.filter(|(_, stamp)| age(*stamp) <= self.params.max_target_age_s);
+        if matches!(self.step, Step::Servo | Step::LookAround { .. }) && age(self.last_valid_ns) > self.params.lost_timeout_s {
+            self.fail("track lost: no valid target");
+        }
+
+        match self.step {
+            Step::Idle => {}
+            Step::Done => out.phase = TaskPhase::Done,
+            Step::Failed => out.phase = TaskPhase::Failed,
+            Step::LookAround { waypoint, origin } => {
+                out.phase = TaskPhase::LookAround;
+                let camera = kin.odom_from_link(joints, kin.links.camera);
+                let right = camera.rotation * Vector3::x();
+                let lateral = Vector3::new(right.x, right.y, 0.0).try_normalize(1e-9).unwrap_or(Vector3::x());
+                let a = self.params.look_around_m;
+                let offsets = [Vector3::z() * a, lateral * a, -Vector3::z() * a, -lateral * a, Vector3::zeros()];
+                if waypoint >= offsets.len() {
+                    self.step = Step::Servo;
+                } else {
+                    let goal = origin + offsets[waypoint];
+                    let look = target.map(|(p, _)| p);
+                    let (v, e) = servo_step(kin, &self.pbvs, joints, &tool, &goal, look.as_ref(), dt);
+                    out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                    out.error_m = e;
+                    if e < 0.003 {
+                        self.step = Step::LookAround { waypoint: waypoint + 1, origin };
+                    }
+                }
+            }
+            Step::Servo => {
+                out.phase = TaskPhase::Servo;
+                match fresh_target {
+                    None => {
+                        out.holding = true;
+                        out.reason = "holding: target stale".into();
+                        self.settled_since = None;
+                    }
+                    Some((p, _)) => {
+                        if self.approach == Vector3::zeros() {
+                            let camera = kin.odom_from_link(joints, kin.links.camera);
+                            let back = camera.translation.vector - p.coords;
+                            self.approach = Vector3::new(back.x, back.y, 0.0).try_normalize(1e-9).unwrap_or(Vector3::x());
+                        }
+                        let standoff = if self.push_task() { self.params.push_standoff_m } else { self.params.grasp_standoff_m };
+                        let goal = p + self.approach * standoff;
+                        let (v, e) = servo_step(kin, &self.pbvs, joints, &tool, &goal, Some(&p), dt);
+                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                        out.error_m = e;
+                        if e < self.params.arrive_tolerance_m {
+                            let since = *self.settled_since.get_or_insert(now_ns);
+                            if (now_ns - since) as f64 * 1e-9 >= self.params.settle_s {
+                                self.step = if self.push_task() { Step::Push { contact_at: None } } else { Step::Grasp { closing_since: None } };
+                            }
+                        } else {
+                            self.settled_since = None;
+                        }
+                    }
+                }
+            }
+            Step::Push { contact_at } => {
+                out.phase = TaskPhase::Primitive;
+                let Some((p, _)) = target else {
+                    self.fail("no target for the push");
+                    return self.finish(out);
+                };
+                let slow = PbvsParams { max_tool_speed: self.params.push_speed, ..self.pbvs };
+                match contact_at {
+                    None if contact => {
+                        self.step = Step::Push { contact_at: Some(tool_now) };
+                    }
+                    None => {
+                        // Along the approach axis, through the surface, until contact.
+                        let goal = p - self.approach * self.params.push_beyond_m;
+                        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                        out.error_m = e;
+                        if e < 0.002 {
+                            self.fail("push found no contact");
+                        }
+                    }
+                    Some(at) => {
+                        let goal = at + self.approach * self.params.retract_m;
+                        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                        out.error_m = e;
+                        if e < 0.003 {
+                            self.step = Step::Done;
+                            self.reason = "pushed and retracted".into();
+                        }
+                    }
+                }
+            }
+            Step::Grasp { closing_since } => {
+                out.phase = TaskPhase::Primitive;
+                let Some((p, _)) = target else {
+                    self.fail("no target for the grasp");
+                    return self.finish(out);
+                };
+                match closing_since {
+                    None => {
+                        let goal = p - self.approach * self.params.grasp_depth_m;
+                        let slow = PbvsParams { max_tool_speed: 0.03, ..self.pbvs };
+                        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                        out.error_m = e;
+                        if e < 0.003 || contact {
+                            self.step = Step::Grasp { closing_since: Some(now_ns) };
+                        }
+                    }
+                    Some(since) => {
+                        out.velocity[SERVO_DOFS] = -self.params.close_speed;
+                        let closing_for = (now_ns - since) as f64 * 1e-9;
+                        // Closed, or blocked by the object (the gripper stops moving).
+                        if joints.gripper <= self.params.gripper_closed_rad + 0.02 || (closing_for > 0.5 && contact) || closing_for > 2.0 {
+                            self.step = Step::Done;
+                            self.reason = "gripper closed".into();
+                        }
+                    }
+                }
+            }
+        }
+        self.finish(out)
+    }
+
+    fn finish(&self, mut out: StepOutput) -> StepOutput {
+        if matches!(self.step, Step::Done | Step::Failed) {
+            out.velocity = [0.0; SERVO_DOFS + 1];
+            out.phase = if self.step == Step::Done { TaskPhase::Done } else { TaskPhase::Failed };
+            out.reason = self.reason.clone();
+        }
+        out
+    }
+}
+
+/// Zeroes joints that would leave their limits (the robot clamps again).
+pub fn limit_command(kin: &StretchKinematics, joints: &StretchJoints, velocity: &mut [f64; SERVO_DOFS + 1], dt: f64) {
+    let mut v: [f64; SERVO_DOFS] = std::array::from_fn(|i| velocity[i]);
+    clamp_to_joint_limits(kin, joints, &mut v, dt);
+    velocity[..SERVO_DOFS].copy_from_slice(&v);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::INTERACTION_GRASP;
+
+    fn kin() -> StretchKinematics {
+        match StretchKinematics::load_default() {
+            Ok(k) => k,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    #[test]
+    fn a_stale_target_gives_a_zero_command() {
+        let k = kin();
+        let mut task = Task::new(TaskParams { look_around_m: 0.0, ..TaskParams::default() }, PbvsParams::default());
+        let j = StretchJoints { lift: 0.6, arm: 0.2, ..StretchJoints::default() };
+        let goal = TaskGoal { goal_id: 1, interaction: INTERACTION_GRASP, ..TaskGoal::default() };
+        task.set_goal(&goal, 0, &k, &j);
+        let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
+        let target = PointTarget { goal_id: 1, capture_ns: 1_000_000, status: TargetStatus::Valid as u32, point_odom: p.coords.into(), ..PointTarget::default() };
+        task.on_target(&target);
+        // Finish the (zero-amplitude) look-around, then servo with a fresh target: it moves.
+        let mut out = task.step(10_000_000, &k, &j, false, 0.01);
+        for i in 0..6 {
+            out = task.step(20_000_000 + i * 10_000_000, &k, &j, false, 0.01);
+        }
+        assert_eq!(out.phase, TaskPhase::Servo);
+        assert!(out.velocity.iter().any(|v| v.abs() > 1e-4), "{out:?}");
+        // 0.6 s later without a new target: hold with zero velocity.
+        let out = task.step(700_000_000, &k, &j, false, 0.01);
+        assert!(out.holding && out.velocity.iter().all(|&v| v == 0.0), "{out:?}");
+        // A fresh target resumes the motion.
+        task.on_target(&PointTarget { capture_ns: 690_000_000, ..target });
+        let out = task.step(700_000_000, &k, &j, false, 0.01);
+        assert!(!out.holding && out.velocity.iter().any(|v| v.abs() > 1e-4));
+    }
+
+    #[test]
+    fn open_loop_keeps_the_first_estimate() {
+        let k = kin();
+        let mut task = Task::new(TaskParams::default(), PbvsParams::default());
+        let j = StretchJoints { lift: 0.6, arm: 0.2, ..StretchJoints::default() };
+        let goal = TaskGoal { goal_id: 3, interaction: INTERACTION_PUSH, flags: GOAL_FLAG_OPEN_LOOP, ..TaskGoal::default() };
+        task.set_goal(&goal, 0, &k, &j);
+        let first = PointTarget { goal_id: 3, capture_ns: 1, status: TargetStatus::Valid as u32, point_odom: [1.0, 2.0, 3.0], ..PointTarget::default() };
+        task.on_target(&first);
+        task.on_target(&PointTarget { point_odom: [9.0, 9.0, 9.0], capture_ns: 2, ..first });
+        assert_eq!(task.target.map(|(p, _)| p), Some(Point3::new(1.0, 2.0, 3.0)));
+    }
+}
