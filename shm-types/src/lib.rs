@@ -343,8 +343,14 @@ pub struct SimWorld {
     pub scene_seed: u64,
     /// Index into the task families (knob-cabinet = 0 … toggle-switch = 5).
     pub family: u32,
-    pub _pad: u32,
+    /// Tool-surface contacts so far in the episode.
+    pub contacts: u32,
     pub true_position: [f64; ROBOT_JOINTS],
+    /// The last contact: point on the tool (odom, true), object and solid of the scene.
+    pub last_contact_point: [f64; 3],
+    pub last_contact_object: u64,
+    pub last_contact_solid: u32,
+    pub _pad: u32,
 }
 
 // Layouts are part of the protocol: any change must bump the type names' version.
@@ -362,7 +368,7 @@ const _: () = assert!(size_of::<RobotCommand>() == 128);
 const _: () = assert!(size_of::<TaskGoal>() == 112);
 const _: () = assert!(size_of::<TaskStatus>() == 96);
 const _: () = assert!(size_of::<StageHealth>() == 176);
-const _: () = assert!(size_of::<SimWorld>() == 104);
+const _: () = assert!(size_of::<SimWorld>() == 144);
 
 /// Service names, all under one configurable prefix (default `svm`).
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -1240,7 +1240,7 @@ impl Scene {
         let want_height = uniform(&mut rng, height_span);
         let lateral = [
             uniform(&mut rng, spec.start.lateral_m),
-            uniform(&mut rng, spec.start.lateral_m),
+            uniform(&mut rng, spec.start.vertical_m),
         ];
         let surface_yaw = uniform(&mut rng, spec.start.surface_yaw_deg).to_radians();
         let arm = uniform(&mut rng, spec.start.arm_m);

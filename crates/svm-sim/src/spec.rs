@@ -57,6 +57,7 @@ pub struct StartSpec {
     pub distance_m: Span,
     pub arm_m: Span,
     pub lateral_m: Span,
+    pub vertical_m: Span,
     pub surface_yaw_deg: Span,
 }
 
@@ -363,6 +364,7 @@ impl SceneSpec {
         span("start.distance_m", self.start.distance_m, 0.05, 1.0)?;
         span("start.arm_m", self.start.arm_m, 0.0, 0.52)?;
         span("start.lateral_m", self.start.lateral_m, -0.2, 0.2)?;
+        span("start.vertical_m", self.start.vertical_m, -0.2, 0.2)?;
         span(
             "start.surface_yaw_deg",
             self.start.surface_yaw_deg,

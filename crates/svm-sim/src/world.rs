@@ -418,7 +418,67 @@ impl World {
 
     /// Judges a grasp: the grasp centre must be inside the target's capture region.
     pub fn judge_grasp(&self) -> Judgement {
-        let g = self.true_grasp_center();
+        self.judge_grasp_point(&self.true_grasp_center())
+    }
+
+    /// The true grasp centre for a true joint state received from elsewhere.
+    pub fn grasp_center_for_true_joints(&self, joints: &StretchJoints) -> Point3<f64> {
+        let mut poses = Vec::new();
+        self.robot.link_poses_for_true_joints(joints, &mut poses);
+        poses[self.robot.kinematics().links.grasp_center.0] * Point3::origin()
+    }
+
+    /// The true camera pose for a true joint state received from elsewhere.
+    pub fn camera_for_true_joints(&self, joints: &StretchJoints) -> Isometry3<f64> {
+        let mut poses = Vec::new();
+        self.robot.link_poses_for_true_joints(joints, &mut poses);
+        poses[self.robot.kinematics().links.camera.0]
+    }
+
+    /// Projects an odom point into the true view of a true joint state (evaluation only).
+    pub fn project_for_true_joints(
+        &self,
+        joints: &StretchJoints,
+        point: &Point3<f64>,
+    ) -> Option<[f64; 2]> {
+        let camera_from_odom = self.camera_for_true_joints(joints).inverse();
+        self.intrinsics.project(&(camera_from_odom * point))
+    }
+
+    /// The true push tip for a true joint state received from elsewhere.
+    pub fn push_tip_for_true_joints(&self, joints: &StretchJoints) -> Point3<f64> {
+        let mut poses = Vec::new();
+        self.robot.link_poses_for_true_joints(joints, &mut poses);
+        poses[self.robot.kinematics().links.grasp_center.0] * self.gripper.push_tip_in_grasp
+    }
+
+    /// Judges an episode from truth reported by the robot process: its final true joints and
+    /// its last contact.
+    pub fn judge_from_truth(
+        &self,
+        joints: &StretchJoints,
+        last_contact: Option<&Contact>,
+    ) -> Judgement {
+        match self.scene.target.interaction {
+            Interaction::Grasp => {
+                self.judge_grasp_point(&self.grasp_center_for_true_joints(joints))
+            }
+            Interaction::Push => match last_contact {
+                Some(c) => self.judge_push(c),
+                None => Judgement {
+                    success: false,
+                    offset_m: [f64::NAN; 3],
+                    error_m: (self.push_tip_for_true_joints(joints) - self.scene.target.point)
+                        .norm(),
+                    reason: "the tool never touched anything".into(),
+                },
+            },
+        }
+    }
+
+    /// Judges a grasp centre at `g` (odom, true).
+    pub fn judge_grasp_point(&self, g: &Point3<f64>) -> Judgement {
+        let g = *g;
         let region = &self.scene.target.region;
         let offset_m = region.local(&g);
         let error_m = (g - self.scene.target.point).norm();

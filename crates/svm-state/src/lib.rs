@@ -8,7 +8,17 @@ use svm_kinematics::StretchJoints;
 
 /// Joint positions in [`RobotState::position`] order.
 pub fn positions(j: &StretchJoints) -> [f64; ROBOT_JOINTS] {
-    [j.base_x, j.base_y, j.base_theta, j.lift, j.arm, j.wrist_yaw, j.wrist_pitch, j.wrist_roll, j.gripper]
+    [
+        j.base_x,
+        j.base_y,
+        j.base_theta,
+        j.lift,
+        j.arm,
+        j.wrist_yaw,
+        j.wrist_pitch,
+        j.wrist_roll,
+        j.gripper,
+    ]
 }
 
 /// The joint state in a position array of [`RobotState::position`] order.
@@ -49,12 +59,20 @@ pub struct StateHistory {
 impl StateHistory {
     /// Keeps `capacity` states (200 = 2 s at 100 Hz).
     pub fn new(capacity: usize) -> Self {
-        Self { states: VecDeque::with_capacity(capacity), capacity: capacity.max(2), max_ahead_ns: 50_000_000 }
+        Self {
+            states: VecDeque::with_capacity(capacity),
+            capacity: capacity.max(2),
+            max_ahead_ns: 50_000_000,
+        }
     }
 
     /// Adds a state; out-of-order states are dropped.
     pub fn push(&mut self, state: &RobotState) {
-        if self.states.back().is_some_and(|(t, _)| *t >= state.stamp_ns) {
+        if self
+            .states
+            .back()
+            .is_some_and(|(t, _)| *t >= state.stamp_ns)
+        {
             return;
         }
         if self.states.len() == self.capacity {
@@ -100,7 +118,10 @@ mod tests {
     use super::*;
 
     fn state(t: u64, lift: f64) -> RobotState {
-        let mut s = RobotState { stamp_ns: t, ..RobotState::default() };
+        let mut s = RobotState {
+            stamp_ns: t,
+            ..RobotState::default()
+        };
         s.position[3] = lift;
         s
     }
@@ -115,7 +136,10 @@ mod tests {
         assert!((h.at(150).map(|j| j.lift).unwrap_or(0.0) - 0.6).abs() < 1e-12);
         assert_eq!(h.at(50), Err(StateLookupError::TooOld(50)));
         assert_eq!(h.at(200 + 10).map(|j| j.lift), Ok(0.7));
-        assert!(matches!(h.at(200 + 60_000_000), Err(StateLookupError::TooNew { .. })));
+        assert!(matches!(
+            h.at(200 + 60_000_000),
+            Err(StateLookupError::TooNew { .. })
+        ));
     }
 
     #[test]

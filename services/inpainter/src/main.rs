@@ -30,7 +30,10 @@ fn main() {
 
 fn run(args: Args) -> Result<()> {
     if args.backend != "passthrough" {
-        bail!("unknown inpainter backend `{}`; available: passthrough", args.backend);
+        bail!(
+            "unknown inpainter backend `{}`; available: passthrough",
+            args.backend
+        );
     }
     let mut config = StageConfig::new("inpainter", &args.backend);
     config.prefix = args.prefix;
@@ -44,48 +47,63 @@ fn run(args: Args) -> Result<()> {
     let mask_config = MaskConfig::default();
     let mut gripper = 0.0;
     let mut failure = None;
-    stage.run(&[frames.listener(), states.listener()], &[], |wake, stats| {
-        let result = (|| -> Result<()> {
-            match wake {
-                Wake::Input(1) => {
-                    if let Some(s) = states.latest()? {
-                        gripper = s.position[8];
+    stage.run(
+        &[frames.listener(), states.listener()],
+        &[],
+        |wake, stats| {
+            let result = (|| -> Result<()> {
+                match wake {
+                    Wake::Input(1) => {
+                        if let Some(s) = states.latest()? {
+                            gripper = s.position[8];
+                        }
                     }
-                }
-                Wake::Input(_) => {
-                    let Some(frame) = frames.latest()? else { return Ok(()) };
-                    let started = std::time::Instant::now();
-                    let h = frame.header;
-                    let (w, hh) = (h.width, h.height);
-                    if masks.as_ref().is_none_or(|(mw, mh, _)| (*mw, *mh) != (w, hh)) {
-                        masks = Some((w, hh, GripperMask::new(&mask_config, w as usize, hh as usize)));
+                    Wake::Input(_) => {
+                        let Some(frame) = frames.latest()? else {
+                            return Ok(());
+                        };
+                        let started = std::time::Instant::now();
+                        let h = frame.header;
+                        let (w, hh) = (h.width, h.height);
+                        if masks
+                            .as_ref()
+                            .is_none_or(|(mw, mh, _)| (*mw, *mh) != (w, hh))
+                        {
+                            masks = Some((
+                                w,
+                                hh,
+                                GripperMask::new(&mask_config, w as usize, hh as usize),
+                            ));
+                        }
+                        let Some((_, _, m)) = masks.as_ref() else {
+                            return Ok(());
+                        };
+                        let mask = m.for_gripper(gripper);
+                        let n = h.pixels();
+                        out.publish(|o| {
+                            o.header = h;
+                            o.rgb[..3 * n].copy_from_slice(&frame.rgb[..3 * n]);
+                            o.depth[..n].copy_from_slice(&frame.depth[..n]);
+                            o.mask[..n].copy_from_slice(&mask[..n]);
+                            o.inpainted = 0;
+                            o.header.trace.inpainted_ns = monotonic_ns();
+                        })?;
+                        stats.dropped = frames.skipped();
+                        stats.record(h.sequence, started.elapsed());
                     }
-                    let Some((_, _, m)) = masks.as_ref() else { return Ok(()) };
-                    let mask = m.for_gripper(gripper);
-                    let n = h.pixels();
-                    out.publish(|o| {
-                        o.header = h;
-                        o.rgb[..3 * n].copy_from_slice(&frame.rgb[..3 * n]);
-                        o.depth[..n].copy_from_slice(&frame.depth[..n]);
-                        o.mask[..n].copy_from_slice(&mask[..n]);
-                        o.inpainted = 0;
-                        o.header.trace.inpainted_ns = monotonic_ns();
-                    })?;
-                    stats.dropped = frames.skipped();
-                    stats.record(h.sequence, started.elapsed());
+                    Wake::Tick(_) => {}
                 }
-                Wake::Tick(_) => {}
+                Ok(())
+            })();
+            match result {
+                Ok(()) => Flow::Continue,
+                Err(e) => {
+                    failure = Some(e);
+                    Flow::Stop
+                }
             }
-            Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
-            }
-        }
-    })?;
+        },
+    )?;
     match failure {
         Some(e) => Err(e),
         None => Ok(()),

@@ -21,10 +21,32 @@ impl Default for MaskConfig {
     fn default() -> Self {
         Self {
             open: vec![
-                vec![[0.0, 480.0], [0.0, 355.0], [40.0, 315.0], [90.0, 258.0], [150.0, 240.0], [210.0, 262.0], [222.0, 480.0]],
-                vec![[492.0, 480.0], [490.0, 250.0], [560.0, 244.0], [622.0, 285.0], [640.0, 310.0], [640.0, 480.0]],
+                vec![
+                    [0.0, 480.0],
+                    [0.0, 355.0],
+                    [40.0, 315.0],
+                    [90.0, 258.0],
+                    [150.0, 240.0],
+                    [210.0, 262.0],
+                    [222.0, 480.0],
+                ],
+                vec![
+                    [492.0, 480.0],
+                    [490.0, 250.0],
+                    [560.0, 244.0],
+                    [622.0, 285.0],
+                    [640.0, 310.0],
+                    [640.0, 480.0],
+                ],
             ],
-            closed: vec![vec![[165.0, 480.0], [245.0, 318.0], [298.0, 246.0], [372.0, 246.0], [432.0, 305.0], [535.0, 480.0]]],
+            closed: vec![vec![
+                [165.0, 480.0],
+                [245.0, 318.0],
+                [298.0, 246.0],
+                [372.0, 246.0],
+                [432.0, 305.0],
+                [535.0, 480.0],
+            ]],
             open_above_rad: 0.15,
         }
     }
@@ -94,7 +116,11 @@ mod tests {
 
     #[test]
     fn a_square_polygon_fills_its_pixels() {
-        let m = rasterize(&[vec![[2.0, 2.0], [6.0, 2.0], [6.0, 6.0], [2.0, 6.0]]], 10, 10);
+        let m = rasterize(
+            &[vec![[2.0, 2.0], [6.0, 2.0], [6.0, 6.0], [2.0, 6.0]]],
+            10,
+            10,
+        );
         let inside = m.iter().filter(|&&v| v == 255).count();
         assert_eq!(inside, 4 * 5, "rows 2..=5, columns 2..=6");
         assert_eq!(m[3 * 10 + 4], 255);
@@ -106,12 +132,23 @@ mod tests {
         let m = GripperMask::new(&MaskConfig::default(), 640, 480);
         for g in [0.4, 0.0] {
             let mask = m.for_gripper(g);
-            assert_eq!(mask[240 * 640 + 320], 0, "image centre unmasked (gripper {g})");
+            assert_eq!(
+                mask[240 * 640 + 320],
+                0,
+                "image centre unmasked (gripper {g})"
+            );
             assert!(mask[200 * 640..].iter().take(640 * 40).all(|&v| v == 0));
             let bottom = mask[400 * 640..].iter().filter(|&&v| v > 0).count();
-            assert!(bottom > 640 * 80 / 4, "gripper {g}: bottom covered {bottom}");
+            assert!(
+                bottom > 640 * 80 / 4,
+                "gripper {g}: bottom covered {bottom}"
+            );
         }
         assert_eq!(m.for_gripper(0.4)[460 * 640 + 20], 255, "open: left finger");
-        assert_eq!(m.for_gripper(0.0)[460 * 640 + 340], 255, "closed: fingertips in the middle");
+        assert_eq!(
+            m.for_gripper(0.0)[460 * 640 + 340],
+            255,
+            "closed: fingertips in the middle"
+        );
     }
 }

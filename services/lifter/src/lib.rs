@@ -14,6 +14,7 @@ pub const REASON_PIXEL_NOT_VALID: u32 = 1;
 pub const REASON_OFF_IMAGE: u32 = 2;
 pub const REASON_NO_DEPTH: u32 = 3;
 pub const REASON_NO_POSE: u32 = 4;
+pub const REASON_OCCLUDED_UNTRACKED: u32 = 5;
 
 /// Human-readable reason.
 pub fn reason_text(reason: u32) -> &'static str {
@@ -23,6 +24,7 @@ pub fn reason_text(reason: u32) -> &'static str {
         REASON_OFF_IMAGE => "the 2D target is off the image",
         REASON_NO_DEPTH => "no valid depth at the target and no prior frame saw it",
         REASON_NO_POSE => "no robot state at the frame's capture time",
+        REASON_OCCLUDED_UNTRACKED => "the target is behind the gripper and its position is unknown",
         _ => "unknown",
     }
 }
@@ -37,7 +39,11 @@ pub struct LifterParams {
 
 impl Default for LifterParams {
     fn default() -> Self {
-        Self { half_window: 3, depth_min_m: 0.07, depth_max_m: 1.0 }
+        Self {
+            half_window: 3,
+            depth_min_m: 0.07,
+            depth_max_m: 1.0,
+        }
     }
 }
 
@@ -60,7 +66,10 @@ pub struct Lifter {
 
 impl Lifter {
     pub fn new(params: LifterParams) -> Self {
-        Self { params, last_seen: None }
+        Self {
+            params,
+            last_seen: None,
+        }
     }
 
     /// Forgets the prior target (a new goal).
@@ -96,7 +105,12 @@ impl Lifter {
     }
 
     /// Lifts `pixel` with the frame's depth and camera pose (`None`: no pose at capture time).
-    pub fn lift(&mut self, pixel: &PixelTarget, view: &DepthView<'_>, odom_from_camera: Option<&Isometry3<f64>>) -> PointTarget {
+    pub fn lift(
+        &mut self,
+        pixel: &PixelTarget,
+        view: &DepthView<'_>,
+        odom_from_camera: Option<&Isometry3<f64>>,
+    ) -> PointTarget {
         let mut out = PointTarget {
             frame_sequence: pixel.frame_sequence,
             capture_ns: pixel.capture_ns,
@@ -105,13 +119,29 @@ impl Lifter {
             status: TargetStatus::Invalid as u32,
             ..PointTarget::default()
         };
-        if TargetStatus::from_u32(pixel.status) != Some(TargetStatus::Valid) {
-            out.status = if pixel.status == TargetStatus::Lost as u32 { TargetStatus::Lost as u32 } else { TargetStatus::Invalid as u32 };
+        let occluded = TargetStatus::from_u32(pixel.status) == Some(TargetStatus::Occluded);
+        if occluded && pixel.inliers == 0 {
+            // The tracker could not move the target behind the gripper: no point to give.
+            out.status = TargetStatus::Occluded as u32;
+            out.reason = REASON_OCCLUDED_UNTRACKED;
+            return out;
+        }
+        if !occluded && TargetStatus::from_u32(pixel.status) != Some(TargetStatus::Valid) {
+            out.status = if pixel.status == TargetStatus::Lost as u32 {
+                TargetStatus::Lost as u32
+            } else {
+                TargetStatus::Invalid as u32
+            };
             out.reason = REASON_PIXEL_NOT_VALID;
             return out;
         }
         let (u, v) = (pixel.u, pixel.v);
-        if !(u.is_finite() && v.is_finite()) || u < 0.0 || v < 0.0 || u > (view.width - 1) as f64 || v > (view.height - 1) as f64 {
+        if !(u.is_finite() && v.is_finite())
+            || u < 0.0
+            || v < 0.0
+            || u > (view.width - 1) as f64
+            || v > (view.height - 1) as f64
+        {
             out.reason = REASON_OFF_IMAGE;
             return out;
         }
@@ -120,10 +150,14 @@ impl Lifter {
             return out;
         };
         let (ui, vi) = (u.round() as usize, v.round() as usize);
-        let masked = view.mask[vi * view.width + ui] > 0;
+        let masked = occluded || view.mask[vi * view.width + ui] > 0;
         let k = &view.intrinsics;
         let ray = |z: f64| Point3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z);
-        let own = if masked { None } else { self.window_depth(view, ui, vi) };
+        let own = if masked {
+            None
+        } else {
+            self.window_depth(view, ui, vi)
+        };
         let (point, source) = match own {
             Some(z) => {
                 let p = ray(z);
@@ -133,7 +167,9 @@ impl Lifter {
             None => {
                 let prior = self.last_seen.map(|q| odom_from_camera.inverse() * q);
                 match prior {
-                    Some(q) if q.z >= self.params.depth_min_m && q.z <= self.params.depth_max_m => (ray(q.z), DepthSource::PriorFrame),
+                    Some(q) if q.z >= self.params.depth_min_m && q.z <= self.params.depth_max_m => {
+                        (ray(q.z), DepthSource::PriorFrame)
+                    }
                     _ => {
                         out.reason = REASON_NO_DEPTH;
                         return out;
@@ -145,7 +181,13 @@ impl Lifter {
         out.point_camera = point.coords.into();
         out.point_odom = odom.coords.into();
         out.depth_source = source as u32;
-        out.status = TargetStatus::Valid as u32;
+        // An occluded pixel still gives a point (its depth from a prior frame); the status
+        // tells the servo it was not seen directly.
+        out.status = if occluded {
+            TargetStatus::Occluded as u32
+        } else {
+            TargetStatus::Valid as u32
+        };
         out.reason = REASON_NONE;
         out
     }
@@ -160,11 +202,22 @@ mod tests {
     const H: usize = 48;
 
     fn intrinsics() -> Intrinsics {
-        Intrinsics { fx: 50.0, fy: 50.0, cx: 32.0, cy: 24.0 }
+        Intrinsics {
+            fx: 50.0,
+            fy: 50.0,
+            cx: 32.0,
+            cy: 24.0,
+        }
     }
 
     fn pixel(u: f64, v: f64) -> PixelTarget {
-        PixelTarget { u, v, status: TargetStatus::Valid as u32, frame_sequence: 1, ..PixelTarget::default() }
+        PixelTarget {
+            u,
+            v,
+            status: TargetStatus::Valid as u32,
+            frame_sequence: 1,
+            ..PixelTarget::default()
+        }
     }
 
     #[test]
@@ -173,13 +226,24 @@ mod tests {
         depth[24 * W + 32] = 9000; // one outlier in the window
         depth[25 * W + 32] = 0; // one hole
         let mask = vec![0u8; W * H];
-        let view = DepthView { depth: &depth, mask: &mask, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
-        let pose = Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::identity());
+        let view = DepthView {
+            depth: &depth,
+            mask: &mask,
+            width: W,
+            height: H,
+            depth_scale_m: 1e-4,
+            intrinsics: intrinsics(),
+        };
+        let pose =
+            Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::identity());
         let t = Lifter::default().lift(&pixel(42.0, 24.0), &view, Some(&pose));
         assert_eq!(t.status, TargetStatus::Valid as u32);
         assert_eq!(t.depth_source, DepthSource::Current as u32);
         assert!((t.point_camera[2] - 0.5).abs() < 1e-9);
-        assert!((t.point_camera[0] - 0.1).abs() < 1e-9, "(42 - 32) / 50 * 0.5");
+        assert!(
+            (t.point_camera[0] - 0.1).abs() < 1e-9,
+            "(42 - 32) / 50 * 0.5"
+        );
         assert!((t.point_odom[0] - 1.1).abs() < 1e-9);
     }
 
@@ -188,19 +252,38 @@ mod tests {
         let mut lifter = Lifter::default();
         let depth = vec![4000u16; W * H]; // 0.4 m
         let clear = vec![0u8; W * H];
-        let first = DepthView { depth: &depth, mask: &clear, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
+        let first = DepthView {
+            depth: &depth,
+            mask: &clear,
+            width: W,
+            height: H,
+            depth_scale_m: 1e-4,
+            intrinsics: intrinsics(),
+        };
         let pose0 = Isometry3::identity();
         let seen = lifter.lift(&pixel(32.0, 24.0), &first, Some(&pose0));
         assert_eq!(seen.depth_source, DepthSource::Current as u32);
         // The camera moved 10 cm towards the target, and the gripper now covers it.
         let masked = vec![255u8; W * H];
         let zeros = vec![0u16; W * H];
-        let second = DepthView { depth: &zeros, mask: &masked, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
-        let pose1 = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
+        let second = DepthView {
+            depth: &zeros,
+            mask: &masked,
+            width: W,
+            height: H,
+            depth_scale_m: 1e-4,
+            intrinsics: intrinsics(),
+        };
+        let pose1 =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
         let t = lifter.lift(&pixel(32.0, 24.0), &second, Some(&pose1));
         assert_eq!(t.status, TargetStatus::Valid as u32);
         assert_eq!(t.depth_source, DepthSource::PriorFrame as u32);
-        assert!((t.point_camera[2] - 0.3).abs() < 1e-9, "{:?}", t.point_camera);
+        assert!(
+            (t.point_camera[2] - 0.3).abs() < 1e-9,
+            "{:?}",
+            t.point_camera
+        );
         assert!((t.point_odom[2] - 0.4).abs() < 1e-9);
     }
 
@@ -209,19 +292,41 @@ mod tests {
         let mut lifter = Lifter::default();
         let depth = vec![0u16; W * H];
         let mask = vec![0u8; W * H];
-        let view = DepthView { depth: &depth, mask: &mask, width: W, height: H, depth_scale_m: 1e-4, intrinsics: intrinsics() };
+        let view = DepthView {
+            depth: &depth,
+            mask: &mask,
+            width: W,
+            height: H,
+            depth_scale_m: 1e-4,
+            intrinsics: intrinsics(),
+        };
         let pose = Isometry3::identity();
         let t = lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose));
-        assert_eq!((t.status, t.reason), (TargetStatus::Invalid as u32, REASON_NO_DEPTH));
+        assert_eq!(
+            (t.status, t.reason),
+            (TargetStatus::Invalid as u32, REASON_NO_DEPTH)
+        );
         let t = lifter.lift(&pixel(-3.0, 10.0), &view, Some(&pose));
         assert_eq!(t.reason, REASON_OFF_IMAGE);
         let mut lost = pixel(10.0, 10.0);
         lost.status = TargetStatus::Lost as u32;
         let t = lifter.lift(&lost, &view, Some(&pose));
-        assert_eq!((t.status, t.reason), (TargetStatus::Lost as u32, REASON_PIXEL_NOT_VALID));
+        assert_eq!(
+            (t.status, t.reason),
+            (TargetStatus::Lost as u32, REASON_PIXEL_NOT_VALID)
+        );
         let far = vec![15000u16; W * H]; // 1.5 m: out of range
-        let view = DepthView { depth: &far, ..view };
-        assert_eq!(lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose)).reason, REASON_NO_DEPTH);
-        assert_eq!(lifter.lift(&pixel(10.0, 10.0), &view, None).reason, REASON_NO_POSE);
+        let view = DepthView {
+            depth: &far,
+            ..view
+        };
+        assert_eq!(
+            lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose)).reason,
+            REASON_NO_DEPTH
+        );
+        assert_eq!(
+            lifter.lift(&pixel(10.0, 10.0), &view, None).reason,
+            REASON_NO_POSE
+        );
     }
 }

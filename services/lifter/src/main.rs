@@ -4,7 +4,9 @@ use std::collections::VecDeque;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use shm_types::{monotonic_ns, FrameHeader, InpaintedFrame, PixelTarget, PointTarget, RobotState, TaskGoal};
+use shm_types::{
+    monotonic_ns, FrameHeader, InpaintedFrame, PixelTarget, PointTarget, RobotState, TaskGoal,
+};
 use svm_kinematics::StretchKinematics;
 use svm_lifter::{DepthView, Lifter, LifterParams};
 use svm_stage::{Flow, Stage, StageConfig, Wake};
@@ -39,7 +41,10 @@ fn main() {
 
 fn run(args: Args) -> Result<()> {
     if args.backend != "default" {
-        anyhow::bail!("unknown lifter backend `{}`; available: default", args.backend);
+        anyhow::bail!(
+            "unknown lifter backend `{}`; available: default",
+            args.backend
+        );
     }
     let kinematics = StretchKinematics::load_default()?;
     let mut config = StageConfig::new("lifter", &args.backend);
@@ -58,7 +63,12 @@ fn run(args: Args) -> Result<()> {
     let mut kept: VecDeque<KeptFrame> = VecDeque::new();
     let mut goal_id = 0;
     let mut failure = None;
-    let inputs = [pixels.listener(), frames.listener(), states.listener(), goals.listener()];
+    let inputs = [
+        pixels.listener(),
+        frames.listener(),
+        states.listener(),
+        goals.listener(),
+    ];
     stage.run(&inputs, &[], |wake, stats| {
         let result = (|| -> Result<()> {
             match wake {
@@ -68,7 +78,11 @@ fn run(args: Args) -> Result<()> {
                         if kept.len() == 6 {
                             kept.pop_front();
                         }
-                        kept.push_back(KeptFrame { header: f.header, depth: f.depth[..n].to_vec(), mask: f.mask[..n].to_vec() });
+                        kept.push_back(KeptFrame {
+                            header: f.header,
+                            depth: f.depth[..n].to_vec(),
+                            mask: f.mask[..n].to_vec(),
+                        });
                     }
                 }
                 Wake::Input(2) => {
@@ -87,7 +101,10 @@ fn run(args: Args) -> Result<()> {
                     pixels.drain(|p| all.push(*p))?;
                     for pixel in all {
                         let started = std::time::Instant::now();
-                        let Some(frame) = kept.iter().find(|f| f.header.sequence == pixel.frame_sequence) else {
+                        let Some(frame) = kept
+                            .iter()
+                            .find(|f| f.header.sequence == pixel.frame_sequence)
+                        else {
                             stats.dropped += 1;
                             continue;
                         };
@@ -100,9 +117,20 @@ fn run(args: Args) -> Result<()> {
                             depth_scale_m: h.depth_scale_m,
                             intrinsics: h.intrinsics,
                         };
-                        let pose = history.at(h.capture_ns).ok().map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
+                        let pose = history
+                            .at(h.capture_ns)
+                            .ok()
+                            .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
                         let mut point = lifter.lift(&pixel, &view, pose.as_ref());
                         point.trace.lifted_ns = monotonic_ns();
+                        tracing::debug!(
+                            seq = pixel.frame_sequence,
+                            status = point.status,
+                            reason = point.reason,
+                            source = point.depth_source,
+                            z = point.point_camera[2],
+                            "lift"
+                        );
                         points.publish(|p| *p = point)?;
                         stats.record(pixel.frame_sequence, started.elapsed());
                     }

@@ -18,7 +18,11 @@ impl Gray {
             .take(width * height)
             .map(|p| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32)
             .collect();
-        Self { width, height, data }
+        Self {
+            width,
+            height,
+            data,
+        }
     }
 
     fn at(&self, x: usize, y: usize) -> f32 {
@@ -58,7 +62,11 @@ impl Gray {
                 data.push(acc / 16.0);
             }
         }
-        Self { width: w, height: h, data }
+        Self {
+            width: w,
+            height: h,
+            data,
+        }
     }
 }
 
@@ -111,7 +119,12 @@ impl Default for LkParams {
 }
 
 /// Tracks `p` (full-resolution pixels) from `from` to `to`; `None` if it fails.
-pub fn track_point(from: &Pyramid, to: &Pyramid, p: [f32; 2], params: &LkParams) -> Option<[f32; 2]> {
+pub fn track_point(
+    from: &Pyramid,
+    to: &Pyramid,
+    p: [f32; 2],
+    params: &LkParams,
+) -> Option<[f32; 2]> {
     let levels = from.levels.len().min(to.levels.len());
     let mut guess = [0.0f32; 2];
     let hw = params.half_window as isize;
@@ -177,14 +190,24 @@ pub fn track_point(from: &Pyramid, to: &Pyramid, p: [f32; 2], params: &LkParams)
     }
     let q = [p[0] + guess[0], p[1] + guess[1]];
     let (w, h) = (to.levels[0].width as f32, to.levels[0].height as f32);
-    if !(q[0].is_finite() && q[1].is_finite()) || q[0] < 0.0 || q[1] < 0.0 || q[0] > w - 1.0 || q[1] > h - 1.0 {
+    if !(q[0].is_finite() && q[1].is_finite())
+        || q[0] < 0.0
+        || q[1] < 0.0
+        || q[0] > w - 1.0
+        || q[1] > h - 1.0
+    {
         return None;
     }
     Some(q)
 }
 
 /// Tracks forward and back again; keeps the point if it returns within `max_fb_error`.
-pub fn track_point_checked(from: &Pyramid, to: &Pyramid, p: [f32; 2], params: &LkParams) -> Option<[f32; 2]> {
+pub fn track_point_checked(
+    from: &Pyramid,
+    to: &Pyramid,
+    p: [f32; 2],
+    params: &LkParams,
+) -> Option<[f32; 2]> {
     let q = track_point(from, to, p, params)?;
     let back = track_point(to, from, q, params)?;
     let err = ((back[0] - p[0]).powi(2) + (back[1] - p[1]).powi(2)).sqrt();

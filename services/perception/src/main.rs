@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use shm_types::{monotonic_ns, PixelSource, PixelTarget, RgbdFrame, TargetStatus, TaskGoal};
+use shm_types::{monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, TargetStatus, TaskGoal};
 use svm_perception::klt::Gray;
 use svm_perception::tracker::{PointTracker, TrackerParams};
 use svm_stage::{Flow, Stage, StageConfig, Wake};
@@ -36,82 +36,125 @@ fn main() {
 
 fn run(args: Args) -> Result<()> {
     if args.backend != "tracker:klt" {
-        bail!("unknown perception backend `{}`; available: tracker:klt", args.backend);
+        bail!(
+            "unknown perception backend `{}`; available: tracker:klt",
+            args.backend
+        );
     }
     if args.points == 0 || args.radius_px <= 0.0 {
         bail!("--points and --radius-px must be positive");
     }
-    let params = TrackerParams { points: args.points, radius_px: args.radius_px, ..TrackerParams::default() };
+    let params = TrackerParams {
+        points: args.points,
+        radius_px: args.radius_px,
+        ..TrackerParams::default()
+    };
     let mut config = StageConfig::new("perception", &args.backend);
     config.prefix = args.prefix;
     config.domain = args.domain;
     let mut stage = Stage::start(config).context("perception stage")?;
     let names = stage.names().clone();
-    let frames = stage.input::<RgbdFrame>(&names.camera_rgbd())?;
+    // The inpainter's frame: the gripper painted out (reproject) or not (passthrough), with
+    // the gripper mask that keeps tracked points off the fingers.
+    let frames = stage.input::<InpaintedFrame>(&names.inpainter_frame())?;
     let goals = stage.input::<TaskGoal>(&names.task_goal())?;
     let mut pixels = stage.output::<PixelTarget>(&names.perception_pixel())?;
 
     let mut goal: Option<TaskGoal> = None;
     let mut tracker: Option<PointTracker> = None;
     let mut failure = None;
-    stage.run(&[frames.listener(), goals.listener()], &[], |wake, stats| {
-        let result = (|| -> Result<()> {
-            match wake {
-                Wake::Input(1) => {
-                    if let Some(g) = goals.latest()? {
-                        if goal.is_none_or(|old| old.goal_id != g.goal_id) {
-                            tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
-                            goal = (g.goal_id != 0 && g.label.as_str().is_empty()).then_some(*g);
-                            tracker = None;
+    stage.run(
+        &[frames.listener(), goals.listener()],
+        &[],
+        |wake, stats| {
+            let result = (|| -> Result<()> {
+                match wake {
+                    Wake::Input(1) => {
+                        if let Some(g) = goals.latest()? {
+                            if goal.is_none_or(|old| old.goal_id != g.goal_id) {
+                                tracing::info!(
+                                    goal = g.goal_id,
+                                    u = g.click_u,
+                                    v = g.click_v,
+                                    "new goal"
+                                );
+                                goal =
+                                    (g.goal_id != 0 && g.label.as_str().is_empty()).then_some(*g);
+                                tracker = None;
+                            }
                         }
                     }
+                    Wake::Tick(_) => {}
+                    Wake::Input(_) => {
+                        let Some(frame) = frames.latest()? else {
+                            return Ok(());
+                        };
+                        let Some(g) = goal else { return Ok(()) };
+                        let started = std::time::Instant::now();
+                        let h = frame.header;
+                        let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
+                        let mask = &frame.mask[..h.pixels()];
+                        let (target, inliers, lost, occluded) = match tracker.as_mut() {
+                            None => {
+                                let click = [g.click_u as f32, g.click_v as f32];
+                                tracker = Some(PointTracker::new(
+                                    gray,
+                                    click,
+                                    params,
+                                    g.goal_id,
+                                    Some(mask),
+                                ));
+                                (click, params.points as u32 + 1, false, false)
+                            }
+                            Some(t) => {
+                                let u = t.update(gray, Some(mask));
+                                (u.target, u.inliers as u32, u.lost, u.occluded)
+                            }
+                        };
+                        tracing::debug!(
+                            seq = h.sequence,
+                            u = target[0],
+                            v = target[1],
+                            inliers,
+                            lost,
+                            occluded,
+                            "track"
+                        );
+                        let now = monotonic_ns();
+                        pixels.publish(|p| {
+                            p.frame_sequence = h.sequence;
+                            p.capture_ns = h.capture_ns;
+                            p.goal_id = g.goal_id;
+                            p.u = target[0] as f64;
+                            p.v = target[1] as f64;
+                            p.score = 1.0;
+                            p.source = PixelSource::Tracker as u32;
+                            p.status = if lost {
+                                TargetStatus::Lost as u32
+                            } else if occluded {
+                                TargetStatus::Occluded as u32
+                            } else {
+                                TargetStatus::Valid as u32
+                            };
+                            p.inliers = inliers;
+                            p.trace = h.trace;
+                            p.trace.localized_ns = now;
+                        })?;
+                        stats.dropped = frames.skipped();
+                        stats.record(h.sequence, started.elapsed());
+                    }
                 }
-                Wake::Tick(_) => {}
-                Wake::Input(_) => {
-                    let Some(frame) = frames.latest()? else { return Ok(()) };
-                    let Some(g) = goal else { return Ok(()) };
-                    let started = std::time::Instant::now();
-                    let h = frame.header;
-                    let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
-                    let (target, inliers, lost) = match tracker.as_mut() {
-                        None => {
-                            let click = [g.click_u as f32, g.click_v as f32];
-                            tracker = Some(PointTracker::new(gray, click, params, g.goal_id));
-                            (click, params.points as u32 + 1, false)
-                        }
-                        Some(t) => {
-                            let u = t.update(gray);
-                            (u.target, u.inliers as u32, u.lost)
-                        }
-                    };
-                    let now = monotonic_ns();
-                    pixels.publish(|p| {
-                        p.frame_sequence = h.sequence;
-                        p.capture_ns = h.capture_ns;
-                        p.goal_id = g.goal_id;
-                        p.u = target[0] as f64;
-                        p.v = target[1] as f64;
-                        p.score = 1.0;
-                        p.source = PixelSource::Tracker as u32;
-                        p.status = if lost { TargetStatus::Lost as u32 } else { TargetStatus::Valid as u32 };
-                        p.inliers = inliers;
-                        p.trace = h.trace;
-                        p.trace.localized_ns = now;
-                    })?;
-                    stats.dropped = frames.skipped();
-                    stats.record(h.sequence, started.elapsed());
+                Ok(())
+            })();
+            match result {
+                Ok(()) => Flow::Continue,
+                Err(e) => {
+                    failure = Some(e);
+                    Flow::Stop
                 }
             }
-            Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
-            }
-        }
-    })?;
+        },
+    )?;
     match failure {
         Some(e) => Err(e),
         None => Ok(()),

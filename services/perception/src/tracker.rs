@@ -39,6 +39,8 @@ pub struct TrackUpdate {
     pub target: [f32; 2],
     pub inliers: usize,
     pub lost: bool,
+    /// The target pixel lies in the gripper mask: it moves with the points around it.
+    pub occluded: bool,
 }
 
 /// Tracks one clicked target across frames.
@@ -52,8 +54,14 @@ pub struct PointTracker {
 }
 
 impl PointTracker {
-    /// Starts at `click` on `frame`.
-    pub fn new(frame: Gray, click: [f32; 2], params: TrackerParams, seed: u64) -> Self {
+    /// Starts at `click` on `frame`; points are sampled off the gripper `mask`.
+    pub fn new(
+        frame: Gray,
+        click: [f32; 2],
+        params: TrackerParams,
+        seed: u64,
+        mask: Option<&[u8]>,
+    ) -> Self {
         let previous = Pyramid::new(frame, params.lk.levels);
         let mut tracker = Self {
             params,
@@ -63,23 +71,42 @@ impl PointTracker {
             rng: ChaCha8Rng::seed_from_u64(seed),
             lost: false,
         };
-        tracker.points.push(click);
-        tracker.refill();
+        if !tracker.in_mask(mask, click) {
+            tracker.points.push(click);
+        }
+        tracker.refill(mask);
         tracker
     }
 
-    fn refill(&mut self) {
-        let (w, h) = (self.previous.levels[0].width as f32, self.previous.levels[0].height as f32);
+    fn refill(&mut self, mask: Option<&[u8]>) {
+        let (w, h) = (
+            self.previous.levels[0].width as f32,
+            self.previous.levels[0].height as f32,
+        );
+        let width = self.previous.levels[0].width;
         let mut tries = 0;
-        while self.points.len() < self.params.points + 1 && tries < 10 * self.params.points {
+        while self.points.len() < self.params.points + 1 && tries < 20 * self.params.points {
             tries += 1;
-            let r = self.params.radius_px * self.rng.random::<f32>().sqrt();
+            // Widen the disc as tries fail (e.g. while the gripper covers part of it).
+            let radius =
+                self.params.radius_px * (1.0 + tries as f32 / (4.0 * self.params.points as f32));
+            let r = radius * self.rng.random::<f32>().sqrt();
             let a = self.rng.random::<f32>() * std::f32::consts::TAU;
             let p = [self.target[0] + r * a.cos(), self.target[1] + r * a.sin()];
-            if p[0] > 8.0 && p[1] > 8.0 && p[0] < w - 8.0 && p[1] < h - 8.0 {
+            let masked = mask.is_some_and(|m| m[p[1] as usize * width + p[0] as usize] > 0);
+            if p[0] > 8.0 && p[1] > 8.0 && p[0] < w - 8.0 && p[1] < h - 8.0 && !masked {
                 self.points.push(p);
             }
         }
+    }
+
+    fn in_mask(&self, mask: Option<&[u8]>, p: [f32; 2]) -> bool {
+        let l = &self.previous.levels[0];
+        let (x, y) = (p[0].round() as isize, p[1].round() as isize);
+        if x < 0 || y < 0 || x >= l.width as isize || y >= l.height as isize {
+            return false;
+        }
+        mask.is_some_and(|m| m[y as usize * l.width + x as usize] > 0)
     }
 
     pub fn target(&self) -> [f32; 2] {
@@ -90,17 +117,32 @@ impl PointTracker {
         &self.points
     }
 
-    /// Tracks into `frame`.
-    pub fn update(&mut self, frame: Gray) -> TrackUpdate {
+    /// Tracks into `frame`. Points that land in the gripper `mask` are dropped (they would
+    /// follow the gripper, which moves with the camera); the target then moves with the
+    /// points around it, as the scene is rigid.
+    pub fn update(&mut self, frame: Gray, mask: Option<&[u8]>) -> TrackUpdate {
         let next = Pyramid::new(frame, self.params.lk.levels);
         if self.lost {
             self.previous = next;
-            return TrackUpdate { target: self.target, inliers: 0, lost: true };
+            return TrackUpdate {
+                target: self.target,
+                inliers: 0,
+                lost: true,
+                occluded: false,
+            };
         }
-        let tracked: Vec<([f32; 2], [f32; 2])> = self
+        let visible: Vec<[f32; 2]> = self
             .points
             .iter()
-            .filter_map(|&p| track_point_checked(&self.previous, &next, p, &self.params.lk).map(|q| (p, q)))
+            .copied()
+            .filter(|&p| !self.in_mask(mask, p))
+            .collect();
+        let tracked: Vec<([f32; 2], [f32; 2])> = visible
+            .iter()
+            .filter_map(|&p| {
+                track_point_checked(&self.previous, &next, p, &self.params.lk).map(|q| (p, q))
+            })
+            .filter(|(_, q)| !self.in_mask(mask, *q))
             .collect();
         let median = |mut v: Vec<f32>| -> f32 {
             if v.is_empty() {
@@ -113,23 +155,49 @@ impl PointTracker {
         let my = median(tracked.iter().map(|(p, q)| q[1] - p[1]).collect());
         let inliers: Vec<[f32; 2]> = tracked
             .iter()
-            .filter(|(p, q)| ((q[0] - p[0] - mx).powi(2) + (q[1] - p[1] - my).powi(2)).sqrt() <= self.params.outlier_px)
+            .filter(|(p, q)| {
+                ((q[0] - p[0] - mx).powi(2) + (q[1] - p[1] - my).powi(2)).sqrt()
+                    <= self.params.outlier_px
+            })
             .map(|(_, q)| *q)
             .collect();
-        let needed = ((self.params.points + 1) as f32 * self.params.min_inlier_fraction).ceil() as usize;
+        // Lost when too few of the points still off the gripper were tracked.
+        let needed =
+            ((visible.len() as f32 * self.params.min_inlier_fraction).ceil() as usize).max(5);
         self.previous = next;
-        if inliers.len() < needed.max(3) {
+        if inliers.len() < needed {
+            if self.in_mask(mask, self.target) {
+                // The target went behind the gripper and the scene around it is covered or
+                // untextured: its position is unknown but it is not lost.
+                return TrackUpdate {
+                    target: self.target,
+                    inliers: 0,
+                    lost: false,
+                    occluded: true,
+                };
+            }
             self.lost = true;
-            return TrackUpdate { target: self.target, inliers: inliers.len(), lost: true };
+            return TrackUpdate {
+                target: self.target,
+                inliers: inliers.len(),
+                lost: true,
+                occluded: false,
+            };
         }
         self.target = [self.target[0] + mx, self.target[1] + my];
         let count = inliers.len();
         self.points = inliers;
-        // Keep the point count up by sampling new points around the target.
+        // Keep the point count up by sampling new points around the target, off the gripper.
         if self.points.len() < (self.params.points + 1) * 3 / 4 {
-            self.refill();
+            self.refill(mask);
         }
-        TrackUpdate { target: self.target, inliers: count, lost: false }
+        let occluded = self.in_mask(mask, self.target);
+        TrackUpdate {
+            target: self.target,
+            inliers: count,
+            lost: false,
+            occluded,
+        }
     }
 }
 
@@ -141,7 +209,14 @@ mod tests {
     fn texture(w: usize, h: usize, dx: f32, dy: f32, seed: u64) -> Gray {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let blobs: Vec<(f32, f32, f32, f32)> = (0..400)
-            .map(|_| (rng.random::<f32>() * w as f32, rng.random::<f32>() * h as f32, 3.0 + 6.0 * rng.random::<f32>(), 40.0 + 80.0 * rng.random::<f32>()))
+            .map(|_| {
+                (
+                    rng.random::<f32>() * w as f32,
+                    rng.random::<f32>() * h as f32,
+                    3.0 + 6.0 * rng.random::<f32>(),
+                    40.0 + 80.0 * rng.random::<f32>(),
+                )
+            })
             .collect();
         let mut data = vec![0.0f32; w * h];
         for y in 0..h {
@@ -157,38 +232,98 @@ mod tests {
                 data[y * w + x] = v.min(255.0);
             }
         }
-        Gray { width: w, height: h, data }
+        Gray {
+            width: w,
+            height: h,
+            data,
+        }
     }
 
     #[test]
     fn known_translations_are_tracked_to_subpixel_accuracy() {
         let params = LkParams::default();
-        for (dx, dy) in [(0.0, 0.0), (1.3, -0.7), (4.6, 2.2), (-9.4, 6.1), (15.0, -12.5)] {
+        for (dx, dy) in [
+            (0.0, 0.0),
+            (1.3, -0.7),
+            (4.6, 2.2),
+            (-9.4, 6.1),
+            (15.0, -12.5),
+        ] {
             let a = Pyramid::new(texture(320, 240, 0.0, 0.0, 1), params.levels);
             let b = Pyramid::new(texture(320, 240, dx, dy, 1), params.levels);
             let mut errors = Vec::new();
-            for p in [[100.0, 100.0], [160.0, 120.0], [220.0, 150.0], [140.0, 80.0]] {
+            for p in [
+                [100.0, 100.0],
+                [160.0, 120.0],
+                [220.0, 150.0],
+                [140.0, 80.0],
+            ] {
                 if let Some(q) = track_point_checked(&a, &b, p, &params) {
                     errors.push(((q[0] - p[0] - dx).powi(2) + (q[1] - p[1] - dy).powi(2)).sqrt());
                 }
             }
             assert!(errors.len() >= 3, "({dx}, {dy}): tracked {}", errors.len());
-            assert!(errors.iter().all(|&e| e < 0.2), "({dx}, {dy}): errors {errors:?}");
+            assert!(
+                errors.iter().all(|&e| e < 0.2),
+                "({dx}, {dy}): errors {errors:?}"
+            );
         }
     }
 
     #[test]
+    fn a_masked_target_moves_with_the_points_around_it() {
+        // The gripper mask covers the target and the half below it.
+        let mut mask = vec![0u8; 320 * 240];
+        for y in 112..240 {
+            for x in 140..180 {
+                mask[y * 320 + x] = 255;
+            }
+        }
+        let mut tracker = PointTracker::new(
+            texture(320, 240, 0.0, 0.0, 3),
+            [160.0, 120.0],
+            TrackerParams::default(),
+            9,
+            Some(&mask),
+        );
+        let mut shift = [0.0f32, 0.0];
+        for step in 1..=6 {
+            shift = [step as f32 * -1.5, step as f32 * 2.0];
+            let u = tracker.update(texture(320, 240, shift[0], shift[1], 3), Some(&mask));
+            assert!(!u.lost && u.occluded, "step {step}: {u:?}");
+        }
+        let t = tracker.target();
+        assert!(
+            (t[0] - 160.0 - shift[0]).abs() < 0.5 && (t[1] - 120.0 - shift[1]).abs() < 0.5,
+            "{t:?}"
+        );
+        assert!(tracker
+            .points()
+            .iter()
+            .all(|p| mask[p[1].round() as usize * 320 + p[0].round() as usize] == 0));
+    }
+
+    #[test]
     fn the_tracker_follows_a_moving_target_and_detects_occlusion() {
-        let mut tracker = PointTracker::new(texture(320, 240, 0.0, 0.0, 2), [160.0, 120.0], TrackerParams::default(), 7);
+        let mut tracker = PointTracker::new(
+            texture(320, 240, 0.0, 0.0, 2),
+            [160.0, 120.0],
+            TrackerParams::default(),
+            7,
+            None,
+        );
         let mut shift = [0.0f32, 0.0];
         for step in 1..=8 {
             shift = [step as f32 * 2.5, step as f32 * -1.5];
-            let u = tracker.update(texture(320, 240, shift[0], shift[1], 2));
+            let u = tracker.update(texture(320, 240, shift[0], shift[1], 2), None);
             assert!(!u.lost, "step {step}");
             assert!(u.inliers >= 20, "step {step}: {} inliers", u.inliers);
         }
         let t = tracker.target();
-        assert!((t[0] - 160.0 - shift[0]).abs() < 0.5 && (t[1] - 120.0 - shift[1]).abs() < 0.5, "{t:?}");
+        assert!(
+            (t[0] - 160.0 - shift[0]).abs() < 0.5 && (t[1] - 120.0 - shift[1]).abs() < 0.5,
+            "{t:?}"
+        );
         // A flat occluder over the target region: the points fail and the track is lost.
         let mut occluded = texture(320, 240, shift[0], shift[1], 2);
         for y in 60..200 {
@@ -196,7 +331,7 @@ mod tests {
                 occluded.data[y * 320 + x] = 20.0;
             }
         }
-        let u = tracker.update(occluded);
+        let u = tracker.update(occluded, None);
         assert!(u.lost, "{u:?}");
     }
 }

@@ -8,6 +8,7 @@ use shm_types::{
 };
 use svm_kinematics::{StretchJoints, SERVO_DOFS};
 use svm_sim::{Contact, TaskFamily, VelocityCommand, World};
+use svm_state::positions;
 
 /// The simulated robot behind the robot stage.
 pub struct SimDriver {
@@ -18,6 +19,8 @@ pub struct SimDriver {
     deadline_stopped: bool,
     in_contact: bool,
     sequence: u64,
+    contacts: u32,
+    last_contact: Option<Contact>,
 }
 
 /// What one tick did.
@@ -26,20 +29,6 @@ pub struct TickReport {
     /// The command deadline passed during this tick.
     pub deadline_passed: bool,
     pub contact: Option<Contact>,
-}
-
-fn positions(j: &StretchJoints) -> [f64; 9] {
-    [
-        j.base_x,
-        j.base_y,
-        j.base_theta,
-        j.lift,
-        j.arm,
-        j.wrist_yaw,
-        j.wrist_pitch,
-        j.wrist_roll,
-        j.gripper,
-    ]
 }
 
 impl SimDriver {
@@ -52,6 +41,8 @@ impl SimDriver {
             deadline_stopped: true,
             in_contact: false,
             sequence: 0,
+            contacts: 0,
+            last_contact: None,
         }
     }
 
@@ -87,6 +78,10 @@ impl SimDriver {
         };
         report.contact = self.world.step(&command, dt);
         self.in_contact = report.contact.is_some();
+        if let Some(c) = report.contact {
+            self.contacts += 1;
+            self.last_contact = Some(c);
+        }
         self.sequence += 1;
         report
     }
@@ -119,31 +114,28 @@ impl SimDriver {
             .iter()
             .position(|f| *f == self.world.scene.family)
             .unwrap_or(0) as u32;
+        let (point, object, solid) = match self.last_contact {
+            Some(c) => (c.point.coords.into(), c.object as u64, c.solid as u32),
+            None => ([f64::NAN; 3], u64::MAX, u32::MAX),
+        };
         SimWorld {
             stamp_ns: now_ns,
             episode: self.episode,
             scene_seed: self.world.scene.seed,
             family,
-            _pad: 0,
+            contacts: self.contacts,
             true_position: positions(&self.world.robot.true_joints()),
+            last_contact_point: point,
+            last_contact_object: object,
+            last_contact_solid: solid,
+            _pad: 0,
         }
     }
 }
 
 /// The true joint state carried in a [`SimWorld`].
 pub fn true_joints(world: &SimWorld) -> StretchJoints {
-    let p = world.true_position;
-    StretchJoints {
-        base_x: p[0],
-        base_y: p[1],
-        base_theta: p[2],
-        lift: p[3],
-        arm: p[4],
-        wrist_yaw: p[5],
-        wrist_pitch: p[6],
-        wrist_roll: p[7],
-        gripper: p[8],
-    }
+    svm_state::joints(&world.true_position)
 }
 
 #[cfg(test)]

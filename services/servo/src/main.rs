@@ -4,7 +4,10 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use shm_types::{monotonic_ns, PointTarget, RobotCommand, RobotState, TaskGoal, TaskPhase, TaskStatus, Text64, ROBOT_FLAG_CONTACT};
+use shm_types::{
+    monotonic_ns, PointTarget, RobotCommand, RobotState, TaskGoal, TaskPhase, TaskStatus, Text64,
+    ROBOT_FLAG_CONTACT,
+};
 use svm_kinematics::StretchKinematics;
 use svm_servo::pbvs::PbvsParams;
 use svm_servo::task::{limit_command, Task, TaskParams};
@@ -43,7 +46,10 @@ fn run(args: Args) -> Result<()> {
         anyhow::bail!("--rate-hz {} must lie in [10, 1000]", args.rate_hz);
     }
     let kinematics = StretchKinematics::load_default()?;
-    let params = TaskParams { max_target_age_s: args.max_target_age_s, ..TaskParams::default() };
+    let params = TaskParams {
+        max_target_age_s: args.max_target_age_s,
+        ..TaskParams::default()
+    };
     let mut task = Task::new(params, PbvsParams::default());
 
     let mut config = StageConfig::new("servo", &args.backend);
@@ -72,7 +78,9 @@ fn run(args: Args) -> Result<()> {
             if let Some(s) = states.latest()? {
                 latest_state = Some(*s);
             }
-            let Some(state) = latest_state else { return Ok(()) };
+            let Some(state) = latest_state else {
+                return Ok(());
+            };
             let joints = svm_state::joints(&state.position);
             if let Some(g) = goals.latest()? {
                 if g.goal_id != task.goal_id() {
@@ -106,7 +114,7 @@ fn run(args: Args) -> Result<()> {
                     c.trace.commanded_ns = now;
                 })?;
             }
-            if out.phase != last_phase || ticks % 5 == 0 {
+            if out.phase != last_phase || ticks.is_multiple_of(5) {
                 if out.phase != last_phase {
                     tracing::info!(phase = ?out.phase, reason = %out.reason, "phase");
                 }

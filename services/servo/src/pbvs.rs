@@ -74,7 +74,8 @@ pub fn servo_step(
     // the camera's x and y axes), so that the target stays in view.
     let mut a = SMatrix::<f64, 5, SERVO_DOFS>::zeros();
     let mut b = SVector::<f64, 5>::zeros();
-    a.fixed_view_mut::<3, SERVO_DOFS>(0, 0).copy_from(&jac_tool.fixed_rows::<3>(0));
+    a.fixed_view_mut::<3, SERVO_DOFS>(0, 0)
+        .copy_from(&jac_tool.fixed_rows::<3>(0));
     b.fixed_rows_mut::<3>(0).copy_from(&v);
     if let Some(target) = look_at {
         let camera = kin.odom_from_link(joints, kin.links.camera);
@@ -100,7 +101,9 @@ pub fn servo_step(
     }
 
     // Weighted damped least squares: dq = W⁻¹Aᵀ (A W⁻¹ Aᵀ + λ² I)⁻¹ b.
-    let winv = SMatrix::<f64, SERVO_DOFS, SERVO_DOFS>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / params.joint_weights[i]));
+    let winv = SMatrix::<f64, SERVO_DOFS, SERVO_DOFS>::from_diagonal(&SVector::from_fn(|i, _| {
+        1.0 / params.joint_weights[i]
+    }));
     let aw = a * winv * a.transpose() + SMatrix::<f64, 5, 5>::identity() * params.damping.powi(2);
     let Some(inv) = aw.try_inverse() else {
         return ([0.0; SERVO_DOFS], distance);
@@ -128,9 +131,22 @@ pub fn servo_step(
 }
 
 /// Zeroes the velocity of any joint that would leave its limits within `dt`.
-pub fn clamp_to_joint_limits(kin: &StretchKinematics, joints: &StretchJoints, velocity: &mut [f64; SERVO_DOFS], dt: f64) {
+pub fn clamp_to_joint_limits(
+    kin: &StretchKinematics,
+    joints: &StretchJoints,
+    velocity: &mut [f64; SERVO_DOFS],
+    dt: f64,
+) {
     let limits = kin.limits();
-    let positions = [f64::NAN, f64::NAN, joints.lift, joints.arm, joints.wrist_yaw, joints.wrist_pitch, joints.wrist_roll];
+    let positions = [
+        f64::NAN,
+        f64::NAN,
+        joints.lift,
+        joints.arm,
+        joints.wrist_yaw,
+        joints.wrist_pitch,
+        joints.wrist_roll,
+    ];
     for (i, dof) in svm_kinematics::Dof::ALL.iter().enumerate() {
         if let Some(range) = limits.position(*dof) {
             let next = positions[i] + velocity[i] * dt;
@@ -153,13 +169,21 @@ mod tests {
     }
 
     fn start() -> StretchJoints {
-        StretchJoints { lift: 0.6, arm: 0.2, wrist_pitch: -0.1, ..StretchJoints::default() }
+        StretchJoints {
+            lift: 0.6,
+            arm: 0.2,
+            wrist_pitch: -0.1,
+            ..StretchJoints::default()
+        }
     }
 
     #[test]
     fn a_step_reduces_the_error() {
         let k = kin();
-        let tool = ToolPoint { link: k.links.grasp_center, point: Point3::origin() };
+        let tool = ToolPoint {
+            link: k.links.grasp_center,
+            point: Point3::origin(),
+        };
         let mut j = start();
         let p0 = k.odom_from_link(&j, tool.link) * tool.point;
         let goal = p0 + Vector3::new(0.05, -0.08, 0.06);
@@ -178,18 +202,39 @@ mod tests {
     #[test]
     fn speed_and_joint_limits_hold() {
         let k = kin();
-        let tool = ToolPoint { link: k.links.grasp_center, point: Point3::origin() };
+        let tool = ToolPoint {
+            link: k.links.grasp_center,
+            point: Point3::origin(),
+        };
         let j = start();
-        let params = PbvsParams { gain: 100.0, max_tool_speed: 10.0, ..PbvsParams::default() };
+        let params = PbvsParams {
+            gain: 100.0,
+            max_tool_speed: 10.0,
+            ..PbvsParams::default()
+        };
         let far = Point3::new(3.0, -3.0, 3.0);
         let (v, _) = servo_step(&k, &params, &j, &tool, &far, None, 0.01);
-        for i in 0..SERVO_DOFS {
-            assert!(v[i].abs() <= k.limits().speed[i] * params.speed_fraction + 1e-12, "joint {i}: {}", v[i]);
+        for (i, (v, max)) in v.iter().zip(k.limits().speed).enumerate() {
+            assert!(
+                v.abs() <= max * params.speed_fraction + 1e-12,
+                "joint {i}: {v}"
+            );
         }
         // At the top of the lift, a goal above gives no upward lift velocity.
-        let top = StretchJoints { lift: 1.1, ..start() };
+        let top = StretchJoints {
+            lift: 1.1,
+            ..start()
+        };
         let p = k.odom_from_link(&top, tool.link) * tool.point;
-        let (v, _) = servo_step(&k, &PbvsParams::default(), &top, &tool, &(p + Vector3::new(0.0, 0.0, 0.2)), None, 0.01);
+        let (v, _) = servo_step(
+            &k,
+            &PbvsParams::default(),
+            &top,
+            &tool,
+            &(p + Vector3::new(0.0, 0.0, 0.2)),
+            None,
+            0.01,
+        );
         assert!(v[2] <= 0.0, "lift {}", v[2]);
     }
 }

@@ -4,7 +4,9 @@
 //! slower; with the open-loop method it keeps the first estimate only.
 
 use nalgebra::{Point3, Vector3};
-use shm_types::{PointTarget, TargetStatus, TaskGoal, TaskPhase, GOAL_FLAG_OPEN_LOOP, INTERACTION_PUSH};
+use shm_types::{
+    PointTarget, TargetStatus, TaskGoal, TaskPhase, GOAL_FLAG_OPEN_LOOP, INTERACTION_PUSH,
+};
 use svm_kinematics::{StretchJoints, StretchKinematics, SERVO_DOFS};
 
 use crate::pbvs::{clamp_to_joint_limits, servo_step, PbvsParams, ToolPoint};
@@ -66,10 +68,17 @@ impl Default for TaskParams {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Step {
     Idle,
-    LookAround { waypoint: usize, origin: Point3<f64> },
+    LookAround {
+        waypoint: usize,
+        origin: Point3<f64>,
+    },
     Servo,
-    Push { contact_at: Option<Point3<f64>> },
-    Grasp { closing_since: Option<u64> },
+    Push {
+        contact_at: Option<Point3<f64>>,
+    },
+    Grasp {
+        closing_since: Option<u64>,
+    },
     Done,
     Failed,
 }
@@ -98,6 +107,8 @@ pub struct Task {
     approach: Vector3<f64>,
     settled_since: Option<u64>,
     reason: String,
+    /// The target is behind the gripper: the last estimate is used until the end.
+    committed: bool,
 }
 
 impl Task {
@@ -113,6 +124,7 @@ impl Task {
             approach: Vector3::zeros(),
             settled_since: None,
             reason: String::new(),
+            committed: false,
         }
     }
 
@@ -125,23 +137,34 @@ impl Task {
     }
 
     fn open_loop(&self) -> bool {
-        self.goal.is_some_and(|g| g.flags & GOAL_FLAG_OPEN_LOOP != 0)
+        self.goal
+            .is_some_and(|g| g.flags & GOAL_FLAG_OPEN_LOOP != 0)
     }
 
     /// Starts a new goal (goal id 0 cancels).
-    pub fn set_goal(&mut self, goal: &TaskGoal, now_ns: u64, kin: &StretchKinematics, joints: &StretchJoints) {
+    pub fn set_goal(
+        &mut self,
+        goal: &TaskGoal,
+        now_ns: u64,
+        kin: &StretchKinematics,
+        joints: &StretchJoints,
+    ) {
         if goal.goal_id == 0 {
             *self = Self::new(self.params, self.pbvs);
             return;
         }
         let origin = kin.odom_from_link(joints, kin.links.grasp_center) * Point3::origin();
         self.goal = Some(*goal);
-        self.step = Step::LookAround { waypoint: 0, origin };
+        self.step = Step::LookAround {
+            waypoint: 0,
+            origin,
+        };
         self.started_ns = now_ns;
         self.target = None;
         self.last_valid_ns = now_ns;
         self.settled_since = None;
         self.reason.clear();
+        self.committed = false;
     }
 
     /// Takes a 3D target from the lifter.
@@ -149,10 +172,28 @@ impl Task {
         if self.goal.is_none() || t.goal_id != self.goal_id() {
             return;
         }
-        if TargetStatus::from_u32(t.status) != Some(TargetStatus::Valid) {
+        // The target went behind the gripper and could not be followed there: that is expected
+        // at the end of an approach, so commit to the last estimate (the object is static in
+        // odom) instead of holding; a lost or invalid target still holds the robot.
+        if TargetStatus::from_u32(t.status) == Some(TargetStatus::Occluded)
+            && t.point_odom == [0.0; 3]
+        {
+            if let Some((_, stamp)) = self.target.as_mut() {
+                *stamp = t.capture_ns;
+                self.last_valid_ns = t.capture_ns;
+                self.committed = true;
+            }
             return;
         }
-        if self.open_loop() && self.target.is_some() {
+        // Occluded targets with a point: the tracker moved them with the scene around them and
+        // the lifter took a prior frame's depth.
+        if !matches!(
+            TargetStatus::from_u32(t.status),
+            Some(TargetStatus::Valid | TargetStatus::Occluded)
+        ) {
+            return;
+        }
+        if (self.open_loop() || self.committed) && self.target.is_some() {
             // Open loop: the first estimate only; keep it fresh so it is never stale.
             if let Some((_, stamp)) = self.target.as_mut() {
                 *stamp = t.capture_ns;
@@ -167,9 +208,15 @@ impl Task {
     fn tool(&self, kin: &StretchKinematics) -> ToolPoint {
         if self.push_task() {
             let [x, y, z] = self.params.push_tip_in_grasp;
-            ToolPoint { link: kin.links.grasp_center, point: Point3::new(x, y, z) }
+            ToolPoint {
+                link: kin.links.grasp_center,
+                point: Point3::new(x, y, z),
+            }
         } else {
-            ToolPoint { link: kin.links.grasp_center, point: Point3::origin() }
+            ToolPoint {
+                link: kin.links.grasp_center,
+                point: Point3::origin(),
+            }
         }
     }
 
@@ -179,10 +226,27 @@ impl Task {
     }
 
     /// One control period at `now_ns` with the reported `joints`; `contact` from the robot.
-    pub fn step(&mut self, now_ns: u64, kin: &StretchKinematics, joints: &StretchJoints, contact: bool, dt: f64) -> StepOutput {
-        let mut out = StepOutput { velocity: [0.0; SERVO_DOFS + 1], phase: TaskPhase::Idle, error_m: f64::NAN, reason: String::new(), holding: false };
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        kin: &StretchKinematics,
+        joints: &StretchJoints,
+        contact: bool,
+        dt: f64,
+    ) -> StepOutput {
+        let mut out = StepOutput {
+            velocity: [0.0; SERVO_DOFS + 1],
+            phase: TaskPhase::Idle,
+            error_m: f64::NAN,
+            reason: String::new(),
+            holding: false,
+        };
         let elapsed = now_ns.saturating_sub(self.started_ns) as f64 * 1e-9;
-        if matches!(self.step, Step::LookAround { .. } | Step::Servo | Step::Push { .. } | Step::Grasp { .. }) && elapsed > self.params.timeout_s {
+        if matches!(
+            self.step,
+            Step::LookAround { .. } | Step::Servo | Step::Push { .. } | Step::Grasp { .. }
+        ) && elapsed > self.params.timeout_s
+        {
             self.fail("timeout");
         }
         let tool = self.tool(kin);
@@ -190,7 +254,9 @@ impl Task {
         let age = |stamp: u64| now_ns.saturating_sub(stamp) as f64 * 1e-9;
         let target = self.target;
         let fresh_target = target.filter(|(_, stamp)| age(*stamp) <= self.params.max_target_age_s);
-        if matches!(self.step, Step::Servo | Step::LookAround { .. }) && age(self.last_valid_ns) > self.params.lost_timeout_s {
+        if matches!(self.step, Step::Servo | Step::LookAround { .. })
+            && age(self.last_valid_ns) > self.params.lost_timeout_s
+        {
             self.fail("track lost: no valid target");
         }
 
@@ -202,19 +268,34 @@ impl Task {
                 out.phase = TaskPhase::LookAround;
                 let camera = kin.odom_from_link(joints, kin.links.camera);
                 let right = camera.rotation * Vector3::x();
-                let lateral = Vector3::new(right.x, right.y, 0.0).try_normalize(1e-9).unwrap_or(Vector3::x());
+                let lateral = Vector3::new(right.x, right.y, 0.0)
+                    .try_normalize(1e-9)
+                    .unwrap_or(Vector3::x());
                 let a = self.params.look_around_m;
-                let offsets = [Vector3::z() * a, lateral * a, -Vector3::z() * a, -lateral * a, Vector3::zeros()];
+                let offsets = [
+                    Vector3::z() * a,
+                    lateral * a,
+                    -Vector3::z() * a,
+                    -lateral * a,
+                    Vector3::zeros(),
+                ];
                 if waypoint >= offsets.len() {
                     self.step = Step::Servo;
                 } else {
                     let goal = origin + offsets[waypoint];
                     let look = target.map(|(p, _)| p);
-                    let (v, e) = servo_step(kin, &self.pbvs, joints, &tool, &goal, look.as_ref(), dt);
+                    let quick = PbvsParams {
+                        gain: 4.0,
+                        ..self.pbvs
+                    };
+                    let (v, e) = servo_step(kin, &quick, joints, &tool, &goal, look.as_ref(), dt);
                     out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                     out.error_m = e;
-                    if e < 0.003 {
-                        self.step = Step::LookAround { waypoint: waypoint + 1, origin };
+                    if e < 0.004 {
+                        self.step = Step::LookAround {
+                            waypoint: waypoint + 1,
+                            origin,
+                        };
                     }
                 }
             }
@@ -230,17 +311,30 @@ impl Task {
                         if self.approach == Vector3::zeros() {
                             let camera = kin.odom_from_link(joints, kin.links.camera);
                             let back = camera.translation.vector - p.coords;
-                            self.approach = Vector3::new(back.x, back.y, 0.0).try_normalize(1e-9).unwrap_or(Vector3::x());
+                            self.approach = Vector3::new(back.x, back.y, 0.0)
+                                .try_normalize(1e-9)
+                                .unwrap_or(Vector3::x());
                         }
-                        let standoff = if self.push_task() { self.params.push_standoff_m } else { self.params.grasp_standoff_m };
+                        let standoff = if self.push_task() {
+                            self.params.push_standoff_m
+                        } else {
+                            self.params.grasp_standoff_m
+                        };
                         let goal = p + self.approach * standoff;
-                        let (v, e) = servo_step(kin, &self.pbvs, joints, &tool, &goal, Some(&p), dt);
+                        let (v, e) =
+                            servo_step(kin, &self.pbvs, joints, &tool, &goal, Some(&p), dt);
                         out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                         out.error_m = e;
                         if e < self.params.arrive_tolerance_m {
                             let since = *self.settled_since.get_or_insert(now_ns);
                             if (now_ns - since) as f64 * 1e-9 >= self.params.settle_s {
-                                self.step = if self.push_task() { Step::Push { contact_at: None } } else { Step::Grasp { closing_since: None } };
+                                self.step = if self.push_task() {
+                                    Step::Push { contact_at: None }
+                                } else {
+                                    Step::Grasp {
+                                        closing_since: None,
+                                    }
+                                };
                             }
                         } else {
                             self.settled_since = None;
@@ -254,10 +348,15 @@ impl Task {
                     self.fail("no target for the push");
                     return self.finish(out);
                 };
-                let slow = PbvsParams { max_tool_speed: self.params.push_speed, ..self.pbvs };
+                let slow = PbvsParams {
+                    max_tool_speed: self.params.push_speed,
+                    ..self.pbvs
+                };
                 match contact_at {
                     None if contact => {
-                        self.step = Step::Push { contact_at: Some(tool_now) };
+                        self.step = Step::Push {
+                            contact_at: Some(tool_now),
+                        };
                     }
                     None => {
                         // Along the approach axis, through the surface, until contact.
@@ -290,19 +389,27 @@ impl Task {
                 match closing_since {
                     None => {
                         let goal = p - self.approach * self.params.grasp_depth_m;
-                        let slow = PbvsParams { max_tool_speed: 0.03, ..self.pbvs };
+                        let slow = PbvsParams {
+                            max_tool_speed: 0.03,
+                            ..self.pbvs
+                        };
                         let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
                         out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                         out.error_m = e;
                         if e < 0.003 || contact {
-                            self.step = Step::Grasp { closing_since: Some(now_ns) };
+                            self.step = Step::Grasp {
+                                closing_since: Some(now_ns),
+                            };
                         }
                     }
                     Some(since) => {
                         out.velocity[SERVO_DOFS] = -self.params.close_speed;
                         let closing_for = (now_ns - since) as f64 * 1e-9;
                         // Closed, or blocked by the object (the gripper stops moving).
-                        if joints.gripper <= self.params.gripper_closed_rad + 0.02 || (closing_for > 0.5 && contact) || closing_for > 2.0 {
+                        if joints.gripper <= self.params.gripper_closed_rad + 0.02
+                            || (closing_for > 0.5 && contact)
+                            || closing_for > 2.0
+                        {
                             self.step = Step::Done;
                             self.reason = "gripper closed".into();
                         }
@@ -316,7 +423,11 @@ impl Task {
     fn finish(&self, mut out: StepOutput) -> StepOutput {
         if matches!(self.step, Step::Done | Step::Failed) {
             out.velocity = [0.0; SERVO_DOFS + 1];
-            out.phase = if self.step == Step::Done { TaskPhase::Done } else { TaskPhase::Failed };
+            out.phase = if self.step == Step::Done {
+                TaskPhase::Done
+            } else {
+                TaskPhase::Failed
+            };
             out.reason = self.reason.clone();
         }
         out
@@ -324,7 +435,12 @@ impl Task {
 }
 
 /// Zeroes joints that would leave their limits (the robot clamps again).
-pub fn limit_command(kin: &StretchKinematics, joints: &StretchJoints, velocity: &mut [f64; SERVO_DOFS + 1], dt: f64) {
+pub fn limit_command(
+    kin: &StretchKinematics,
+    joints: &StretchJoints,
+    velocity: &mut [f64; SERVO_DOFS + 1],
+    dt: f64,
+) {
     let mut v: [f64; SERVO_DOFS] = std::array::from_fn(|i| velocity[i]);
     clamp_to_joint_limits(kin, joints, &mut v, dt);
     velocity[..SERVO_DOFS].copy_from_slice(&v);
@@ -345,12 +461,32 @@ mod tests {
     #[test]
     fn a_stale_target_gives_a_zero_command() {
         let k = kin();
-        let mut task = Task::new(TaskParams { look_around_m: 0.0, ..TaskParams::default() }, PbvsParams::default());
-        let j = StretchJoints { lift: 0.6, arm: 0.2, ..StretchJoints::default() };
-        let goal = TaskGoal { goal_id: 1, interaction: INTERACTION_GRASP, ..TaskGoal::default() };
+        let mut task = Task::new(
+            TaskParams {
+                look_around_m: 0.0,
+                ..TaskParams::default()
+            },
+            PbvsParams::default(),
+        );
+        let j = StretchJoints {
+            lift: 0.6,
+            arm: 0.2,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 1,
+            interaction: INTERACTION_GRASP,
+            ..TaskGoal::default()
+        };
         task.set_goal(&goal, 0, &k, &j);
         let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
-        let target = PointTarget { goal_id: 1, capture_ns: 1_000_000, status: TargetStatus::Valid as u32, point_odom: p.coords.into(), ..PointTarget::default() };
+        let target = PointTarget {
+            goal_id: 1,
+            capture_ns: 1_000_000,
+            status: TargetStatus::Valid as u32,
+            point_odom: p.coords.into(),
+            ..PointTarget::default()
+        };
         task.on_target(&target);
         // Finish the (zero-amplitude) look-around, then servo with a fresh target: it moves.
         let mut out = task.step(10_000_000, &k, &j, false, 0.01);
@@ -361,9 +497,15 @@ mod tests {
         assert!(out.velocity.iter().any(|v| v.abs() > 1e-4), "{out:?}");
         // 0.6 s later without a new target: hold with zero velocity.
         let out = task.step(700_000_000, &k, &j, false, 0.01);
-        assert!(out.holding && out.velocity.iter().all(|&v| v == 0.0), "{out:?}");
+        assert!(
+            out.holding && out.velocity.iter().all(|&v| v == 0.0),
+            "{out:?}"
+        );
         // A fresh target resumes the motion.
-        task.on_target(&PointTarget { capture_ns: 690_000_000, ..target });
+        task.on_target(&PointTarget {
+            capture_ns: 690_000_000,
+            ..target
+        });
         let out = task.step(700_000_000, &k, &j, false, 0.01);
         assert!(!out.holding && out.velocity.iter().any(|v| v.abs() > 1e-4));
     }
@@ -372,12 +514,34 @@ mod tests {
     fn open_loop_keeps_the_first_estimate() {
         let k = kin();
         let mut task = Task::new(TaskParams::default(), PbvsParams::default());
-        let j = StretchJoints { lift: 0.6, arm: 0.2, ..StretchJoints::default() };
-        let goal = TaskGoal { goal_id: 3, interaction: INTERACTION_PUSH, flags: GOAL_FLAG_OPEN_LOOP, ..TaskGoal::default() };
+        let j = StretchJoints {
+            lift: 0.6,
+            arm: 0.2,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 3,
+            interaction: INTERACTION_PUSH,
+            flags: GOAL_FLAG_OPEN_LOOP,
+            ..TaskGoal::default()
+        };
         task.set_goal(&goal, 0, &k, &j);
-        let first = PointTarget { goal_id: 3, capture_ns: 1, status: TargetStatus::Valid as u32, point_odom: [1.0, 2.0, 3.0], ..PointTarget::default() };
+        let first = PointTarget {
+            goal_id: 3,
+            capture_ns: 1,
+            status: TargetStatus::Valid as u32,
+            point_odom: [1.0, 2.0, 3.0],
+            ..PointTarget::default()
+        };
         task.on_target(&first);
-        task.on_target(&PointTarget { point_odom: [9.0, 9.0, 9.0], capture_ns: 2, ..first });
-        assert_eq!(task.target.map(|(p, _)| p), Some(Point3::new(1.0, 2.0, 3.0)));
+        task.on_target(&PointTarget {
+            point_odom: [9.0, 9.0, 9.0],
+            capture_ns: 2,
+            ..first
+        });
+        assert_eq!(
+            task.target.map(|(p, _)| p),
+            Some(Point3::new(1.0, 2.0, 3.0))
+        );
     }
 }

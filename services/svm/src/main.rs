@@ -1,6 +1,7 @@
 //! `svm`: the SVM command-line interface.
 //!
-//! `svm sim …` looks at the simulated world; `svm bench …` measures it.
+//! `svm up/down/status/run` operate the multi-process pipeline; `svm sim …` looks at the
+//! simulated world; `svm bench …` measures it.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -9,6 +10,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
+use svm::episode::{run_episode, EpisodeOptions, Method};
+use svm::pipeline::{Pipeline, PipelineConfig, StageArgs};
 use svm_kinematics::StretchKinematics;
 use svm_sim::export;
 use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World};
@@ -26,6 +29,50 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Start every stage of a pipeline config as child processes; Ctrl-C or `svm down` stops them.
+    Up {
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Scene of the simulated robot.
+        #[arg(long, default_value = "light-button")]
+        task: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Stop a pipeline started by `svm up`.
+    Down {
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Per stage: name, backend, pid, state, message rate and processing time.
+    Status {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// One episode end to end; prints a JSON result and writes a picture of the episode.
+    Run {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        task: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// svm, svm-no-inpaint or open-loop.
+        #[arg(long, default_value = "svm")]
+        method: String,
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 90.0)]
+        timeout_s: f64,
+        /// Forward the stages' logs to stderr.
+        #[arg(long)]
+        verbose: bool,
+    },
     /// Look at the simulated world.
     #[command(subcommand)]
     Sim(SimCommand),
@@ -83,6 +130,21 @@ enum BenchCommand {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Up { config, task, seed } => up(config, &task, seed),
+        Command::Down { config } => down(config),
+        Command::Status { config, json } => status(config, json),
+        Command::Run {
+            config,
+            task,
+            seed,
+            method,
+            scenes,
+            out,
+            timeout_s,
+            verbose,
+        } => run(
+            config, &task, seed, &method, scenes, out, timeout_s, verbose,
+        ),
         Command::Sim(SimCommand::Render {
             task,
             seed,
@@ -99,6 +161,184 @@ fn main() {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
+}
+
+fn pipeline_config(path: Option<PathBuf>) -> Result<(PathBuf, PipelineConfig)> {
+    let path = path.unwrap_or_else(svm::episode::default_config);
+    let config = PipelineConfig::load(&path)?;
+    Ok((path, config))
+}
+
+fn pidfile(prefix: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("svm-{prefix}.pid"))
+}
+
+fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
+    let family: TaskFamily = task.parse()?;
+    let (path, config) = pipeline_config(config)?;
+    let prefix = config.pipeline.prefix.clone();
+    let domain = config.pipeline.domain.clone();
+    let pid_path = pidfile(&prefix);
+    if let Ok(text) = std::fs::read_to_string(&pid_path) {
+        let pid: i32 = text.trim().parse().unwrap_or(0);
+        // SAFETY: signal 0 only checks that the process exists.
+        if pid > 0 && unsafe { libc::kill(pid, 0) } == 0 {
+            bail!(
+                "a pipeline with prefix `{prefix}` already runs (supervisor pid {pid}, {})",
+                pid_path.display()
+            );
+        }
+    }
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, stop.clone()).context("installing signal handlers")?;
+    }
+    let mut extra = StageArgs::new();
+    extra.insert(
+        "robot".into(),
+        vec![
+            "--task".into(),
+            family.name().into(),
+            "--seed".into(),
+            seed.to_string(),
+        ],
+    );
+    let mut pipeline = Pipeline::start(&config, &prefix, &domain, &extra, true)?;
+    pipeline.wait_ready(std::time::Duration::from_secs_f64(
+        config.pipeline.startup_timeout_s,
+    ))?;
+    std::fs::write(&pid_path, std::process::id().to_string())
+        .with_context(|| format!("cannot write {}", pid_path.display()))?;
+    eprintln!(
+        "svm: pipeline `{prefix}` up from {} ({} stages); Ctrl-C or `svm down` stops it",
+        path.display(),
+        pipeline.stages.len()
+    );
+    for s in &pipeline.stages {
+        eprintln!("svm:   {:<10} {:<12} pid {}", s.name, s.backend, s.pid);
+    }
+    let mut exited = None;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        if let Some(svm::pipeline::ChildEvent::Exited { stage, pid, status }) =
+            pipeline.next_event(std::time::Duration::from_millis(200))
+        {
+            exited = Some(format!("stage `{stage}` (pid {pid}) exited: {status}"));
+            break;
+        }
+    }
+    eprintln!("svm: stopping the pipeline");
+    pipeline.stop();
+    let _ = std::fs::remove_file(&pid_path);
+    match exited {
+        Some(e) => bail!(
+            "{e}; the pipeline was stopped (restart policies come with the supervision issue)"
+        ),
+        None => Ok(()),
+    }
+}
+
+fn down(config: Option<PathBuf>) -> Result<()> {
+    let (_, config) = pipeline_config(config)?;
+    let pid_path = pidfile(&config.pipeline.prefix);
+    let text = std::fs::read_to_string(&pid_path).with_context(|| {
+        format!(
+            "no pipeline `{}` is up ({} is missing)",
+            config.pipeline.prefix,
+            pid_path.display()
+        )
+    })?;
+    let pid: i32 = text
+        .trim()
+        .parse()
+        .with_context(|| format!("{} holds no pid", pid_path.display()))?;
+    // SAFETY: SIGTERM to the supervisor recorded in our own pidfile.
+    if unsafe { libc::kill(pid, libc::SIGTERM) } != 0 {
+        let _ = std::fs::remove_file(&pid_path);
+        bail!(
+            "the supervisor (pid {pid}) is not running; removed the stale {}",
+            pid_path.display()
+        );
+    }
+    for _ in 0..100 {
+        // SAFETY: signal 0 only checks that the process exists.
+        if unsafe { libc::kill(pid, 0) } != 0 {
+            println!("pipeline `{}` is down", config.pipeline.prefix);
+            return Ok(());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    bail!("the supervisor (pid {pid}) did not stop within 10 s")
+}
+
+fn status(config: Option<PathBuf>, json: bool) -> Result<()> {
+    let (_, config) = pipeline_config(config)?;
+    let stages = svm::status::observe(
+        &config.pipeline.prefix,
+        &config.pipeline.domain,
+        std::time::Duration::from_millis(1200),
+    )?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&stages)?);
+        return Ok(());
+    }
+    if stages.is_empty() {
+        println!(
+            "no stage of pipeline `{}` is sending heartbeats",
+            config.pipeline.prefix
+        );
+        return Ok(());
+    }
+    println!(
+        "{:<11} {:<12} {:>8} {:<9} {:>8} {:>9} {:>9} {:>8}",
+        "stage", "backend", "pid", "state", "rate Hz", "p50 µs", "p99 µs", "dropped"
+    );
+    for s in stages {
+        println!(
+            "{:<11} {:<12} {:>8} {:<9} {:>8.1} {:>9.0} {:>9.0} {:>8}",
+            s.name,
+            s.backend,
+            s.pid,
+            s.state,
+            s.rate_hz,
+            s.processing_p50_us,
+            s.processing_p99_us,
+            s.dropped
+        );
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    config: Option<PathBuf>,
+    task: &str,
+    seed: u64,
+    method: &str,
+    scenes: Option<PathBuf>,
+    out: PathBuf,
+    timeout_s: f64,
+    verbose: bool,
+) -> Result<()> {
+    let family: TaskFamily = task.parse()?;
+    let method: Method = method.parse().map_err(|e: String| anyhow::anyhow!(e))?;
+    if family.interaction() == svm_sim::Interaction::Grasp {
+        bail!("`{family}` needs a detector for its semantic target, which comes with the semantic-targets issue; clicked-target tasks: light-button, book-push, toggle-switch");
+    }
+    let (config, _) = pipeline_config(config)?;
+    let options = EpisodeOptions {
+        config,
+        scenes,
+        task: family,
+        seed,
+        method,
+        out,
+        timeout_s,
+        log_stages: verbose,
+    };
+    let result = run_episode(&options)?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    eprintln!("picture: {}", result.picture.display());
+    Ok(())
 }
 
 fn load_spec(path: Option<&Path>) -> Result<SceneSpec> {

@@ -1,0 +1,430 @@
+//! One episode (`svm run`): start a pipeline for the scene, give the goal (for clicked targets
+//! the true target pixel plus click noise on the first frame), wait for done or failed, judge
+//! from simulator truth, and draw a picture of what happened.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+use shm_types::{
+    monotonic_ns, InpaintedFrame, PixelTarget, RgbdFrame, SimWorld, TargetStatus, TaskGoal,
+    TaskPhase, TaskStatus, Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OPEN_LOOP, INTERACTION_GRASP,
+    INTERACTION_PUSH,
+};
+use svm_kinematics::StretchKinematics;
+use svm_sim::{Contact, GripperModel, Interaction, SceneSpec, TaskFamily, World};
+use svm_stage::{Flow, Stage, StageConfig, Wake};
+
+use crate::picture::{contact_sheet, Snapshot};
+use crate::pipeline::{remove_private_domain, Pipeline, PipelineConfig, StageArgs};
+
+/// The methods of the paper's Table I.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Svm,
+    SvmNoInpaint,
+    OpenLoop,
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "svm" => Ok(Method::Svm),
+            "svm-no-inpaint" => Ok(Method::SvmNoInpaint),
+            "open-loop" => Ok(Method::OpenLoop),
+            other => Err(format!(
+                "unknown method `{other}`; methods: svm, svm-no-inpaint, open-loop"
+            )),
+        }
+    }
+}
+
+/// What to run.
+pub struct EpisodeOptions {
+    pub config: PathBuf,
+    pub scenes: Option<PathBuf>,
+    pub task: TaskFamily,
+    pub seed: u64,
+    pub method: Method,
+    pub out: PathBuf,
+    pub timeout_s: f64,
+    pub log_stages: bool,
+}
+
+/// A phase change with its time since the goal.
+#[derive(Clone, Debug, Serialize)]
+pub struct PhaseMark {
+    pub phase: String,
+    pub t_s: f64,
+}
+
+/// The result printed by `svm run`.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeResult {
+    pub task: TaskFamily,
+    pub seed: u64,
+    pub method: Method,
+    pub success: bool,
+    pub final_error_m: f64,
+    pub duration_s: f64,
+    pub phases: Vec<PhaseMark>,
+    pub failure_reason: Option<String>,
+    pub judgement: String,
+    pub offset_m: [f64; 3],
+    pub click_px: [f64; 2],
+    pub picture: PathBuf,
+    pub frames_seen: u64,
+    pub stage_pids: Vec<(String, u32)>,
+}
+
+fn phase_name(p: TaskPhase) -> &'static str {
+    match p {
+        TaskPhase::Idle => "idle",
+        TaskPhase::LookAround => "look-around",
+        TaskPhase::Servo => "servo",
+        TaskPhase::Primitive => "primitive",
+        TaskPhase::Done => "done",
+        TaskPhase::Failed => "failed",
+    }
+}
+
+fn phase_of(v: u32) -> TaskPhase {
+    match v {
+        1 => TaskPhase::LookAround,
+        2 => TaskPhase::Servo,
+        3 => TaskPhase::Primitive,
+        4 => TaskPhase::Done,
+        5 => TaskPhase::Failed,
+        _ => TaskPhase::Idle,
+    }
+}
+
+/// Runs one episode end to end.
+pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
+    let config = PipelineConfig::load(&opts.config)?;
+    let spec = match &opts.scenes {
+        Some(p) => SceneSpec::load(p)?,
+        None => SceneSpec::default_spec()?,
+    };
+    let kinematics = Arc::new(StretchKinematics::load_default()?);
+    let gripper = Arc::new(GripperModel::load(&kinematics)?);
+    // The evaluator's own copy of the world: same scene and imperfections as the robot's.
+    let truth_world = World::new(&spec, opts.task, opts.seed, kinematics, gripper)?;
+
+    // A private prefix and domain per run: runs never see each other, and cleaning up never
+    // touches another pipeline.
+    let tag = format!("svmrun{}x{}", std::process::id(), opts.seed);
+    let prefix = tag.clone();
+    let domain = format!("{tag}_");
+    let mut extra = StageArgs::new();
+    extra.insert(
+        "robot".into(),
+        vec![
+            "--task".into(),
+            opts.task.name().into(),
+            "--seed".into(),
+            opts.seed.to_string(),
+        ],
+    );
+    if let Some(p) = &opts.scenes {
+        let p = p.to_string_lossy().into_owned();
+        extra.insert(
+            "robot".into(),
+            vec![
+                "--task".into(),
+                opts.task.name().into(),
+                "--seed".into(),
+                opts.seed.to_string(),
+                "--scenes".into(),
+                p.clone(),
+            ],
+        );
+        extra.insert("camera".into(), vec!["--scenes".into(), p]);
+    }
+    let result = {
+        let mut pipeline = Pipeline::start(&config, &prefix, &domain, &extra, opts.log_stages)?;
+        pipeline.wait_ready(Duration::from_secs_f64(config.pipeline.startup_timeout_s))?;
+        let pids: Vec<(String, u32)> = pipeline
+            .stages
+            .iter()
+            .map(|s| (s.name.clone(), s.pid))
+            .collect();
+        let outcome = drive(opts, &prefix, &domain, &truth_world, pids);
+        pipeline.stop();
+        outcome
+    };
+    remove_private_domain(&domain);
+    result
+}
+
+fn drive(
+    opts: &EpisodeOptions,
+    prefix: &str,
+    domain: &str,
+    world: &World,
+    pids: Vec<(String, u32)>,
+) -> anyhow::Result<EpisodeResult> {
+    let mut config = StageConfig::new("evaluator", "sim");
+    config.prefix = prefix.to_string();
+    config.domain = domain.to_string();
+    let mut stage = Stage::start(config)?;
+    let names = stage.names().clone();
+    let frames = stage.input::<RgbdFrame>(&names.camera_rgbd())?;
+    let inpainted = stage.input::<InpaintedFrame>(&names.inpainter_frame())?;
+    let pixels = stage.input::<PixelTarget>(&names.perception_pixel())?;
+    let statuses = stage.input::<TaskStatus>(&names.task_status())?;
+    let truths = stage.input::<SimWorld>(&names.sim_world())?;
+    let mut goals = stage.output::<TaskGoal>(&names.task_goal())?;
+
+    let family = opts.task;
+    let interaction = match family.interaction() {
+        Interaction::Grasp => INTERACTION_GRASP,
+        Interaction::Push => INTERACTION_PUSH,
+    };
+    let mut flags = 0;
+    match opts.method {
+        Method::OpenLoop => flags |= GOAL_FLAG_OPEN_LOOP,
+        Method::SvmNoInpaint => flags |= GOAL_FLAG_NO_INPAINT,
+        Method::Svm => {}
+    }
+    let noise = Normal::new(0.0, world.robot.imperfections().click_noise_px.max(1e-9))
+        .map_err(|e| anyhow::anyhow!("click noise: {e}"))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xc1c4);
+
+    let mut truth: Option<SimWorld> = None;
+    let mut goal_sent: Option<(TaskGoal, Instant)> = None;
+    let mut phases: Vec<PhaseMark> = Vec::new();
+    let mut last_phase = TaskPhase::Idle;
+    let mut terminal: Option<(TaskPhase, String, f64)> = None;
+    let mut snapshots: Vec<Snapshot> = Vec::new();
+    let mut last_snapshot = Instant::now() - Duration::from_secs(10);
+    let mut latest_pixel: Option<PixelTarget> = None;
+    let mut latest_inpainted: Option<(u64, Vec<u8>, Vec<u8>)> = None;
+    let mut frames_seen = 0u64;
+    let mut click = [f64::NAN; 2];
+    let started = Instant::now();
+    let mut done_at: Option<Instant> = None;
+    let mut failure: Option<anyhow::Error> = None;
+
+    let inputs = [
+        frames.listener(),
+        statuses.listener(),
+        truths.listener(),
+        pixels.listener(),
+        inpainted.listener(),
+    ];
+    stage.run(&inputs, &[Duration::from_millis(100)], |wake, _| {
+        let step = (|| -> anyhow::Result<Flow> {
+            match wake {
+                Wake::Input(2) => {
+                    if let Some(t) = truths.latest()? {
+                        truth = Some(*t);
+                    }
+                }
+                Wake::Input(3) => {
+                    pixels.drain(|p| latest_pixel = Some(*p))?;
+                }
+                Wake::Input(4) => {
+                    if let Some(f) = inpainted.latest()? {
+                        let n = f.header.pixels();
+                        latest_inpainted = Some((
+                            f.header.sequence,
+                            f.rgb[..3 * n].to_vec(),
+                            f.mask[..n].to_vec(),
+                        ));
+                    }
+                }
+                Wake::Input(0) => {
+                    let Some(frame) = frames.latest()? else {
+                        return Ok(Flow::Continue);
+                    };
+                    frames_seen += 1;
+                    let h = frame.header;
+                    let Some(t) = truth else {
+                        return Ok(Flow::Continue);
+                    };
+                    let joints = svm_state::joints(&t.true_position);
+                    if goal_sent.is_none() {
+                        // The user clicks the target on this first frame: truth plus click noise.
+                        let Some([u, v]) =
+                            world.project_for_true_joints(&joints, &world.scene.target.point)
+                        else {
+                            anyhow::bail!(
+                                "the target is not in front of the camera at the start pose"
+                            );
+                        };
+                        click = [u + noise.sample(&mut rng), v + noise.sample(&mut rng)];
+                        let goal = TaskGoal {
+                            goal_id: 1,
+                            stamp_ns: monotonic_ns(),
+                            label: Text64::default(),
+                            click_u: click[0],
+                            click_v: click[1],
+                            click_frame_sequence: h.sequence,
+                            interaction,
+                            flags,
+                        };
+                        goals.publish(|g| *g = goal)?;
+                        goal_sent = Some((goal, Instant::now()));
+                    }
+                    if last_snapshot.elapsed() >= Duration::from_millis(400) {
+                        last_snapshot = Instant::now();
+                        let n = h.pixels();
+                        let tool_point = if interaction == INTERACTION_PUSH {
+                            world.push_tip_for_true_joints(&joints)
+                        } else {
+                            world.grasp_center_for_true_joints(&joints)
+                        };
+                        let (inp, mask) = match &latest_inpainted {
+                            Some((_, rgb, mask)) => (Some(rgb.clone()), Some(mask.clone())),
+                            None => (None, None),
+                        };
+                        snapshots.push(Snapshot {
+                            t_s: started.elapsed().as_secs_f64(),
+                            width: h.width,
+                            height: h.height,
+                            rgb: frame.rgb[..3 * n].to_vec(),
+                            inpainted: inp,
+                            mask,
+                            tracked: latest_pixel
+                                .map(|p| ([p.u, p.v], p.status == TargetStatus::Valid as u32)),
+                            true_target: world
+                                .project_for_true_joints(&joints, &world.scene.target.point),
+                            tool: world.project_for_true_joints(&joints, &tool_point),
+                            phase: last_phase,
+                        });
+                    }
+                }
+                Wake::Input(_) => {
+                    let mut newest = None;
+                    statuses.drain(|s| newest = Some(*s))?;
+                    if let (Some(s), Some((goal, sent))) = (newest, goal_sent) {
+                        if s.goal_id == goal.goal_id {
+                            let phase = phase_of(s.phase);
+                            if phase != last_phase {
+                                phases.push(PhaseMark {
+                                    phase: phase_name(phase).into(),
+                                    t_s: sent.elapsed().as_secs_f64(),
+                                });
+                                last_phase = phase;
+                            }
+                            if matches!(phase, TaskPhase::Done | TaskPhase::Failed)
+                                && terminal.is_none()
+                            {
+                                terminal = Some((
+                                    phase,
+                                    s.reason.as_str().to_string(),
+                                    sent.elapsed().as_secs_f64(),
+                                ));
+                                done_at = Some(Instant::now());
+                            }
+                        }
+                    }
+                }
+                Wake::Tick(_) => {
+                    // Let the robot settle and its truth arrive after the end, then stop.
+                    if done_at.is_some_and(|t| t.elapsed() > Duration::from_millis(400)) {
+                        return Ok(Flow::Stop);
+                    }
+                    if started.elapsed().as_secs_f64() > opts.timeout_s {
+                        return Ok(Flow::Stop);
+                    }
+                }
+            }
+            Ok(Flow::Continue)
+        })();
+        match step {
+            Ok(flow) => flow,
+            Err(e) => {
+                failure = Some(e);
+                Flow::Stop
+            }
+        }
+    })?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    // One last look at the truth.
+    if let Some(t) = truths.latest()? {
+        truth = Some(*t);
+    }
+    let Some(t) = truth else {
+        anyhow::bail!("no simulator truth was received from the robot process");
+    };
+    let joints = svm_state::joints(&t.true_position);
+    let contact = (t.contacts > 0).then(|| Contact {
+        point: nalgebra::Point3::from(t.last_contact_point),
+        solid: t.last_contact_solid as usize,
+        object: t.last_contact_object as usize,
+        role: world
+            .scene
+            .solids
+            .get(t.last_contact_solid as usize)
+            .map(|s| s.role)
+            .unwrap_or(svm_sim::geometry::Role::Static),
+        time_s: 0.0,
+    });
+    let judgement = world.judge_from_truth(&joints, contact.as_ref());
+    let (phase, reason, duration) = terminal.unwrap_or((
+        TaskPhase::Failed,
+        "timeout: the servo reported no end".into(),
+        started.elapsed().as_secs_f64(),
+    ));
+    let success = judgement.success && phase == TaskPhase::Done;
+    let failure_reason = if success {
+        None
+    } else if phase == TaskPhase::Failed {
+        Some(reason.clone())
+    } else {
+        Some(format!("imprecise: {}", judgement.reason))
+    };
+    if let Some(s) = snapshots.last_mut() {
+        s.phase = phase;
+    }
+    std::fs::create_dir_all(&opts.out)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", opts.out.display()))?;
+    let picture = opts.out.join(format!(
+        "{}-{}-{}.png",
+        family.name(),
+        opts.seed,
+        method_name(opts.method)
+    ));
+    contact_sheet(&snapshots, 6)
+        .save(&picture)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", picture.display()))?;
+    Ok(EpisodeResult {
+        task: family,
+        seed: opts.seed,
+        method: opts.method,
+        success,
+        final_error_m: judgement.error_m,
+        duration_s: duration,
+        phases,
+        failure_reason,
+        judgement: judgement.reason,
+        offset_m: judgement.offset_m,
+        click_px: click,
+        picture,
+        frames_seen,
+        stage_pids: pids,
+    })
+}
+
+pub fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::Svm => "svm",
+        Method::SvmNoInpaint => "svm-no-inpaint",
+        Method::OpenLoop => "open-loop",
+    }
+}
+
+/// The default pipeline config: `config/sim.toml` of the repository.
+pub fn default_config() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/sim.toml")
+}

@@ -1,0 +1,6 @@
+//! The supervisor and evaluator behind the `svm` CLI.
+
+pub mod episode;
+pub mod picture;
+pub mod pipeline;
+pub mod status;
