@@ -1210,33 +1210,39 @@ impl Scene {
         let mut rng =
             ChaCha8Rng::seed_from_u64(seed ^ (stream.wrapping_mul(0x9e37_79b9_7f4a_7c15)));
 
-        let (height_span, pitch_span) = match family {
+        let (distance_span, height_span, pitch_span) = match family {
             TaskFamily::KnobCabinet => (
+                spec.knob_cabinet.distance_m,
                 spec.knob_cabinet.target_height_m,
                 spec.knob_cabinet.wrist_pitch_rad,
             ),
             TaskFamily::KnobDrawer => (
+                spec.knob_drawer.distance_m,
                 spec.knob_drawer.target_height_m,
                 spec.knob_drawer.wrist_pitch_rad,
             ),
             TaskFamily::HandleCabinet => (
+                spec.handle_cabinet.distance_m,
                 spec.handle_cabinet.target_height_m,
                 spec.handle_cabinet.wrist_pitch_rad,
             ),
             TaskFamily::LightButton => (
+                spec.light_button.distance_m,
                 spec.light_button.target_height_m,
                 spec.light_button.wrist_pitch_rad,
             ),
             TaskFamily::BookPush => (
+                spec.book_push.distance_m,
                 spec.book_push.target_height_m,
                 spec.book_push.wrist_pitch_rad,
             ),
             TaskFamily::ToggleSwitch => (
+                spec.toggle_switch.distance_m,
                 spec.toggle_switch.target_height_m,
                 spec.toggle_switch.wrist_pitch_rad,
             ),
         };
-        let distance = uniform(&mut rng, spec.start.distance_m);
+        let distance = uniform(&mut rng, distance_span);
         let want_height = uniform(&mut rng, height_span);
         let lateral = [
             uniform(&mut rng, spec.start.lateral_m),

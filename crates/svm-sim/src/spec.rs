@@ -54,7 +54,6 @@ pub struct ImperfectionSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StartSpec {
-    pub distance_m: Span,
     pub arm_m: Span,
     pub lateral_m: Span,
     pub vertical_m: Span,
@@ -102,6 +101,7 @@ pub enum ButtonShape {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct KnobCabinetSpec {
+    pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
     pub knob_diameter_m: Span,
@@ -118,6 +118,7 @@ pub struct KnobCabinetSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct KnobDrawerSpec {
+    pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
     pub knob_diameter_m: Span,
@@ -133,6 +134,7 @@ pub struct KnobDrawerSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HandleCabinetSpec {
+    pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
     pub handle_length_m: Span,
@@ -151,6 +153,7 @@ pub struct HandleCabinetSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LightButtonSpec {
+    pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
     pub plate_size_m: Span,
@@ -165,6 +168,7 @@ pub struct LightButtonSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BookPushSpec {
+    pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
     pub book_width_m: Span,
@@ -178,6 +182,7 @@ pub struct BookPushSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ToggleSwitchSpec {
+    pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
     pub plate_width_m: Span,
@@ -361,7 +366,6 @@ impl SceneSpec {
                 return Err(invalid(key, format!("{v} must be zero or positive")));
             }
         }
-        span("start.distance_m", self.start.distance_m, 0.05, 1.0)?;
         span("start.arm_m", self.start.arm_m, 0.0, 0.52)?;
         span("start.lateral_m", self.start.lateral_m, -0.2, 0.2)?;
         span("start.vertical_m", self.start.vertical_m, -0.2, 0.2)?;
@@ -388,6 +392,12 @@ impl SceneSpec {
 
         let pitch = (-1.57, 0.56);
         let k = &self.knob_cabinet;
+        span(
+            "knob-cabinet.distance_m",
+            self.knob_cabinet.distance_m,
+            0.05,
+            1.0,
+        )?;
         span("knob-cabinet.target_height_m", k.target_height_m, 0.1, 1.6)?;
         span(
             "knob-cabinet.wrist_pitch_rad",
@@ -416,6 +426,12 @@ impl SceneSpec {
         count("knob-cabinet.distractors", k.distractors)?;
 
         let k = &self.knob_drawer;
+        span(
+            "knob-drawer.distance_m",
+            self.knob_drawer.distance_m,
+            0.05,
+            1.0,
+        )?;
         span("knob-drawer.target_height_m", k.target_height_m, 0.1, 1.6)?;
         span(
             "knob-drawer.wrist_pitch_rad",
@@ -476,6 +492,12 @@ impl SceneSpec {
         count("handle-cabinet.distractors", h.distractors)?;
 
         let b = &self.light_button;
+        span(
+            "light-button.distance_m",
+            self.light_button.distance_m,
+            0.05,
+            1.0,
+        )?;
         span("light-button.target_height_m", b.target_height_m, 0.1, 1.6)?;
         span(
             "light-button.wrist_pitch_rad",
@@ -514,6 +536,7 @@ impl SceneSpec {
         }
 
         let b = &self.book_push;
+        span("book-push.distance_m", self.book_push.distance_m, 0.05, 1.0)?;
         span("book-push.target_height_m", b.target_height_m, 0.1, 1.6)?;
         span(
             "book-push.wrist_pitch_rad",
@@ -529,6 +552,12 @@ impl SceneSpec {
         count("book-push.books_each_side", b.books_each_side)?;
 
         let t = &self.toggle_switch;
+        span(
+            "toggle-switch.distance_m",
+            self.toggle_switch.distance_m,
+            0.05,
+            1.0,
+        )?;
         span("toggle-switch.target_height_m", t.target_height_m, 0.1, 1.6)?;
         span(
             "toggle-switch.wrist_pitch_rad",

@@ -54,9 +54,76 @@ pub enum LoadMeshError {
 pub struct GripperModel {
     pub meshes: Vec<(LinkId, LinkMesh)>,
     pub contact_points: Vec<(LinkId, Point3<f64>)>,
-    /// The push-tool tip in the `link_grasp_center` frame: where the closed fingertip pads
-    /// reach furthest along the gripper's pointing axis (its x axis), found from the meshes.
+    /// Where the closed fingertip pads reach furthest along the gripper's pointing axis (the
+    /// `link_grasp_center` x axis), in that frame, found from the meshes.
+    pub fingertip_reach_in_grasp: Point3<f64>,
+    /// The rigid push tool the gripper holds for pushing tasks.
+    pub push_tool: PushTool,
+    /// The push-tool tip in the `link_grasp_center` frame.
     pub push_tip_in_grasp: Point3<f64>,
+}
+
+/// A rigid push tool held between the closed fingertips (DESIGN.md §1: pushing tasks use a
+/// rigid push-tool tip): a rod along the gripper's pointing axis.
+#[derive(Clone, Debug)]
+pub struct PushTool {
+    pub mesh: LinkMesh,
+    /// Contact sample points in the `link_grasp_center` frame.
+    pub contact_points: Vec<Point3<f64>>,
+}
+
+/// Push-tool rod radius and how far it reaches past `link_grasp_center` (m).
+pub const PUSH_TOOL_RADIUS_M: f64 = 0.005;
+pub const PUSH_TOOL_REACH_M: f64 = 0.06;
+
+impl PushTool {
+    fn new() -> Self {
+        let start = -0.01;
+        let length = PUSH_TOOL_REACH_M - start;
+        let solid = crate::geometry::Solid {
+            shape: crate::geometry::Shape::Cylinder {
+                radius: PUSH_TOOL_RADIUS_M,
+                half_height: 0.5 * length,
+            },
+            odom_from_solid: Isometry3::from_parts(
+                nalgebra::Translation3::new(start + 0.5 * length, 0.0, 0.0),
+                nalgebra::UnitQuaternion::from_axis_angle(
+                    &nalgebra::Vector3::y_axis(),
+                    std::f64::consts::FRAC_PI_2,
+                ),
+            ),
+            material: 0,
+            role: Role::Static,
+            object: 0,
+        };
+        let mut soup = TriangleSoup::default();
+        solid.tessellate(0, &mut soup);
+        let mut contact_points = vec![Point3::new(PUSH_TOOL_REACH_M, 0.0, 0.0)];
+        for k in 0..8 {
+            let a = k as f64 / 8.0 * std::f64::consts::TAU;
+            let (y, z) = (PUSH_TOOL_RADIUS_M * a.cos(), PUSH_TOOL_RADIUS_M * a.sin());
+            let mut x = PUSH_TOOL_REACH_M;
+            while x > 0.0 {
+                contact_points.push(Point3::new(x, y, z));
+                x -= 0.005;
+            }
+            contact_points.push(Point3::new(PUSH_TOOL_REACH_M, 0.5 * y, 0.5 * z));
+        }
+        Self {
+            mesh: LinkMesh {
+                name: "push_tool".into(),
+                soup,
+                material: Material {
+                    kind: MaterialKind::Plastic,
+                    base: [0.75, 0.72, 0.66],
+                    accent: [0.0; 3],
+                    frequency: 1.0,
+                    seed: 99,
+                },
+            },
+            contact_points,
+        }
+    }
 }
 
 fn load_stl(path: &std::path::Path) -> Result<Vec<stl_io::Triangle>, LoadMeshError> {
@@ -137,7 +204,7 @@ impl GripperModel {
                 },
             ));
         }
-        // The push tip: with the gripper closed, the furthest fingertip vertex along the grasp
+        // The fingertips' reach: with the gripper closed, the furthest fingertip vertex along the grasp
         // frame's x axis (the fingers' pointing direction), on the gripper's mid-line.
         let closed = StretchJoints {
             gripper: svm_kinematics::stretch::GRIPPER_CLOSED,
@@ -160,7 +227,9 @@ impl GripperModel {
         Ok(Self {
             meshes,
             contact_points,
-            push_tip_in_grasp: Point3::new(reach, 0.0, 0.0),
+            fingertip_reach_in_grasp: Point3::new(reach, 0.0, 0.0),
+            push_tool: PushTool::new(),
+            push_tip_in_grasp: Point3::new(PUSH_TOOL_REACH_M, 0.0, 0.0),
         })
     }
 }
@@ -300,12 +369,16 @@ impl World {
 
     fn render_poses(&mut self, frame: &mut Frame) {
         let odom_from_camera = self.poses[self.robot.kinematics().links.camera.0];
-        let robot: Vec<(Isometry3<f64>, &LinkMesh)> = self
+        let mut robot: Vec<(Isometry3<f64>, &LinkMesh)> = self
             .gripper
             .meshes
             .iter()
             .map(|(link, mesh)| (self.poses[link.0], mesh))
             .collect();
+        if self.holds_push_tool() {
+            let grasp = self.poses[self.robot.kinematics().links.grasp_center.0];
+            robot.push((grasp, &self.gripper.push_tool.mesh));
+        }
         let request = RenderRequest {
             intrinsics: self.intrinsics,
             camera: &self.spec.camera,
@@ -323,6 +396,11 @@ impl World {
         };
         self.renderer.render(&request, frame);
         self.frame_count += 1;
+    }
+
+    /// Push tasks are done with the rigid push tool between the closed fingertips.
+    pub fn holds_push_tool(&self) -> bool {
+        self.scene.target.interaction == Interaction::Push
     }
 
     /// The true camera pose.
@@ -345,8 +423,19 @@ impl World {
         self.time_s += dt;
         self.robot.true_link_poses(&mut self.poses);
         let mut deepest: Option<(f64, Point3<f64>, usize)> = None;
-        for (link, p) in &self.gripper.contact_points {
-            let world = self.poses[link.0] * p;
+        let grasp = self.poses[self.robot.kinematics().links.grasp_center.0];
+        let tool_points = self
+            .holds_push_tool()
+            .then_some(&self.gripper.push_tool.contact_points)
+            .into_iter()
+            .flatten()
+            .map(|p| grasp * p);
+        let finger_points = self
+            .gripper
+            .contact_points
+            .iter()
+            .map(|(link, p)| self.poses[link.0] * p);
+        for world in tool_points.chain(finger_points) {
             let (d, solid) = self.scene.signed_distance(&world);
             if d < 0.0 && deepest.is_none_or(|(best, _, _)| d < best) {
                 deepest = Some((d, world, solid));

@@ -213,3 +213,22 @@ pub fn track_point_checked(
     let err = ((back[0] - p[0]).powi(2) + (back[1] - p[1]).powi(2)).sqrt();
     (err <= params.max_fb_error).then_some(q)
 }
+
+/// Shi–Tomasi score of the window around `p`: the smaller eigenvalue of the structure tensor
+/// per window pixel. Points with more texture track better.
+pub fn corner_score(img: &Gray, p: [f32; 2], half_window: usize) -> f32 {
+    let hw = half_window as isize;
+    let (mut gxx, mut gxy, mut gyy) = (0.0f32, 0.0f32, 0.0f32);
+    for dy in -hw..=hw {
+        for dx in -hw..=hw {
+            let (x, y) = (p[0] + dx as f32, p[1] + dy as f32);
+            let ix = 0.5 * (img.sample(x + 1.0, y) - img.sample(x - 1.0, y));
+            let iy = 0.5 * (img.sample(x, y + 1.0) - img.sample(x, y - 1.0));
+            gxx += ix * ix;
+            gxy += ix * iy;
+            gyy += iy * iy;
+        }
+    }
+    let n = ((2 * hw + 1) * (2 * hw + 1)) as f32;
+    0.5 * (gxx + gyy - ((gxx - gyy).powi(2) + 4.0 * gxy * gxy).sqrt()) / n
+}

@@ -5,7 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::klt::{track_point_checked, Gray, LkParams, Pyramid};
+use crate::klt::{corner_score, track_point_checked, Gray, LkParams, Pyramid};
 
 /// Tracker parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,6 +32,9 @@ impl Default for TrackerParams {
         }
     }
 }
+
+/// Distance to the gripper mask within which a failing track counts as occluded, not lost.
+pub const NEAR_MASK_PX: f32 = 15.0;
 
 /// The result of one update.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,26 +81,45 @@ impl PointTracker {
         tracker
     }
 
+    /// Tops the points up to the configured count: random candidates in a disc around the
+    /// target (widening while the gripper covers part of it), off the mask, best-textured
+    /// first (Shi–Tomasi score), since flat paint and plastic give LK nothing to hold on to.
     fn refill(&mut self, mask: Option<&[u8]>) {
-        let (w, h) = (
-            self.previous.levels[0].width as f32,
-            self.previous.levels[0].height as f32,
-        );
-        let width = self.previous.levels[0].width;
+        let level = &self.previous.levels[0];
+        let (w, h) = (level.width as f32, level.height as f32);
+        let width = level.width;
+        let wanted = (self.params.points + 1).saturating_sub(self.points.len());
+        if wanted == 0 {
+            return;
+        }
+        let mut candidates: Vec<(f32, [f32; 2])> = Vec::new();
         let mut tries = 0;
-        while self.points.len() < self.params.points + 1 && tries < 20 * self.params.points {
+        while candidates.len() < 4 * wanted && tries < 40 * wanted {
             tries += 1;
-            // Widen the disc as tries fail (e.g. while the gripper covers part of it).
-            let radius =
-                self.params.radius_px * (1.0 + tries as f32 / (4.0 * self.params.points as f32));
+            let radius = self.params.radius_px * (1.0 + tries as f32 / (8.0 * wanted as f32));
             let r = radius * self.rng.random::<f32>().sqrt();
             let a = self.rng.random::<f32>() * std::f32::consts::TAU;
             let p = [self.target[0] + r * a.cos(), self.target[1] + r * a.sin()];
-            let masked = mask.is_some_and(|m| m[p[1] as usize * width + p[0] as usize] > 0);
-            if p[0] > 8.0 && p[1] > 8.0 && p[0] < w - 8.0 && p[1] < h - 8.0 && !masked {
-                self.points.push(p);
+            if !(p[0] > 8.0 && p[1] > 8.0 && p[0] < w - 8.0 && p[1] < h - 8.0) {
+                continue;
             }
+            if mask.is_some_and(|m| m[p[1] as usize * width + p[0] as usize] > 0) {
+                continue;
+            }
+            candidates.push((corner_score(level, p, self.params.lk.half_window), p));
         }
+        candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+        self.points
+            .extend(candidates.into_iter().take(wanted).map(|(_, p)| p));
+    }
+
+    /// In the mask or within [`NEAR_MASK_PX`] of it: the gripper's edge hides the points
+    /// around the target before the target itself.
+    fn near_mask(&self, mask: Option<&[u8]>, p: [f32; 2]) -> bool {
+        let d = NEAR_MASK_PX;
+        [[0.0, 0.0], [0.0, d], [d, 0.0], [-d, 0.0], [0.0, -d]]
+            .iter()
+            .any(|o| self.in_mask(mask, [p[0] + o[0], p[1] + o[1]]))
     }
 
     fn in_mask(&self, mask: Option<&[u8]>, p: [f32; 2]) -> bool {
@@ -166,7 +188,7 @@ impl PointTracker {
             ((visible.len() as f32 * self.params.min_inlier_fraction).ceil() as usize).max(5);
         self.previous = next;
         if inliers.len() < needed {
-            if self.in_mask(mask, self.target) {
+            if self.near_mask(mask, self.target) {
                 // The target went behind the gripper and the scene around it is covered or
                 // untextured: its position is unknown but it is not lost.
                 return TrackUpdate {

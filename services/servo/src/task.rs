@@ -59,8 +59,8 @@ impl Default for TaskParams {
             gripper_closed_rad: -0.01,
             timeout_s: 60.0,
             command_validity_s: 0.25,
-            // The SG3 fingertip pads reach 7.9 mm past link_grasp_center when closed.
-            push_tip_in_grasp: [0.0079, 0.0, 0.0],
+            // The rigid push tool held by the closed SG3 reaches 6 cm past link_grasp_center.
+            push_tip_in_grasp: [0.06, 0.0, 0.0],
         }
     }
 }

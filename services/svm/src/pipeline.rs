@@ -137,15 +137,20 @@ impl PipelineConfig {
     }
 }
 
-/// Where the stage binaries are: next to the running `svm` executable, else on PATH.
+/// Where the stage binaries are: next to the running executable (or one folder up, for test
+/// executables in `target/<profile>/deps`), else on PATH.
 pub fn resolve_binary(name: &str) -> PathBuf {
-    let beside = std::env::current_exe()
-        .ok()
-        .and_then(|exe| exe.parent().map(|d| d.join(name)));
-    match beside {
-        Some(p) if p.exists() => p,
-        _ => PathBuf::from(name),
-    }
+    let exe = std::env::current_exe().ok();
+    let dir = exe.as_deref().and_then(Path::parent);
+    let candidates = [
+        dir.map(|d| d.join(name)),
+        dir.and_then(Path::parent).map(|d| d.join(name)),
+    ];
+    candidates
+        .into_iter()
+        .flatten()
+        .find(|p| p.exists())
+        .unwrap_or_else(|| PathBuf::from(name))
 }
 
 /// Something that happened to a child.
