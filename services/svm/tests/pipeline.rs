@@ -1,0 +1,176 @@
+//! The whole pipeline as separate OS processes through the supervisor code: a light-button
+//! episode judged from simulator truth, and a killed servo whose robot stops by itself.
+//! Each test uses its own service prefix and iceoryx2 domain and removes them afterwards.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use shm_types::{
+    monotonic_ns, RobotState, StageHealth, TaskGoal, TaskStatus, INTERACTION_PUSH,
+    ROBOT_FLAG_DEADLINE_STOP,
+};
+use svm::pipeline::{remove_private_domain, Pipeline, PipelineConfig, StageArgs};
+use svm_stage::{Stage, StageConfig};
+
+fn config_path() -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/sim.toml"
+    ))
+}
+
+fn shm_files(prefix: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_light_button_episode_succeeds_through_separate_processes() {
+    let out_dir = std::env::temp_dir().join(format!("svm-it-run-{}", std::process::id()));
+    let output = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args(["run", "--task", "light-button", "--seed", "3", "--out"])
+        .arg(&out_dir)
+        .output();
+    let output = match output {
+        Ok(o) => o,
+        Err(e) => panic!("cannot run svm: {e}"),
+    };
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "svm run failed: {stderr}");
+    let result: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap_or_default();
+    assert_eq!(result["success"], true, "{result}\n{stderr}");
+    assert!(
+        result["final_error_m"].as_f64().unwrap_or(1.0) < 0.02,
+        "{result}"
+    );
+    let phases: Vec<&str> = result["phases"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|p| p["phase"].as_str())
+        .collect();
+    assert_eq!(
+        phases,
+        ["look-around", "servo", "primitive", "done"],
+        "{result}"
+    );
+    // Six stages, six distinct PIDs, none of them this process or the supervisor.
+    let pids: Vec<u64> = result["stage_pids"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|p| p[1].as_u64())
+        .collect();
+    assert_eq!(pids.len(), 6, "{result}");
+    let mut unique = pids.clone();
+    unique.sort_unstable();
+    unique.dedup();
+    assert_eq!(unique.len(), 6);
+    assert!(pids.iter().all(|&p| p != std::process::id() as u64));
+    let picture = result["picture"]
+        .as_str()
+        .map(PathBuf::from)
+        .unwrap_or_default();
+    assert!(
+        image::open(&picture).is_ok(),
+        "picture {}",
+        picture.display()
+    );
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
+#[test]
+fn killing_the_servo_stops_the_robot_within_the_command_deadline(
+) -> Result<(), Box<dyn std::error::Error>> {
+    let config = PipelineConfig::load(&config_path())?;
+    let prefix = format!("svmkill{}", std::process::id());
+    let domain = format!("svmkill{}_", std::process::id());
+    let mut extra = StageArgs::new();
+    extra.insert(
+        "robot".into(),
+        ["--task", "book-push", "--seed", "2"]
+            .map(String::from)
+            .to_vec(),
+    );
+    {
+        let mut pipeline = Pipeline::start(&config, &prefix, &domain, &extra, false)?;
+        pipeline.wait_ready(Duration::from_secs(30))?;
+        let mut observer_config = StageConfig::new("test", "test");
+        observer_config.prefix = prefix.clone();
+        observer_config.domain = domain.clone();
+        let observer = Stage::start(observer_config)?;
+        let names = observer.names().clone();
+        let states = observer.input::<RobotState>(&names.robot_state())?;
+        let statuses = observer.input::<TaskStatus>(&names.task_status())?;
+        let servo_health = observer.input::<StageHealth>(&names.health("servo"))?;
+        let mut goals = observer.output::<TaskGoal>(&names.task_goal())?;
+        // A goal on the image centre (a book spine there is enough for the servo to move).
+        goals.publish(|g| {
+            g.goal_id = 7;
+            g.stamp_ns = monotonic_ns();
+            g.click_u = 320.0;
+            g.click_v = 200.0;
+            g.interaction = INTERACTION_PUSH;
+        })?;
+        // Wait until the robot moves under the servo's commands.
+        let start = Instant::now();
+        let mut moving = false;
+        while start.elapsed() < Duration::from_secs(20) && !moving {
+            if let Some(s) = states.latest()? {
+                moving = s.velocity[..7].iter().any(|v| v.abs() > 0.005);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(moving, "the servo never moved the robot");
+        let _ = statuses.drain(|_| {});
+        let servo_pid = servo_health.latest()?.map(|h| h.pid).unwrap_or(0);
+        let expected = pipeline
+            .stages
+            .iter()
+            .find(|s| s.name == "servo")
+            .map(|s| s.pid)
+            .unwrap_or(1);
+        assert_eq!(
+            servo_pid, expected,
+            "the servo's heartbeat names the process we started"
+        );
+        // SAFETY: SIGKILL to the servo process this test's pipeline started.
+        unsafe { libc::kill(servo_pid as i32, libc::SIGKILL) };
+        let killed = Instant::now();
+        let mut stopped = None;
+        while killed.elapsed() < Duration::from_secs(3) && stopped.is_none() {
+            if let Some(s) = states.latest()? {
+                if s.flags & ROBOT_FLAG_DEADLINE_STOP != 0
+                    && s.velocity.iter().all(|v| v.abs() < 1e-9)
+                {
+                    stopped = Some(killed.elapsed());
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let Some(after) = stopped else {
+            return Err("the robot kept moving after the servo died".into());
+        };
+        // The last command was valid for 0.25 s; then the robot ramps down within its
+        // acceleration limits (at most 0.06 m/s at 0.5 m/s²: 0.12 s).
+        assert!(
+            after < Duration::from_millis(250 + 200 + 100),
+            "stopped {after:?} after the kill"
+        );
+        pipeline.stop();
+    }
+    remove_private_domain(&domain);
+    assert_eq!(
+        shm_files(&domain),
+        Vec::<String>::new(),
+        "iceoryx2 resources left behind"
+    );
+    Ok(())
+}
