@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The main job: build the `svm` binary and render the wrist camera of all six task families
-# of the simulated world, with a picture of what the camera saw.
+# The main job: build the SVM binaries, run one simulated light-button episode end to end
+# through the real multi-process pipeline, and render the wrist camera of all six task
+# families.
 #
 # Usage: scripts/demo.sh [SEED] [OUT_DIR]
 set -euo pipefail
@@ -8,10 +9,13 @@ cd "$(dirname "$0")/.."
 seed="${1:-0}"
 out="${2:-out/demo}"
 
-cargo build --release --locked -p svm
-./target/release/svm sim render --task all --seed "$seed" --out "$out"
-./target/release/svm bench render --frames 30 --out "$out"
+mkdir -p "$(dirname "$out")"
+cargo build --release --locked --workspace --bins
+./target/release/svm run --task light-button --seed "$seed" --out "$out" | tee "$out.json"
+./target/release/svm sim render --task all --seed "$seed" --out "$out/scenes" > /dev/null
 echo
-echo "Picture: $out/overview.png (top: RGB with the gripper mask outlined in red and the true"
-echo "target pixel as a green cross; bottom: depth in false colour, black = no depth)."
-echo "Per family: $out/FAMILY/{rgb.png,depth.png,mask.png,meta.json}."
+echo "Episode result: $out.json"
+echo "Episode picture: $out/light-button-$seed-svm.png (top: wrist frames over time with the"
+echo "  gripper mask in red, the tracked target in yellow, the true target in green, the tool"
+echo "  tip in blue, and a phase bar; bottom: the same frames after the inpainter)."
+echo "Scenes: $out/scenes/overview.png (one start view per task family)."

@@ -2,3 +2,4 @@
 //! simulator truth) and the inpainting backends.
 
 pub mod mask;
+pub mod reproject;

@@ -1,18 +1,24 @@
-//! `svm-inpainter`: the inpainter stage. Backend `passthrough`: the frame unchanged, with the
-//! coarse gripper mask attached for the lifter.
+//! `svm-inpainter`: the inpainter stage. Backends: `passthrough` (the frame unchanged, with
+//! the coarse gripper mask attached) and `reproject` (the mask painted from earlier frames).
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use shm_types::{monotonic_ns, InpaintedFrame, RgbdFrame, RobotState};
+use shm_types::{monotonic_ns, InpaintedFrame, RgbdFrame, RobotState, MAX_INPAINT_SOURCES};
 use svm_inpainter::mask::{GripperMask, MaskConfig};
+use svm_inpainter::reproject::{KeptFrame, Reprojector};
+use svm_kinematics::StretchKinematics;
 use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_state::StateHistory;
 
 #[derive(Parser)]
 #[command(name = "svm-inpainter", about = "SVM inpainter stage")]
 struct Args {
-    /// Backend: `passthrough`.
-    #[arg(long, default_value = "passthrough")]
+    /// Backend: `passthrough` or `reproject`.
+    #[arg(long, default_value = "reproject")]
     backend: String,
+    /// Frames kept for `reproject` (the paper: 10).
+    #[arg(long, default_value_t = 10)]
+    history: usize,
     #[arg(long, default_value = "svm")]
     prefix: String,
     #[arg(long, default_value = "")]
@@ -29,12 +35,21 @@ fn main() {
 }
 
 fn run(args: Args) -> Result<()> {
-    if args.backend != "passthrough" {
+    let reproject = match args.backend.as_str() {
+        "passthrough" => false,
+        "reproject" => true,
+        other => bail!("unknown inpainter backend `{other}`; available: passthrough, reproject"),
+    };
+    if args.history == 0 || args.history > MAX_INPAINT_SOURCES {
         bail!(
-            "unknown inpainter backend `{}`; available: passthrough",
-            args.backend
+            "--history {} must lie in [1, {MAX_INPAINT_SOURCES}]",
+            args.history
         );
     }
+    let kinematics = StretchKinematics::load_default()?;
+    let mut reprojector = Reprojector::new(args.history);
+    let mut history = StateHistory::new(300);
+
     let mut config = StageConfig::new("inpainter", &args.backend);
     config.prefix = args.prefix;
     config.domain = args.domain;
@@ -54,9 +69,10 @@ fn run(args: Args) -> Result<()> {
             let result = (|| -> Result<()> {
                 match wake {
                     Wake::Input(1) => {
-                        if let Some(s) = states.latest()? {
+                        states.drain(|s| {
                             gripper = s.position[8];
-                        }
+                            history.push(s);
+                        })?;
                     }
                     Wake::Input(_) => {
                         let Some(frame) = frames.latest()? else {
@@ -80,12 +96,45 @@ fn run(args: Args) -> Result<()> {
                         };
                         let mask = m.for_gripper(gripper);
                         let n = h.pixels();
+                        // The camera pose at capture time, from the robot-state history.
+                        let pose = history
+                            .at(h.capture_ns)
+                            .ok()
+                            .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
+                        let kept = match (reproject, pose) {
+                            (true, Some(odom_from_camera)) => Some(KeptFrame {
+                                sequence: h.sequence,
+                                width: w as usize,
+                                height: hh as usize,
+                                rgb: frame.rgb[..3 * n].to_vec(),
+                                depth: frame.depth[..n].to_vec(),
+                                mask: mask[..n].to_vec(),
+                                depth_scale_m: h.depth_scale_m,
+                                intrinsics: h.intrinsics,
+                                odom_from_camera,
+                            }),
+                            _ => None,
+                        };
+                        let sources = reprojector.sources();
                         out.publish(|o| {
                             o.header = h;
                             o.rgb[..3 * n].copy_from_slice(&frame.rgb[..3 * n]);
                             o.depth[..n].copy_from_slice(&frame.depth[..n]);
                             o.mask[..n].copy_from_slice(&mask[..n]);
-                            o.inpainted = 0;
+                            if let Some(kept) = &kept {
+                                let report = reprojector.inpaint(
+                                    kept,
+                                    &mut o.rgb[..3 * n],
+                                    &mut o.depth[..n],
+                                );
+                                o.inpainted = 1;
+                                o.filled_from_sources = report.from_sources;
+                                o.filled_by_fallback = report.by_fallback;
+                                o.source_count = sources.len().min(MAX_INPAINT_SOURCES) as u32;
+                                for (slot, seq) in o.source_sequences.iter_mut().zip(&sources) {
+                                    *slot = *seq;
+                                }
+                            }
                             o.header.trace.inpainted_ns = monotonic_ns();
                         })?;
                         stats.dropped = frames.skipped();

@@ -107,7 +107,13 @@ fn phase_of(v: u32) -> TaskPhase {
 
 /// Runs one episode end to end.
 pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
-    let config = PipelineConfig::load(&opts.config)?;
+    let mut config = PipelineConfig::load(&opts.config)?;
+    if opts.method == Method::SvmNoInpaint {
+        // SVM without inpainting: the same pipeline with the inpainter passing frames through.
+        for stage in config.stages.iter_mut().filter(|s| s.name == "inpainter") {
+            stage.backend = "passthrough".into();
+        }
+    }
     let spec = match &opts.scenes {
         Some(p) => SceneSpec::load(p)?,
         None => SceneSpec::default_spec()?,
@@ -147,6 +153,9 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
         );
         extra.insert("camera".into(), vec!["--scenes".into(), p]);
     }
+    // Declared before the pipeline, so that it is removed after every process of it stopped,
+    // on the error paths too.
+    let _domain_guard = PrivateDomain(domain.clone());
     let result = {
         let mut pipeline = Pipeline::start(&config, &prefix, &domain, &extra, opts.log_stages)?;
         pipeline.wait_ready(Duration::from_secs_f64(config.pipeline.startup_timeout_s))?;
@@ -159,8 +168,16 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
         pipeline.stop();
         outcome
     };
-    remove_private_domain(&domain);
     result
+}
+
+/// Removes a private iceoryx2 domain when dropped.
+struct PrivateDomain(String);
+
+impl Drop for PrivateDomain {
+    fn drop(&mut self) {
+        remove_private_domain(&self.0);
+    }
 }
 
 fn drive(

@@ -281,3 +281,89 @@ fn bench_render_prints_a_table() {
         "{text}"
     );
 }
+
+#[test]
+fn bad_pipeline_input_gives_one_clear_error() {
+    let dir = temp_dir("pipeline");
+    let _ = std::fs::create_dir_all(&dir);
+    let shipped = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/sim.toml"
+    ))
+    .unwrap_or_default();
+    let write = |name: &str, text: String| {
+        let path = dir.join(name);
+        let _ = std::fs::write(&path, text);
+        path.to_string_lossy().into_owned()
+    };
+    let unknown_key = write(
+        "unknown_key.toml",
+        shipped.replace(
+            "startup_timeout_s = 20.0",
+            "startup_timeout_s = 20.0\nstartup_timout = 3",
+        ),
+    );
+    let unknown_stage = write(
+        "unknown_stage.toml",
+        shipped.replace("name = \"lifter\"", "name = \"lifer\""),
+    );
+    let unknown_backend = write(
+        "unknown_backend.toml",
+        shipped.replace("backend = \"tracker:klt\"", "backend = \"detector:yolo\""),
+    );
+    let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        (
+            vec!["run", "--task", "light-button", "--config", &unknown_key],
+            vec![&unknown_key, "startup_timout"],
+        ),
+        (
+            vec!["run", "--task", "light-button", "--config", &unknown_stage],
+            vec![&unknown_stage, "stages[4].name", "unknown stage `lifer`"],
+        ),
+        (
+            vec![
+                "run",
+                "--task",
+                "light-button",
+                "--config",
+                "/nonexistent/sim.toml",
+            ],
+            vec!["cannot read pipeline config /nonexistent/sim.toml"],
+        ),
+        (
+            vec![
+                "run",
+                "--task",
+                "light-button",
+                "--config",
+                &unknown_backend,
+            ],
+            vec![
+                "stage `perception` exited during start-up",
+                "unknown perception backend `detector:yolo`; available: tracker:klt",
+            ],
+        ),
+        (
+            vec!["run", "--task", "light-button", "--method", "fast"],
+            vec!["unknown method `fast`"],
+        ),
+        (
+            vec!["run", "--task", "knob-cabinet"],
+            vec!["needs a detector"],
+        ),
+    ];
+    for (args, messages) in cases {
+        let out = svm(&args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let err = stderr(&out);
+        for m in messages {
+            assert!(err.contains(m), "{args:?}: expected `{m}` in: {err}");
+        }
+        assert_eq!(
+            err.lines().filter(|l| l.starts_with("error")).count(),
+            1,
+            "{args:?}: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,378 @@
+//! The `reproject` inpainter: the gripper painted out with what earlier frames saw behind it.
+//!
+//! The most recent frames are kept with their camera poses (interpolated from robot state at
+//! each capture time). Their unmasked pixels with valid depth are forward-warped into the
+//! current view (z-buffered; the most recent frame first, so newer content wins), filling the
+//! mask's pixels and their depth. What no frame saw is filled by a fast-marching-order fill:
+//! pixels are visited from the mask's edge inwards and each takes the distance-weighted mean
+//! of its known neighbours (Telea's order and weights without the gradient term).
+
+use std::collections::VecDeque;
+
+use nalgebra::{Isometry3, Point3};
+use shm_types::Intrinsics;
+
+/// A kept frame.
+#[derive(Clone, Debug)]
+pub struct KeptFrame {
+    pub sequence: u64,
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+    pub depth: Vec<u16>,
+    pub mask: Vec<u8>,
+    pub depth_scale_m: f64,
+    pub intrinsics: Intrinsics,
+    pub odom_from_camera: Isometry3<f64>,
+}
+
+/// What an inpainting did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct InpaintReport {
+    pub masked: u32,
+    pub from_sources: u32,
+    pub by_fallback: u32,
+    pub sources_used: u32,
+}
+
+/// The frame history and the warping.
+pub struct Reprojector {
+    history: VecDeque<KeptFrame>,
+    capacity: usize,
+    zbuffer: Vec<f32>,
+}
+
+impl Reprojector {
+    /// Keeps `capacity` frames (the paper: 10).
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            history: VecDeque::with_capacity(capacity),
+            capacity: capacity.max(1),
+            zbuffer: Vec::new(),
+        }
+    }
+
+    /// Sequence numbers of the kept frames, most recent first.
+    pub fn sources(&self) -> Vec<u64> {
+        self.history.iter().rev().map(|f| f.sequence).collect()
+    }
+
+    /// Paints the masked pixels of `current` (rgb and depth, in place) from the kept frames,
+    /// then keeps `current` (as received, before painting) for the frames after it.
+    pub fn inpaint(
+        &mut self,
+        current: &KeptFrame,
+        rgb: &mut [u8],
+        depth: &mut [u16],
+    ) -> InpaintReport {
+        let (w, h) = (current.width, current.height);
+        let n = w * h;
+        let mut report = InpaintReport {
+            masked: current.mask[..n].iter().filter(|&&m| m > 0).count() as u32,
+            ..InpaintReport::default()
+        };
+        self.zbuffer.clear();
+        self.zbuffer.resize(n, f32::INFINITY);
+        let mut filled = vec![false; n];
+        let camera_from_odom = current.odom_from_camera.inverse();
+        let k = current.intrinsics;
+        for source in self.history.iter().rev() {
+            if source.width != w || source.height != h {
+                continue;
+            }
+            let current_from_source = (camera_from_odom * source.odom_from_camera).cast::<f32>();
+            let ks = source.intrinsics;
+            let mut used = false;
+            // Pixels of this frame that land in the mask are z-buffered among themselves;
+            // pixels already filled by a newer frame (z frozen at -inf) are kept.
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    if source.mask[i] > 0 || source.depth[i] == 0 {
+                        continue;
+                    }
+                    let z = (source.depth[i] as f64 * source.depth_scale_m) as f32;
+                    let p = Point3::new(
+                        ((x as f64 - ks.cx) / ks.fx) as f32 * z,
+                        ((y as f64 - ks.cy) / ks.fy) as f32 * z,
+                        z,
+                    );
+                    let q = current_from_source * p;
+                    if q.z <= 0.01 {
+                        continue;
+                    }
+                    // A 2×2 splat: the view moves closer during an approach, and single-pixel
+                    // splats would leave cracks when the surface is magnified.
+                    let u = k.fx as f32 * q.x / q.z + k.cx as f32;
+                    let v = k.fy as f32 * q.y / q.z + k.cy as f32;
+                    let (u0, v0) = (u.floor(), v.floor());
+                    for (du, dv) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+                        let (uu, vv) = (u0 + du, v0 + dv);
+                        if uu < 0.0 || vv < 0.0 || uu >= w as f32 || vv >= h as f32 {
+                            continue;
+                        }
+                        let j = vv as usize * w + uu as usize;
+                        if current.mask[j] == 0 || self.zbuffer[j] == f32::NEG_INFINITY {
+                            continue;
+                        }
+                        if q.z < self.zbuffer[j] {
+                            self.zbuffer[j] = q.z;
+                            rgb[3 * j..3 * j + 3].copy_from_slice(&source.rgb[3 * i..3 * i + 3]);
+                            depth[j] = (q.z as f64 / current.depth_scale_m)
+                                .round()
+                                .clamp(1.0, u16::MAX as f64)
+                                as u16;
+                            filled[j] = true;
+                            used = true;
+                        }
+                    }
+                }
+            }
+            // Freeze what this frame filled: older frames only fill what is still empty.
+            for (z, &f) in self.zbuffer.iter_mut().zip(&filled) {
+                if f {
+                    *z = f32::NEG_INFINITY;
+                }
+            }
+            if used {
+                report.sources_used += 1;
+            }
+        }
+        report.from_sources = filled.iter().filter(|&&f| f).count() as u32;
+        report.by_fallback = fill_holes(current, &mut filled, rgb, depth);
+
+        if self.history.len() == self.capacity {
+            self.history.pop_front();
+        }
+        self.history.push_back(current.clone());
+        report
+    }
+}
+
+/// Fills masked pixels not yet `filled`, from the edge inwards; returns how many it filled.
+fn fill_holes(current: &KeptFrame, filled: &mut [bool], rgb: &mut [u8], depth: &mut [u16]) -> u32 {
+    let (w, h) = (current.width, current.height);
+    let known = |i: usize, filled: &[bool]| current.mask[i] == 0 || filled[i];
+    let mut frontier: Vec<usize> = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if known(i, filled) {
+                continue;
+            }
+            let touches = [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)]
+                .iter()
+                .any(|(dx, dy)| {
+                    let (nx, ny) = (x as isize + dx, y as isize + dy);
+                    nx >= 0
+                        && ny >= 0
+                        && nx < w as isize
+                        && ny < h as isize
+                        && known(ny as usize * w + nx as usize, filled)
+                });
+            if touches {
+                frontier.push(i);
+            }
+        }
+    }
+    let mut count = 0;
+    let mut queued = vec![false; w * h];
+    for &i in &frontier {
+        queued[i] = true;
+    }
+    while !frontier.is_empty() {
+        let mut next = Vec::new();
+        let mut updates: Vec<(usize, [u8; 3], u16)> = Vec::with_capacity(frontier.len());
+        for &i in &frontier {
+            let (x, y) = ((i % w) as isize, (i / w) as isize);
+            let (mut sum, mut wsum) = ([0.0f32; 3], 0.0f32);
+            let (mut dsum, mut dw) = (0.0f32, 0.0f32);
+            for dy in -2isize..=2 {
+                for dx in -2isize..=2 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if (dx == 0 && dy == 0)
+                        || nx < 0
+                        || ny < 0
+                        || nx >= w as isize
+                        || ny >= h as isize
+                    {
+                        continue;
+                    }
+                    let j = ny as usize * w + nx as usize;
+                    if !known(j, filled) {
+                        continue;
+                    }
+                    let weight = 1.0 / ((dx * dx + dy * dy) as f32);
+                    for c in 0..3 {
+                        sum[c] += weight * rgb[3 * j + c] as f32;
+                    }
+                    wsum += weight;
+                    if depth[j] > 0 {
+                        dsum += weight * depth[j] as f32;
+                        dw += weight;
+                    }
+                }
+            }
+            if wsum > 0.0 {
+                let color = [
+                    (sum[0] / wsum) as u8,
+                    (sum[1] / wsum) as u8,
+                    (sum[2] / wsum) as u8,
+                ];
+                let d = if dw > 0.0 { (dsum / dw) as u16 } else { 0 };
+                updates.push((i, color, d));
+            }
+        }
+        for (i, color, d) in updates {
+            rgb[3 * i..3 * i + 3].copy_from_slice(&color);
+            depth[i] = d;
+            filled[i] = true;
+            count += 1;
+            let (x, y) = ((i % w) as isize, (i / w) as isize);
+            for (dx, dy) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= w as isize || ny >= h as isize {
+                    continue;
+                }
+                let j = ny as usize * w + nx as usize;
+                if !known(j, filled) && !queued[j] {
+                    queued[j] = true;
+                    next.push(j);
+                }
+            }
+        }
+        frontier = next;
+    }
+    count
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    const W: usize = 160;
+    const H: usize = 120;
+
+    fn intrinsics() -> Intrinsics {
+        Intrinsics {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 80.0,
+            cy: 60.0,
+        }
+    }
+
+    /// A textured wall at z = 0.5 m in odom, seen from `odom_from_camera`.
+    fn render(odom_from_camera: Isometry3<f64>) -> (Vec<u8>, Vec<u16>) {
+        let k = intrinsics();
+        let mut rgb = vec![0u8; 3 * W * H];
+        let mut depth = vec![0u16; W * H];
+        for y in 0..H {
+            for x in 0..W {
+                let dir = odom_from_camera.rotation
+                    * Vector3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+                let o = odom_from_camera.translation.vector;
+                let t = (0.5 - o.z) / dir.z;
+                let p = o + dir * t;
+                let c = (((p.x * 60.0).sin() + (p.y * 45.0).cos()) * 60.0 + 128.0) as u8;
+                let i = y * W + x;
+                rgb[3 * i..3 * i + 3].copy_from_slice(&[c, c / 2, 255 - c]);
+                let z_cam = (odom_from_camera.inverse() * Point3::from(p)).z;
+                depth[i] = (z_cam / 1e-4).round() as u16;
+            }
+        }
+        (rgb, depth)
+    }
+
+    fn frame(seq: u64, pose: Isometry3<f64>, mask: Vec<u8>) -> KeptFrame {
+        let (rgb, depth) = render(pose);
+        KeptFrame {
+            sequence: seq,
+            width: W,
+            height: H,
+            rgb,
+            depth,
+            mask,
+            depth_scale_m: 1e-4,
+            intrinsics: intrinsics(),
+            odom_from_camera: pose,
+        }
+    }
+
+    #[test]
+    fn a_known_pose_change_is_reconstructed_inside_the_mask() {
+        let mut r = Reprojector::new(10);
+        let no_mask = vec![0u8; W * H];
+        let a = Isometry3::identity();
+        let b = Isometry3::from_parts(
+            Translation3::new(0.02, -0.015, 0.03),
+            UnitQuaternion::from_euler_angles(0.02, -0.03, 0.01),
+        );
+        r.inpaint(
+            &frame(1, a, no_mask.clone()),
+            &mut vec![0; 3 * W * H],
+            &mut vec![0; W * H],
+        );
+        // The gripper covers the bottom middle of the second view.
+        let mut mask = vec![0u8; W * H];
+        for y in 70..H {
+            for x in 50..110 {
+                mask[y * W + x] = 255;
+            }
+        }
+        let current = frame(2, b, mask.clone());
+        let (truth_rgb, truth_depth) = (current.rgb.clone(), current.depth.clone());
+        let mut rgb = current.rgb.clone();
+        let mut depth = current.depth.clone();
+        for i in 0..W * H {
+            if mask[i] > 0 {
+                rgb[3 * i..3 * i + 3].copy_from_slice(&[0, 0, 0]);
+                depth[i] = 0;
+            }
+        }
+        let report = r.inpaint(&current, &mut rgb, &mut depth);
+        assert_eq!(report.masked, 60 * 50);
+        assert!(
+            report.from_sources as f64 > 0.9 * report.masked as f64,
+            "{report:?}"
+        );
+        assert_eq!(report.sources_used, 1);
+        assert_eq!(
+            report.from_sources + report.by_fallback,
+            report.masked,
+            "every masked pixel is filled"
+        );
+        let (mut err, mut derr) = (0.0, 0.0);
+        for i in 0..W * H {
+            if mask[i] > 0 {
+                err += (rgb[3 * i] as f64 - truth_rgb[3 * i] as f64).abs();
+                derr += (depth[i] as f64 - truth_depth[i] as f64).abs() * 1e-4;
+            }
+        }
+        let n = report.masked as f64;
+        // Nearest-pixel forward warping of a texture with ~25 px periods: a few levels.
+        assert!(err / n < 12.0, "mean colour error {} levels", err / n);
+        assert!(derr / n < 0.002, "mean depth error {} m", derr / n);
+    }
+
+    #[test]
+    fn what_no_frame_saw_is_filled_from_the_edge() {
+        let mut r = Reprojector::new(10);
+        let mut mask = vec![0u8; W * H];
+        for y in 40..80 {
+            for x in 60..100 {
+                mask[y * W + x] = 255;
+            }
+        }
+        let current = frame(1, Isometry3::identity(), mask.clone());
+        let mut rgb = current.rgb.clone();
+        let mut depth = current.depth.clone();
+        let report = r.inpaint(&current, &mut rgb, &mut depth);
+        assert_eq!(report.from_sources, 0);
+        assert_eq!(report.by_fallback, report.masked);
+        // Depth of a flat wall is filled close to the truth.
+        let i = 60 * W + 80;
+        assert!((depth[i] as f64 * 1e-4 - 0.5).abs() < 0.01, "{}", depth[i]);
+    }
+}
