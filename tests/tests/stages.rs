@@ -89,7 +89,7 @@ fn robot_and_camera_run_as_processes() -> Result<(), Box<dyn std::error::Error>>
     let prefix = format!("svmit{}", std::process::id());
     let domain = format!("svmit{}_", std::process::id());
     let common = ["--prefix", prefix.as_str(), "--domain", domain.as_str()];
-    let guard = Domain(svm_stage::iceoryx_config(&domain)?);
+    let guard = Domain(svm_stage::iceoryx_config(&domain, None)?);
     {
         let mut robot_args = vec!["--task", "light-button", "--seed", "2"];
         robot_args.extend_from_slice(&common);
@@ -198,5 +198,76 @@ fn robot_and_camera_run_as_processes() -> Result<(), Box<dyn std::error::Error>>
     assert_eq!(left, Vec::<String>::new());
     drop(guard);
     assert_eq!(shm_files(&domain), Vec::<String>::new());
+    Ok(())
+}
+
+#[test]
+fn the_replay_camera_plays_a_recording() -> Result<(), Box<dyn std::error::Error>> {
+    let prefix = format!("svmrp{}", std::process::id());
+    let domain = format!("svmrp{}_", std::process::id());
+    let dir = std::env::temp_dir().join(format!("svm-replay-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    // A three-frame recording written with the recorder `svm record` uses.
+    {
+        let mut recorder = svm_camera::recording::Recorder::new(&dir)?;
+        let mut slot = Box::<RgbdFrame>::new_uninit();
+        let frame = shm_types::zeroed_in_place(&mut *slot);
+        for seq in 1..=3u64 {
+            frame.header.sequence = seq;
+            frame.header.capture_ns = seq * 50_000_000;
+            frame.header.width = 640;
+            frame.header.height = 480;
+            frame.header.depth_scale_m = 1e-4;
+            frame.header.intrinsics = shm_types::Intrinsics {
+                fx: 383.0,
+                fy: 383.0,
+                cx: 320.0,
+                cy: 240.0,
+            };
+            frame.rgb[0] = seq as u8 * 10;
+            frame.depth[0] = seq as u16 * 1000;
+            recorder.add_frame(frame)?;
+        }
+        recorder.finish()?;
+    }
+    let guard = Domain(svm_stage::iceoryx_config(&domain, None)?);
+    {
+        let rec = dir.to_string_lossy().into_owned();
+        let children = Children(vec![spawn(
+            "svm-camera",
+            &[
+                "--backend",
+                "replay",
+                "--recording",
+                &rec,
+                "--prefix",
+                &prefix,
+                "--domain",
+                &domain,
+            ],
+        )]);
+        let mut config = StageConfig::new("test", "test");
+        config.prefix = prefix.clone();
+        config.domain = domain.clone();
+        let stage = Stage::start(config)?;
+        let frames = stage.input::<RgbdFrame>(&stage.names().camera_rgbd())?;
+        let mut seen: Vec<(u64, u8, u16)> = Vec::new();
+        let start = Instant::now();
+        while seen.len() < 3 && start.elapsed() < Duration::from_secs(10) {
+            frames.drain(|f| seen.push((f.header.sequence, f.rgb[0], f.depth[0])))?;
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert_eq!(
+            seen.first().map(|s| (s.1, s.2)),
+            Some((10, 1000)),
+            "{seen:?}"
+        );
+        assert!(seen.len() >= 3, "{seen:?}");
+        assert_eq!(seen[2].1, 30);
+        drop(children);
+    }
+    drop(guard);
+    assert_eq!(shm_files(&domain), Vec::<String>::new());
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }

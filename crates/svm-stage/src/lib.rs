@@ -5,6 +5,7 @@
 
 use std::collections::VecDeque;
 use std::fmt::Debug;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use bytemuck::Pod;
@@ -30,6 +31,9 @@ pub struct StageConfig {
     /// iceoryx2 domain: the prefix of every shared-memory file (empty: iceoryx2's default).
     /// Tests use a private domain so that cleaning up never touches another pipeline.
     pub domain: String,
+    /// An iceoryx2 config file (`config/iceoryx2.toml`); `None` for iceoryx2's defaults. The
+    /// domain, when set, overrides the file's `global.prefix`.
+    pub iceoryx2_config: Option<PathBuf>,
     pub heartbeat_period: Duration,
 }
 
@@ -40,7 +44,35 @@ impl StageConfig {
             backend: backend.to_string(),
             prefix: ServiceNames::DEFAULT_PREFIX.to_string(),
             domain: String::new(),
+            iceoryx2_config: None,
             heartbeat_period: Duration::from_millis(200),
+        }
+    }
+}
+
+/// The command-line options every stage binary takes; the supervisor passes them from the
+/// pipeline config. Stages flatten this into their own `clap` arguments.
+#[derive(clap::Args, Clone, Debug, PartialEq, Eq)]
+pub struct StageArgs {
+    /// Service-name prefix.
+    #[arg(long, default_value = ServiceNames::DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// iceoryx2 domain (shared-memory file prefix); empty for the config file's or the default.
+    #[arg(long, default_value = "")]
+    pub domain: String,
+    /// iceoryx2 config file (TOML, as `config/iceoryx2.toml`).
+    #[arg(long)]
+    pub iceoryx2_config: Option<PathBuf>,
+}
+
+impl StageArgs {
+    /// The stage config of `stage` running `backend`.
+    pub fn config(&self, stage: &str, backend: &str) -> StageConfig {
+        StageConfig {
+            prefix: self.prefix.clone(),
+            domain: self.domain.clone(),
+            iceoryx2_config: self.iceoryx2_config.clone(),
+            ..StageConfig::new(stage, backend)
         }
     }
 }
@@ -50,6 +82,8 @@ impl StageConfig {
 pub enum StageError {
     #[error("iceoryx2 domain `{domain}`: {message}")]
     Domain { domain: String, message: String },
+    #[error("iceoryx2 config file `{}`: {message}", path.display())]
+    ConfigFile { path: PathBuf, message: String },
     #[error("cannot create the iceoryx2 node of stage `{stage}`: {message}")]
     Node { stage: String, message: String },
     #[error("cannot open service `{service}`: {message}")]
@@ -64,9 +98,13 @@ pub enum StageError {
     WaitSet(String),
 }
 
-/// The iceoryx2 config of a domain.
-pub fn iceoryx_config(domain: &str) -> Result<Config, StageError> {
-    let mut config = Config::default();
+/// The iceoryx2 config of a domain: iceoryx2's defaults, or `file` when given, with the
+/// domain (when not empty) as `global.prefix`.
+pub fn iceoryx_config(domain: &str, file: Option<&Path>) -> Result<Config, StageError> {
+    let mut config = match file {
+        None => Config::default(),
+        Some(path) => load_iceoryx_config(path)?,
+    };
     if !domain.is_empty() {
         config.global.prefix = domain.try_into().map_err(|e| StageError::Domain {
             domain: domain.to_string(),
@@ -74,6 +112,17 @@ pub fn iceoryx_config(domain: &str) -> Result<Config, StageError> {
         })?;
     }
     Ok(config)
+}
+
+/// Reads an iceoryx2 config file. iceoryx2's own loader reports errors through its log only,
+/// so the file is parsed here to name the offending key.
+fn load_iceoryx_config(path: &Path) -> Result<Config, StageError> {
+    let error = |message: String| StageError::ConfigFile {
+        path: path.to_path_buf(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| error(e.to_string()))?;
+    toml::from_str::<Config>(&text).map_err(|e| error(e.to_string()))
 }
 
 /// Removes the shared-memory resources of dead nodes of `domain` (a crashed stage leaves
@@ -362,7 +411,7 @@ pub struct Stage {
 impl Stage {
     /// Cleans dead nodes of the domain, creates the node and the heartbeat publisher.
     pub fn start(config: StageConfig) -> Result<Self, StageError> {
-        let iceoryx = iceoryx_config(&config.domain)?;
+        let iceoryx = iceoryx_config(&config.domain, config.iceoryx2_config.as_deref())?;
         let cleaned = clean_dead_nodes(&iceoryx);
         if cleaned > 0 {
             tracing::info!(cleaned, "removed resources of dead iceoryx2 nodes");
@@ -551,5 +600,48 @@ impl Stage {
             }
             Err(e) => Err(StageError::WaitSet(format!("{e:?}"))),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped_config() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/iceoryx2.toml")
+    }
+
+    #[test]
+    fn the_shipped_iceoryx2_config_loads_and_the_domain_overrides_its_prefix() {
+        let file = iceoryx_config("", Some(&shipped_config())).expect("config/iceoryx2.toml");
+        assert_eq!(
+            file,
+            Config::default(),
+            "the shipped file documents the defaults"
+        );
+        let domain = iceoryx_config("svmtest_", Some(&shipped_config())).expect("domain");
+        assert_eq!(domain.global.prefix.to_string(), "svmtest_");
+    }
+
+    #[test]
+    fn a_malformed_iceoryx2_config_is_refused_naming_the_file_and_key() {
+        let dir = std::env::temp_dir().join(format!("svm-stage-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("bad.toml");
+        std::fs::write(
+            &path,
+            "[defaults.publish-subscribe]\nmax-subscribers = \"many\"\n",
+        )
+        .expect("write");
+        let message = iceoryx_config("", Some(&path))
+            .expect_err("refused")
+            .to_string();
+        assert!(message.contains("bad.toml"), "{message}");
+        assert!(message.contains("max-subscribers"), "{message}");
+        let missing = iceoryx_config("", Some(&dir.join("none.toml")))
+            .expect_err("refused")
+            .to_string();
+        assert!(missing.contains("none.toml"), "{message}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -17,7 +17,7 @@ fn config(stage: &str) -> StageConfig {
 
 #[test]
 fn data_wakes_the_subscriber_and_heartbeats_flow() -> Result<(), Box<dyn std::error::Error>> {
-    let domain_config = svm_stage::iceoryx_config(&config("x").domain)?;
+    let domain_config = svm_stage::iceoryx_config(&config("x").domain, None)?;
     {
         let mut consumer = Stage::start(config("consumer"))?;
         let names = consumer.names().clone();

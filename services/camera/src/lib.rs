@@ -1,5 +1,8 @@
-//! The camera stage's `sim` backend: renders the wrist camera from the true robot state that
-//! the robot process publishes in `sim/world`, at the configured rate.
+//! The camera stage's library: the `sim` backend renders the wrist camera from the true robot
+//! state that the robot process publishes in `sim/world`; the `replay` backend plays a
+//! recorded episode ([`recording`]).
+
+pub mod recording;
 
 use std::sync::Arc;
 

@@ -1,4 +1,5 @@
-//! `svm-camera`: the camera stage. Backend `sim`: the simulated D405 wrist camera.
+//! `svm-camera`: the camera stage. Backends: `sim` (the simulated D405 wrist camera) and
+//! `replay` (a recorded episode, see `svm record`).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -10,19 +11,22 @@ use shm_types::{RgbdFrame, SimWorld};
 use svm_camera::SimCamera;
 use svm_kinematics::StretchKinematics;
 use svm_sim::{GripperModel, SceneSpec};
-use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_stage::{Flow, Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-camera", about = "SVM camera stage")]
 struct Args {
-    /// Backend: `sim`.
+    /// Backend: `sim` or `replay`.
     #[arg(long, default_value = "sim")]
     backend: String,
-    #[arg(long, default_value = "svm")]
-    prefix: String,
-    /// iceoryx2 domain (shared-memory file prefix); empty for the default.
-    #[arg(long, default_value = "")]
-    domain: String,
+    /// `replay`: the recording folder (with episode.json).
+    #[arg(long)]
+    recording: Option<PathBuf>,
+    /// `replay`: start again after the last frame.
+    #[arg(long = "loop")]
+    repeat: bool,
+    #[command(flatten)]
+    stage: StageArgs,
     /// Frame rate; default: the scene spec's `camera.fps`.
     #[arg(long)]
     fps: Option<f64>,
@@ -40,8 +44,10 @@ fn main() {
 }
 
 fn run(args: Args) -> Result<()> {
-    if args.backend != "sim" {
-        bail!("unknown camera backend `{}`; available: sim", args.backend);
+    match args.backend.as_str() {
+        "sim" => {}
+        "replay" => return replay(args),
+        other => bail!("unknown camera backend `{other}`; available: sim, replay"),
     }
     let spec = match &args.scenes {
         Some(p) => SceneSpec::load(p)?,
@@ -55,9 +61,7 @@ fn run(args: Args) -> Result<()> {
     let gripper = Arc::new(GripperModel::load(&kinematics)?);
     let mut camera = SimCamera::new(spec, kinematics, gripper);
 
-    let mut config = StageConfig::new("camera", &args.backend);
-    config.prefix = args.prefix;
-    config.domain = args.domain;
+    let config = args.stage.config("camera", &args.backend);
     let mut stage = Stage::start(config).context("camera stage")?;
     let names = stage.names().clone();
     let truth = stage.input::<SimWorld>(&names.sim_world())?;
@@ -102,6 +106,53 @@ fn run(args: Args) -> Result<()> {
     })?;
     match failure {
         Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Plays a recorded episode at its mean recorded frame rate, with fresh capture stamps.
+fn replay(args: Args) -> Result<()> {
+    let Some(dir) = args.recording.as_deref() else {
+        bail!("the replay backend needs --recording DIR");
+    };
+    let replay = svm_camera::recording::Replay::load(dir)?;
+    let frames = replay.recording.frames.len();
+    let total: u64 = (1..frames).map(|i| replay.interval_ns(i)).sum();
+    let mean_ns = if frames > 1 {
+        total / (frames as u64 - 1)
+    } else {
+        66_666_667
+    };
+    let period = Duration::from_nanos(mean_ns.max(1_000_000));
+
+    let config = args.stage.config("camera", &args.backend);
+    let mut stage = Stage::start(config).context("camera stage")?;
+    let names = stage.names().clone();
+    let mut out = stage.output::<RgbdFrame>(&names.camera_rgbd())?;
+    tracing::info!(frames, recording = %dir.display(), period_ms = period.as_secs_f64() * 1e3, "camera replay running");
+    let mut index = 0usize;
+    let mut sequence = 0u64;
+    let mut failure = None;
+    stage.run(&[], &[period], |_wake: Wake, stats| {
+        if index >= frames {
+            if !args.repeat {
+                return Flow::Continue;
+            }
+            index = 0;
+        }
+        sequence += 1;
+        let started = std::time::Instant::now();
+        let now = shm_types::monotonic_ns();
+        if let Err(e) = out.publish(|f| replay.write(index, sequence, now, f)) {
+            failure = Some(e);
+            return Flow::Stop;
+        }
+        stats.record(sequence, started.elapsed());
+        index += 1;
+        Flow::Continue
+    })?;
+    match failure {
+        Some(e) => Err(e.into()),
         None => Ok(()),
     }
 }

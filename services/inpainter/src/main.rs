@@ -7,7 +7,7 @@ use shm_types::{monotonic_ns, InpaintedFrame, RgbdFrame, RobotState, MAX_INPAINT
 use svm_inpainter::mask::{GripperMask, MaskConfig};
 use svm_inpainter::reproject::{KeptFrame, Reprojector};
 use svm_kinematics::StretchKinematics;
-use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_stage::{Flow, Stage, StageArgs, Wake};
 use svm_state::StateHistory;
 
 #[derive(Parser)]
@@ -19,10 +19,8 @@ struct Args {
     /// Frames kept for `reproject` (the paper: 10).
     #[arg(long, default_value_t = 10)]
     history: usize,
-    #[arg(long, default_value = "svm")]
-    prefix: String,
-    #[arg(long, default_value = "")]
-    domain: String,
+    #[command(flatten)]
+    stage: StageArgs,
 }
 
 fn main() {
@@ -50,9 +48,7 @@ fn run(args: Args) -> Result<()> {
     let mut reprojector = Reprojector::new(args.history);
     let mut history = StateHistory::new(300);
 
-    let mut config = StageConfig::new("inpainter", &args.backend);
-    config.prefix = args.prefix;
-    config.domain = args.domain;
+    let config = args.stage.config("inpainter", &args.backend);
     let mut stage = Stage::start(config).context("inpainter stage")?;
     let names = stage.names().clone();
     let frames = stage.input::<RgbdFrame>(&names.camera_rgbd())?;
@@ -75,6 +71,12 @@ fn run(args: Args) -> Result<()> {
                         })?;
                     }
                     Wake::Input(_) => {
+                        // States first: the frame's capture stamp is looked up in the history,
+                        // and a state wake-up in the same round is handled after this one.
+                        states.drain(|s| {
+                            gripper = s.position[8];
+                            history.push(s);
+                        })?;
                         let Some(frame) = frames.latest()? else {
                             return Ok(());
                         };
@@ -113,7 +115,14 @@ fn run(args: Args) -> Result<()> {
                                 intrinsics: h.intrinsics,
                                 odom_from_camera,
                             }),
-                            _ => None,
+                            (true, None) => {
+                                tracing::debug!(
+                                    seq = h.sequence,
+                                    "no robot state at the capture stamp: frame not inpainted"
+                                );
+                                None
+                            }
+                            (false, _) => None,
                         };
                         let sources = reprojector.sources();
                         out.publish(|o| {

@@ -9,7 +9,7 @@ use shm_types::{
 };
 use svm_kinematics::StretchKinematics;
 use svm_lifter::{DepthView, Lifter, LifterParams};
-use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_stage::{Flow, Stage, StageArgs, Wake};
 use svm_state::StateHistory;
 
 #[derive(Parser)]
@@ -17,10 +17,8 @@ use svm_state::StateHistory;
 struct Args {
     #[arg(long, default_value = "default")]
     backend: String,
-    #[arg(long, default_value = "svm")]
-    prefix: String,
-    #[arg(long, default_value = "")]
-    domain: String,
+    #[command(flatten)]
+    stage: StageArgs,
 }
 
 /// A frame's depth and mask kept until its 2D target arrives.
@@ -47,9 +45,7 @@ fn run(args: Args) -> Result<()> {
         );
     }
     let kinematics = StretchKinematics::load_default()?;
-    let mut config = StageConfig::new("lifter", &args.backend);
-    config.prefix = args.prefix;
-    config.domain = args.domain;
+    let config = args.stage.config("lifter", &args.backend);
     let mut stage = Stage::start(config).context("lifter stage")?;
     let names = stage.names().clone();
     let pixels = stage.input::<PixelTarget>(&names.perception_pixel())?;

@@ -70,23 +70,63 @@ impl Gray {
     }
 }
 
-/// An image pyramid, level 0 at full resolution.
+/// An image pyramid, level 0 at full resolution, with an optional mask pyramid of pixels
+/// that must not take part in tracking (the gripper).
 #[derive(Clone, Debug)]
 pub struct Pyramid {
     pub levels: Vec<Gray>,
+    /// Per level, `true` where the pixel is masked; empty when no mask was given.
+    masks: Vec<Vec<bool>>,
 }
 
 impl Pyramid {
     pub fn new(base: Gray, levels: usize) -> Self {
+        Self::with_mask(base, None, levels)
+    }
+
+    /// A pyramid whose `mask` (non-zero = masked, row-major like `base`) is carried to every
+    /// level: a coarse pixel is masked when any pixel under its blur kernel is, so no
+    /// masked intensity leaks into the windows at coarse levels.
+    pub fn with_mask(base: Gray, mask: Option<&[u8]>, levels: usize) -> Self {
+        let mut masks = Vec::new();
+        if let Some(m) = mask.filter(|m| m.len() == base.width * base.height) {
+            masks.push(m.iter().map(|&x| x > 0).collect::<Vec<bool>>());
+        }
         let mut out = vec![base];
         while out.len() < levels.max(1) {
             let next = match out.last() {
                 Some(last) if last.width >= 16 && last.height >= 16 => last.downsample(),
                 _ => break,
             };
+            if let Some(fine) = masks.last() {
+                let (fw, fh) = (out[out.len() - 1].width, out[out.len() - 1].height);
+                let mut coarse = vec![false; next.width * next.height];
+                for y in 0..next.height {
+                    for x in 0..next.width {
+                        let (cx, cy) = (2 * x, 2 * y);
+                        coarse[y * next.width + x] = (cy.saturating_sub(1)..=(cy + 1).min(fh - 1))
+                            .any(|yy| {
+                                (cx.saturating_sub(1)..=(cx + 1).min(fw - 1))
+                                    .any(|xx| fine[yy * fw + xx])
+                            });
+                    }
+                }
+                masks.push(coarse);
+            }
             out.push(next);
         }
-        Self { levels: out }
+        Self { levels: out, masks }
+    }
+
+    /// Whether the pixel nearest (x, y) of `level` is masked.
+    fn masked(&self, level: usize, x: f32, y: f32) -> bool {
+        let Some(m) = self.masks.get(level) else {
+            return false;
+        };
+        let img = &self.levels[level];
+        let xi = (x.round().max(0.0) as usize).min(img.width - 1);
+        let yi = (y.round().max(0.0) as usize).min(img.height - 1);
+        m[yi * img.width + xi]
     }
 }
 
@@ -137,7 +177,9 @@ pub fn track_point(
         if px < 1.0 || py < 1.0 || px > (i0.width - 2) as f32 || py > (i0.height - 2) as f32 {
             return None;
         }
-        // Template gradients and the structure tensor at this level.
+        // Template gradients and the structure tensor at this level, over the window's
+        // unmasked pixels only: the gripper stays put in the image while the scene moves, so
+        // a window that sees both would be dragged towards zero motion.
         let mut gxx = 0.0;
         let mut gxy = 0.0;
         let mut gyy = 0.0;
@@ -145,14 +187,22 @@ pub fn track_point(
         for dy in -hw..=hw {
             for dx in -hw..=hw {
                 let (x, y) = (px + dx as f32, py + dy as f32);
+                if from.masked(level, x, y) {
+                    continue;
+                }
                 let ix = 0.5 * (i0.sample(x + 1.0, y) - i0.sample(x - 1.0, y));
                 let iy = 0.5 * (i0.sample(x, y + 1.0) - i0.sample(x, y - 1.0));
                 gxx += ix * ix;
                 gxy += ix * iy;
                 gyy += iy * iy;
-                template.push((i0.sample(x, y), ix, iy));
+                template.push((dx as f32, dy as f32, i0.sample(x, y), ix, iy));
             }
         }
+        // At least half the window must be unmasked.
+        if (template.len() as f32) < 0.5 * n {
+            return None;
+        }
+        let n = template.len() as f32;
         let det = gxx * gyy - gxy * gxy;
         let trace = gxx + gyy;
         let min_eigen = 0.5 * (trace - ((gxx - gyy).powi(2) + 4.0 * gxy * gxy).sqrt());
@@ -163,17 +213,15 @@ pub fn track_point(
         for _ in 0..params.iterations {
             let mut bx = 0.0;
             let mut by = 0.0;
-            let mut k = 0;
-            for dy in -hw..=hw {
-                for dx in -hw..=hw {
-                    let (t, ix, iy) = template[k];
-                    k += 1;
-                    let x = px + dx as f32 + guess[0] + v[0];
-                    let y = py + dy as f32 + guess[1] + v[1];
-                    let diff = t - i1.sample(x, y);
-                    bx += diff * ix;
-                    by += diff * iy;
+            for &(dx, dy, t, ix, iy) in &template {
+                let x = px + dx + guess[0] + v[0];
+                let y = py + dy + guess[1] + v[1];
+                if to.masked(level, x, y) {
+                    continue;
                 }
+                let diff = t - i1.sample(x, y);
+                bx += diff * ix;
+                by += diff * iy;
             }
             let ux = (gyy * bx - gxy * by) / det;
             let uy = (gxx * by - gxy * bx) / det;

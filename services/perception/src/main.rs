@@ -5,7 +5,7 @@ use clap::Parser;
 use shm_types::{monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, TargetStatus, TaskGoal};
 use svm_perception::klt::Gray;
 use svm_perception::tracker::{PointTracker, TrackerParams};
-use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_stage::{Flow, Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-perception", about = "SVM perception stage")]
@@ -13,10 +13,8 @@ struct Args {
     /// Backend: `tracker:klt`.
     #[arg(long, default_value = "tracker:klt")]
     backend: String,
-    #[arg(long, default_value = "svm")]
-    prefix: String,
-    #[arg(long, default_value = "")]
-    domain: String,
+    #[command(flatten)]
+    stage: StageArgs,
     /// Points sampled around the click.
     #[arg(long, default_value_t = 40)]
     points: usize,
@@ -49,9 +47,7 @@ fn run(args: Args) -> Result<()> {
         radius_px: args.radius_px,
         ..TrackerParams::default()
     };
-    let mut config = StageConfig::new("perception", &args.backend);
-    config.prefix = args.prefix;
-    config.domain = args.domain;
+    let config = args.stage.config("perception", &args.backend);
     let mut stage = Stage::start(config).context("perception stage")?;
     let names = stage.names().clone();
     // The inpainter's frame: the gripper painted out (reproject) or not (passthrough), with
@@ -94,6 +90,10 @@ fn run(args: Args) -> Result<()> {
                         let h = frame.header;
                         let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
                         let mask = &frame.mask[..h.pixels()];
+                        let depth = Some(svm_perception::tracker::Depth {
+                            depth: &frame.depth[..h.pixels()],
+                            scale_m: h.depth_scale_m,
+                        });
                         let (target, inliers, lost, occluded) = match tracker.as_mut() {
                             None => {
                                 let click = [g.click_u as f32, g.click_v as f32];
@@ -103,11 +103,12 @@ fn run(args: Args) -> Result<()> {
                                     params,
                                     g.goal_id,
                                     Some(mask),
+                                    depth,
                                 ));
                                 (click, params.points as u32 + 1, false, false)
                             }
                             Some(t) => {
-                                let u = t.update(gray, Some(mask));
+                                let u = t.update(gray, Some(mask), depth);
                                 (u.target, u.inliers as u32, u.lost, u.occluded)
                             }
                         };

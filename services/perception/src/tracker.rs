@@ -7,9 +7,51 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::klt::{corner_score, track_point_checked, Gray, LkParams, Pyramid};
 
+/// A frame's depth image (units of `scale_m`, 0 = none).
+#[derive(Clone, Copy, Debug)]
+pub struct Depth<'a> {
+    pub depth: &'a [u16],
+    pub scale_m: f64,
+}
+
+impl Depth<'_> {
+    fn at(&self, p: [f32; 2], width: usize) -> Option<f64> {
+        let i = p[1].round() as usize * width + p[0].round() as usize;
+        let d = *self.depth.get(i)?;
+        (d > 0).then_some(d as f64 * self.scale_m)
+    }
+
+    /// Median valid, unmasked depth in a 9×9 window at `p`.
+    fn median_around(&self, p: [f32; 2], width: usize, mask: Option<&[u8]>) -> Option<f64> {
+        let mut v = Vec::new();
+        for dy in -4i32..=4 {
+            for dx in -4i32..=4 {
+                let q = [p[0] + dx as f32, p[1] + dy as f32];
+                if q[0] < 0.0 || q[1] < 0.0 {
+                    continue;
+                }
+                let i = q[1].round() as usize * width + q[0].round() as usize;
+                if mask.is_some_and(|m| m.get(i).is_some_and(|&x| x > 0)) {
+                    continue;
+                }
+                if let Some(z) = self.at(q, width) {
+                    v.push(z);
+                }
+            }
+        }
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(|a, b| a.total_cmp(b));
+        Some(v[v.len() / 2])
+    }
+}
+
 /// Tracker parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrackerParams {
+    /// New points must lie within this depth of the target's surface (m).
+    pub same_surface_m: f64,
     /// Points sampled around the click (the paper: 40).
     pub points: usize,
     /// Radius of the disc they are sampled in (pixels).
@@ -24,6 +66,7 @@ pub struct TrackerParams {
 impl Default for TrackerParams {
     fn default() -> Self {
         Self {
+            same_surface_m: 0.015,
             points: 40,
             radius_px: 20.0,
             min_inlier_fraction: 0.25,
@@ -57,15 +100,17 @@ pub struct PointTracker {
 }
 
 impl PointTracker {
-    /// Starts at `click` on `frame`; points are sampled off the gripper `mask`.
+    /// Starts at `click` on `frame`; points are sampled off the gripper `mask` and, given the
+    /// frame's depth, on the clicked surface only.
     pub fn new(
         frame: Gray,
         click: [f32; 2],
         params: TrackerParams,
         seed: u64,
         mask: Option<&[u8]>,
+        depth: Option<Depth<'_>>,
     ) -> Self {
-        let previous = Pyramid::new(frame, params.lk.levels);
+        let previous = Pyramid::with_mask(frame, mask, params.lk.levels);
         let mut tracker = Self {
             params,
             previous,
@@ -77,17 +122,20 @@ impl PointTracker {
         if !tracker.in_mask(mask, click) {
             tracker.points.push(click);
         }
-        tracker.refill(mask);
+        tracker.refill(mask, depth);
         tracker
     }
 
     /// Tops the points up to the configured count: random candidates in a disc around the
     /// target (widening while the gripper covers part of it), off the mask, best-textured
     /// first (Shi–Tomasi score), since flat paint and plastic give LK nothing to hold on to.
-    fn refill(&mut self, mask: Option<&[u8]>) {
+    fn refill(&mut self, mask: Option<&[u8]>, depth: Option<Depth<'_>>) {
         let level = &self.previous.levels[0];
         let (w, h) = (level.width as f32, level.height as f32);
         let width = level.width;
+        // Points on the target's surface only: on a book spine or a switch plate, points on
+        // the recessed surroundings move with another parallax and drag the median off.
+        let surface = depth.and_then(|d| d.median_around(self.target, width, mask).map(|z| (d, z)));
         let wanted = (self.params.points + 1).saturating_sub(self.points.len());
         if wanted == 0 {
             return;
@@ -106,7 +154,16 @@ impl PointTracker {
             if mask.is_some_and(|m| m[p[1] as usize * width + p[0] as usize] > 0) {
                 continue;
             }
-            candidates.push((corner_score(level, p, self.params.lk.half_window), p));
+            // Off-surface points are a last resort: they count for a fifth of their texture,
+            // so they are taken only where the clicked surface itself is featureless.
+            let mut score = corner_score(level, p, self.params.lk.half_window);
+            if let Some((d, z)) = surface {
+                let zp = d.at(p, width);
+                if zp.is_none_or(|zp| (zp - z).abs() > self.params.same_surface_m) {
+                    score *= 0.2;
+                }
+            }
+            candidates.push((score, p));
         }
         candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
         self.points
@@ -142,8 +199,13 @@ impl PointTracker {
     /// Tracks into `frame`. Points that land in the gripper `mask` are dropped (they would
     /// follow the gripper, which moves with the camera); the target then moves with the
     /// points around it, as the scene is rigid.
-    pub fn update(&mut self, frame: Gray, mask: Option<&[u8]>) -> TrackUpdate {
-        let next = Pyramid::new(frame, self.params.lk.levels);
+    pub fn update(
+        &mut self,
+        frame: Gray,
+        mask: Option<&[u8]>,
+        depth: Option<Depth<'_>>,
+    ) -> TrackUpdate {
+        let next = Pyramid::with_mask(frame, mask, self.params.lk.levels);
         if self.lost {
             self.previous = next;
             return TrackUpdate {
@@ -211,7 +273,7 @@ impl PointTracker {
         self.points = inliers;
         // Keep the point count up by sampling new points around the target, off the gripper.
         if self.points.len() < (self.params.points + 1) * 3 / 4 {
-            self.refill(mask);
+            self.refill(mask, depth);
         }
         let occluded = self.in_mask(mask, self.target);
         TrackUpdate {
@@ -293,6 +355,38 @@ mod tests {
     }
 
     #[test]
+    fn a_static_gripper_beside_the_points_does_not_drag_them() {
+        // The scene moves by (6, -4) px; a dark gripper blob stays put below the points, and
+        // appears only in the second frame (the first was inpainted), as when the
+        // inpainter has no pose for a frame. Its mask keeps it out of every pyramid level.
+        let params = LkParams::default();
+        let (dx, dy) = (6.0, -4.0);
+        let mut mask = vec![0u8; 320 * 240];
+        let mut second = texture(320, 240, dx, dy, 8);
+        for y in 150..240 {
+            for x in 110..210 {
+                mask[y * 320 + x] = 255;
+                second.data[y * 320 + x] = 15.0;
+            }
+        }
+        let a = Pyramid::with_mask(texture(320, 240, 0.0, 0.0, 8), Some(&mask), params.levels);
+        let b = Pyramid::with_mask(second, Some(&mask), params.levels);
+        let mut errors = Vec::new();
+        for p in [
+            [150.0, 130.0],
+            [170.0, 125.0],
+            [130.0, 135.0],
+            [160.0, 110.0],
+        ] {
+            if let Some(q) = track_point_checked(&a, &b, p, &params) {
+                errors.push(((q[0] - p[0] - dx).powi(2) + (q[1] - p[1] - dy).powi(2)).sqrt());
+            }
+        }
+        assert!(errors.len() >= 3, "tracked {}", errors.len());
+        assert!(errors.iter().all(|&e| e < 0.3), "errors {errors:?}");
+    }
+
+    #[test]
     fn a_masked_target_moves_with_the_points_around_it() {
         // The gripper mask covers the target and the half below it.
         let mut mask = vec![0u8; 320 * 240];
@@ -307,11 +401,12 @@ mod tests {
             TrackerParams::default(),
             9,
             Some(&mask),
+            None,
         );
         let mut shift = [0.0f32, 0.0];
         for step in 1..=6 {
             shift = [step as f32 * -1.5, step as f32 * 2.0];
-            let u = tracker.update(texture(320, 240, shift[0], shift[1], 3), Some(&mask));
+            let u = tracker.update(texture(320, 240, shift[0], shift[1], 3), Some(&mask), None);
             assert!(!u.lost && u.occluded, "step {step}: {u:?}");
         }
         let t = tracker.target();
@@ -326,6 +421,36 @@ mod tests {
     }
 
     #[test]
+    fn points_are_sampled_on_the_clicked_surface_only() {
+        // Left of x = 160 the surface is at 0.30 m, right of it at 0.36 m (a recessed shelf).
+        let depth: Vec<u16> = (0..320 * 240)
+            .map(|i| if i % 320 < 160 { 3000 } else { 3600 })
+            .collect();
+        let tracker = PointTracker::new(
+            texture(320, 240, 0.0, 0.0, 4),
+            [150.0, 120.0],
+            TrackerParams::default(),
+            5,
+            None,
+            Some(Depth {
+                depth: &depth,
+                scale_m: 1e-4,
+            }),
+        );
+        assert!(tracker.points().len() > 20);
+        let on_surface = tracker
+            .points()
+            .iter()
+            .filter(|p| p[0].round() < 160.0)
+            .count();
+        assert!(
+            on_surface * 10 >= tracker.points().len() * 9,
+            "{:?}",
+            tracker.points()
+        );
+    }
+
+    #[test]
     fn the_tracker_follows_a_moving_target_and_detects_occlusion() {
         let mut tracker = PointTracker::new(
             texture(320, 240, 0.0, 0.0, 2),
@@ -333,11 +458,12 @@ mod tests {
             TrackerParams::default(),
             7,
             None,
+            None,
         );
         let mut shift = [0.0f32, 0.0];
         for step in 1..=8 {
             shift = [step as f32 * 2.5, step as f32 * -1.5];
-            let u = tracker.update(texture(320, 240, shift[0], shift[1], 2), None);
+            let u = tracker.update(texture(320, 240, shift[0], shift[1], 2), None, None);
             assert!(!u.lost, "step {step}");
             assert!(u.inliers >= 20, "step {step}: {} inliers", u.inliers);
         }
@@ -353,7 +479,7 @@ mod tests {
                 occluded.data[y * 320 + x] = 20.0;
             }
         }
-        let u = tracker.update(occluded, None);
+        let u = tracker.update(occluded, None, None);
         assert!(u.lost, "{u:?}");
     }
 }

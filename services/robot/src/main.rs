@@ -10,7 +10,7 @@ use shm_types::{monotonic_ns, RobotCommand, RobotState, SimWorld};
 use svm_kinematics::StretchKinematics;
 use svm_robot::SimDriver;
 use svm_sim::{GripperModel, SceneSpec, TaskFamily, World};
-use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_stage::{Flow, Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-robot", about = "SVM robot stage")]
@@ -18,11 +18,8 @@ struct Args {
     /// Backend: `sim`.
     #[arg(long, default_value = "sim")]
     backend: String,
-    #[arg(long, default_value = "svm")]
-    prefix: String,
-    /// iceoryx2 domain (shared-memory file prefix); empty for the default.
-    #[arg(long, default_value = "")]
-    domain: String,
+    #[command(flatten)]
+    stage: StageArgs,
     /// Scene of the simulated world.
     #[arg(long)]
     task: String,
@@ -61,9 +58,7 @@ fn run(args: Args) -> Result<()> {
     let world = World::new(&spec, family, args.seed, kinematics, gripper)?;
     let mut driver = SimDriver::new(world, args.seed);
 
-    let mut config = StageConfig::new("robot", &args.backend);
-    config.prefix = args.prefix;
-    config.domain = args.domain;
+    let config = args.stage.config("robot", &args.backend);
     let mut stage = Stage::start(config).context("robot stage")?;
     let names = stage.names().clone();
     let commands = stage.input::<RobotCommand>(&names.robot_command())?;

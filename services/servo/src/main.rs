@@ -11,17 +11,15 @@ use shm_types::{
 use svm_kinematics::StretchKinematics;
 use svm_servo::pbvs::PbvsParams;
 use svm_servo::task::{limit_command, Task, TaskParams};
-use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_stage::{Flow, Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-servo", about = "SVM servo stage")]
 struct Args {
     #[arg(long, default_value = "pbvs")]
     backend: String,
-    #[arg(long, default_value = "svm")]
-    prefix: String,
-    #[arg(long, default_value = "")]
-    domain: String,
+    #[command(flatten)]
+    stage: StageArgs,
     #[arg(long, default_value_t = 100.0)]
     rate_hz: f64,
     /// Zero velocity while the target is older than this (s).
@@ -52,9 +50,7 @@ fn run(args: Args) -> Result<()> {
     };
     let mut task = Task::new(params, PbvsParams::default());
 
-    let mut config = StageConfig::new("servo", &args.backend);
-    config.prefix = args.prefix;
-    config.domain = args.domain;
+    let config = args.stage.config("servo", &args.backend);
     let mut stage = Stage::start(config).context("servo stage")?;
     let names = stage.names().clone();
     let points = stage.input::<PointTarget>(&names.lifter_point())?;

@@ -253,8 +253,11 @@ impl Task {
         let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
         let age = |stamp: u64| now_ns.saturating_sub(stamp) as f64 * 1e-9;
         let target = self.target;
-        let fresh_target = target.filter(|(_, stamp)| age(*stamp) <= self.params.max_target_age_s);
-        if matches!(self.step, Step::Servo | Step::LookAround { .. })
+        let fresh_target = target
+            .filter(|(_, stamp)| self.open_loop() || age(*stamp) <= self.params.max_target_age_s);
+        // Open loop acts on its first estimate only, so it never waits for the tracker.
+        if !self.open_loop()
+            && matches!(self.step, Step::Servo | Step::LookAround { .. })
             && age(self.last_valid_ns) > self.params.lost_timeout_s
         {
             self.fail("track lost: no valid target");

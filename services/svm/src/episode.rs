@@ -17,10 +17,10 @@ use shm_types::{
 };
 use svm_kinematics::StretchKinematics;
 use svm_sim::{Contact, GripperModel, Interaction, SceneSpec, TaskFamily, World};
-use svm_stage::{Flow, Stage, StageConfig, Wake};
+use svm_stage::{Flow, Stage, Wake};
 
 use crate::picture::{contact_sheet, Snapshot};
-use crate::pipeline::{remove_private_domain, Pipeline, PipelineConfig, StageArgs};
+use crate::pipeline::{remove_private_domain, Endpoint, ExtraArgs, Pipeline, PipelineConfig};
 
 /// The methods of the paper's Table I.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -55,6 +55,8 @@ pub struct EpisodeOptions {
     pub out: PathBuf,
     pub timeout_s: f64,
     pub log_stages: bool,
+    /// Record every camera frame and robot state into this folder (`svm record`).
+    pub record: Option<PathBuf>,
 }
 
 /// A phase change with its time since the goal.
@@ -126,9 +128,12 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
     // A private prefix and domain per run: runs never see each other, and cleaning up never
     // touches another pipeline.
     let tag = format!("svmrun{}x{}", std::process::id(), opts.seed);
-    let prefix = tag.clone();
-    let domain = format!("{tag}_");
-    let mut extra = StageArgs::new();
+    let endpoint = Endpoint {
+        prefix: tag.clone(),
+        domain: format!("{tag}_"),
+        iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
+    };
+    let mut extra = ExtraArgs::new();
     extra.insert(
         "robot".into(),
         vec![
@@ -155,16 +160,16 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
     }
     // Declared before the pipeline, so that it is removed after every process of it stopped,
     // on the error paths too.
-    let _domain_guard = PrivateDomain(domain.clone());
+    let _domain_guard = PrivateDomain(endpoint.clone());
     let result = {
-        let mut pipeline = Pipeline::start(&config, &prefix, &domain, &extra, opts.log_stages)?;
+        let mut pipeline = Pipeline::start(&config, &endpoint, &extra, opts.log_stages)?;
         pipeline.wait_ready(Duration::from_secs_f64(config.pipeline.startup_timeout_s))?;
         let pids: Vec<(String, u32)> = pipeline
             .stages
             .iter()
             .map(|s| (s.name.clone(), s.pid))
             .collect();
-        let outcome = drive(opts, &prefix, &domain, &truth_world, pids);
+        let outcome = drive(opts, &endpoint, &truth_world, pids);
         pipeline.stop();
         outcome
     };
@@ -172,7 +177,7 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
 }
 
 /// Removes a private iceoryx2 domain when dropped.
-struct PrivateDomain(String);
+struct PrivateDomain(Endpoint);
 
 impl Drop for PrivateDomain {
     fn drop(&mut self) {
@@ -182,21 +187,23 @@ impl Drop for PrivateDomain {
 
 fn drive(
     opts: &EpisodeOptions,
-    prefix: &str,
-    domain: &str,
+    endpoint: &Endpoint,
     world: &World,
     pids: Vec<(String, u32)>,
 ) -> anyhow::Result<EpisodeResult> {
-    let mut config = StageConfig::new("evaluator", "sim");
-    config.prefix = prefix.to_string();
-    config.domain = domain.to_string();
-    let mut stage = Stage::start(config)?;
+    let mut stage = Stage::start(endpoint.config("evaluator", "sim"))?;
     let names = stage.names().clone();
     let frames = stage.input::<RgbdFrame>(&names.camera_rgbd())?;
     let inpainted = stage.input::<InpaintedFrame>(&names.inpainter_frame())?;
     let pixels = stage.input::<PixelTarget>(&names.perception_pixel())?;
     let statuses = stage.input::<TaskStatus>(&names.task_status())?;
     let truths = stage.input::<SimWorld>(&names.sim_world())?;
+    let states = stage.input::<shm_types::RobotState>(&names.robot_state())?;
+    let mut recorder = opts
+        .record
+        .as_deref()
+        .map(svm_camera::recording::Recorder::new)
+        .transpose()?;
     let mut goals = stage.output::<TaskGoal>(&names.task_goal())?;
 
     let family = opts.task;
@@ -262,6 +269,10 @@ fn drive(
                         return Ok(Flow::Continue);
                     };
                     frames_seen += 1;
+                    if let Some(r) = recorder.as_mut() {
+                        states.drain(|s| r.add_state(s))?;
+                        r.add_frame(&frame)?;
+                    }
                     let h = frame.header;
                     let Some(t) = truth else {
                         return Ok(Flow::Continue);
@@ -366,6 +377,12 @@ fn drive(
     })?;
     if let Some(e) = failure {
         return Err(e);
+    }
+    if let Some(r) = recorder {
+        let frames = r.finish()?;
+        if let Some(dir) = &opts.record {
+            eprintln!("recorded {frames} frames into {}", dir.display());
+        }
     }
     // One last look at the truth.
     if let Some(t) = truths.latest()? {

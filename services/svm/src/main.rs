@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use svm::episode::{run_episode, EpisodeOptions, Method};
-use svm::pipeline::{Pipeline, PipelineConfig, StageArgs};
+use svm::pipeline::{ExtraArgs, Pipeline, PipelineConfig};
 use svm_kinematics::StretchKinematics;
 use svm_sim::export;
 use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World};
@@ -51,6 +51,22 @@ enum Command {
         config: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+    },
+    /// Record an episode: every camera frame (PNG, 16-bit PNG depth) and robot state with
+    /// its stamps and intrinsics, for the camera's `replay` backend.
+    Record {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        task: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = "svm")]
+        method: String,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 90.0)]
+        timeout_s: f64,
     },
     /// One episode end to end; prints a JSON result and writes a picture of the episode.
     Run {
@@ -143,7 +159,25 @@ fn main() {
             timeout_s,
             verbose,
         } => run(
-            config, &task, seed, &method, scenes, out, timeout_s, verbose,
+            config, &task, seed, &method, scenes, out, timeout_s, verbose, None,
+        ),
+        Command::Record {
+            config,
+            task,
+            seed,
+            method,
+            out,
+            timeout_s,
+        } => run(
+            config,
+            &task,
+            seed,
+            &method,
+            None,
+            out.clone(),
+            timeout_s,
+            false,
+            Some(out),
         ),
         Command::Sim(SimCommand::Render {
             task,
@@ -177,7 +211,6 @@ fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
     let family: TaskFamily = task.parse()?;
     let (path, config) = pipeline_config(config)?;
     let prefix = config.pipeline.prefix.clone();
-    let domain = config.pipeline.domain.clone();
     let pid_path = pidfile(&prefix);
     if let Ok(text) = std::fs::read_to_string(&pid_path) {
         let pid: i32 = text.trim().parse().unwrap_or(0);
@@ -193,7 +226,7 @@ fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, stop.clone()).context("installing signal handlers")?;
     }
-    let mut extra = StageArgs::new();
+    let mut extra = ExtraArgs::new();
     extra.insert(
         "robot".into(),
         vec![
@@ -203,7 +236,7 @@ fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
             seed.to_string(),
         ],
     );
-    let mut pipeline = Pipeline::start(&config, &prefix, &domain, &extra, true)?;
+    let mut pipeline = Pipeline::start(&config, &config.endpoint(), &extra, true)?;
     pipeline.wait_ready(std::time::Duration::from_secs_f64(
         config.pipeline.startup_timeout_s,
     ))?;
@@ -272,11 +305,7 @@ fn down(config: Option<PathBuf>) -> Result<()> {
 
 fn status(config: Option<PathBuf>, json: bool) -> Result<()> {
     let (_, config) = pipeline_config(config)?;
-    let stages = svm::status::observe(
-        &config.pipeline.prefix,
-        &config.pipeline.domain,
-        std::time::Duration::from_millis(1200),
-    )?;
+    let stages = svm::status::observe(&config.endpoint(), std::time::Duration::from_millis(1200))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&stages)?);
         return Ok(());
@@ -318,6 +347,7 @@ fn run(
     out: PathBuf,
     timeout_s: f64,
     verbose: bool,
+    record: Option<PathBuf>,
 ) -> Result<()> {
     let family: TaskFamily = task.parse()?;
     let method: Method = method.parse().map_err(|e: String| anyhow::anyhow!(e))?;
@@ -334,6 +364,7 @@ fn run(
         out,
         timeout_s,
         log_stages: verbose,
+        record,
     };
     let result = run_episode(&options)?;
     println!("{}", serde_json::to_string_pretty(&result)?);

@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, Sender};
 use serde::Deserialize;
 use shm_types::StageHealth;
-use svm_stage::{Stage, StageConfig};
+use svm_stage::Stage;
+pub use svm_stage::StageArgs as Endpoint;
 
 /// `[pipeline]` of a pipeline config.
 #[derive(Clone, Debug, Deserialize)]
@@ -19,6 +20,10 @@ pub struct PipelineSection {
     pub prefix: String,
     #[serde(default)]
     pub domain: String,
+    /// iceoryx2 config file, relative to the pipeline config's folder; iceoryx2's defaults
+    /// when absent.
+    #[serde(default)]
+    pub iceoryx2_config: Option<PathBuf>,
     #[serde(default = "default_startup_timeout")]
     pub startup_timeout_s: f64,
 }
@@ -93,15 +98,25 @@ pub enum PipelineError {
 }
 
 impl PipelineConfig {
+    /// Where this config's pipeline runs: its prefix, domain and iceoryx2 config.
+    pub fn endpoint(&self) -> Endpoint {
+        Endpoint {
+            prefix: self.pipeline.prefix.clone(),
+            domain: self.pipeline.domain.clone(),
+            iceoryx2_config: self.pipeline.iceoryx2_config.clone(),
+        }
+    }
+
     pub fn load(path: &Path) -> Result<Self, PipelineError> {
         let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Read {
             path: path.to_path_buf(),
             source,
         })?;
-        let config: PipelineConfig = toml::from_str(&text).map_err(|e| PipelineError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let mut config: PipelineConfig =
+            toml::from_str(&text).map_err(|e| PipelineError::Parse {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
         let invalid = |key: String, problem: String| PipelineError::Invalid {
             path: path.to_path_buf(),
             key,
@@ -113,6 +128,13 @@ impl PipelineConfig {
                 "pipeline.prefix".into(),
                 "must be a non-empty word".into(),
             ));
+        }
+        if let Some(file) = config.pipeline.iceoryx2_config.as_mut() {
+            if file.is_relative() {
+                *file = path.parent().unwrap_or(Path::new(".")).join(&*file);
+            }
+            svm_stage::iceoryx_config(&config.pipeline.domain, Some(file))
+                .map_err(|e| invalid("pipeline.iceoryx2_config".into(), e.to_string()))?;
         }
         let mut seen = BTreeMap::new();
         for (i, stage) in config.stages.iter().enumerate() {
@@ -173,8 +195,7 @@ pub struct StageProcess {
 
 /// A running pipeline.
 pub struct Pipeline {
-    pub prefix: String,
-    pub domain: String,
+    pub endpoint: Endpoint,
     pub stages: Vec<StageProcess>,
     events: Receiver<ChildEvent>,
     exited: Vec<u32>,
@@ -182,22 +203,21 @@ pub struct Pipeline {
 }
 
 /// Extra arguments per stage for one run (e.g. the robot's scene).
-pub type StageArgs = BTreeMap<String, Vec<String>>;
+pub type ExtraArgs = BTreeMap<String, Vec<String>>;
 
 impl Pipeline {
-    /// Starts every stage of `config` (in order) under `prefix`/`domain`.
+    /// Starts every stage of `config` (in order) at `endpoint` (prefix, domain, iceoryx2
+    /// config), each with its `extra` arguments.
     pub fn start(
         config: &PipelineConfig,
-        prefix: &str,
-        domain: &str,
-        extra: &StageArgs,
+        endpoint: &Endpoint,
+        extra: &ExtraArgs,
         log_to_stderr: bool,
     ) -> Result<Self, PipelineError> {
         let (tx, rx): (Sender<ChildEvent>, Receiver<ChildEvent>) = crossbeam_channel::unbounded();
         let last_lines = std::sync::Arc::new(std::sync::Mutex::new(BTreeMap::new()));
         let mut pipeline = Pipeline {
-            prefix: prefix.to_string(),
-            domain: domain.to_string(),
+            endpoint: endpoint.clone(),
             stages: Vec::new(),
             events: rx,
             exited: Vec::new(),
@@ -209,12 +229,18 @@ impl Pipeline {
             command
                 .args([
                     "--prefix",
-                    prefix,
+                    &endpoint.prefix,
                     "--domain",
-                    domain,
+                    &endpoint.domain,
                     "--backend",
                     &stage.backend,
                 ])
+                .args(
+                    endpoint
+                        .iceoryx2_config
+                        .iter()
+                        .flat_map(|f| [std::ffi::OsStr::new("--iceoryx2-config"), f.as_os_str()]),
+                )
                 .args(&stage.args)
                 .args(extra.get(&stage.name).into_iter().flatten())
                 .stdin(Stdio::null())
@@ -282,9 +308,7 @@ impl Pipeline {
 
     /// Waits until every stage has sent a heartbeat; fails if one exits first.
     pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), PipelineError> {
-        let mut config = StageConfig::new("supervisor", "svm");
-        config.prefix = self.prefix.clone();
-        config.domain = self.domain.clone();
+        let config = self.endpoint.config("supervisor", "svm");
         let observer = Stage::start(config)?;
         let names = observer.names().clone();
         let mut inputs = Vec::new();
@@ -385,7 +409,10 @@ impl Pipeline {
                 Err(_) => break,
             }
         }
-        if let Ok(config) = svm_stage::iceoryx_config(&self.domain) {
+        if let Ok(config) = svm_stage::iceoryx_config(
+            &self.endpoint.domain,
+            self.endpoint.iceoryx2_config.as_deref(),
+        ) {
             svm_stage::clean_dead_nodes(&config);
         }
     }
@@ -398,11 +425,13 @@ impl Drop for Pipeline {
 }
 
 /// Removes the management segment of a private iceoryx2 domain once nothing uses it.
-pub fn remove_private_domain(domain: &str) {
-    if domain.is_empty() {
+pub fn remove_private_domain(endpoint: &Endpoint) {
+    if endpoint.domain.is_empty() {
         return;
     }
-    if let Ok(config) = svm_stage::iceoryx_config(domain) {
+    if let Ok(config) =
+        svm_stage::iceoryx_config(&endpoint.domain, endpoint.iceoryx2_config.as_deref())
+    {
         // SAFETY: callers pass a domain private to them (named after their PID) after every
         // process of it has exited.
         let _ = unsafe {

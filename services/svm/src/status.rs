@@ -4,7 +4,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use shm_types::StageHealth;
-use svm_stage::{Stage, StageConfig};
+use svm_stage::Stage;
 
 use crate::pipeline::STAGES;
 
@@ -36,14 +36,10 @@ fn state_name(s: u32) -> &'static str {
 
 /// Listens to the heartbeats of a pipeline for `window` and summarises them.
 pub fn observe(
-    prefix: &str,
-    domain: &str,
+    endpoint: &svm_stage::StageArgs,
     window: Duration,
 ) -> Result<Vec<StageStatus>, svm_stage::StageError> {
-    let mut config = StageConfig::new("status", "svm");
-    config.prefix = prefix.to_string();
-    config.domain = domain.to_string();
-    let observer = Stage::start(config)?;
+    let observer = Stage::start(endpoint.config("status", "svm"))?;
     let names = observer.names().clone();
     let inputs = STAGES
         .iter()

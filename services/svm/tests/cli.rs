@@ -296,6 +296,22 @@ fn bad_pipeline_input_gives_one_clear_error() {
         let _ = std::fs::write(&path, text);
         path.to_string_lossy().into_owned()
     };
+    // The configs name `iceoryx2.toml` relative to themselves.
+    write(
+        "iceoryx2.toml",
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/iceoryx2.toml"
+        ))
+        .unwrap_or_default(),
+    );
+    let missing_iceoryx = write(
+        "missing_iceoryx.toml",
+        shipped.replace(
+            "iceoryx2_config = \"iceoryx2.toml\"",
+            "iceoryx2_config = \"nothere.toml\"",
+        ),
+    );
     let unknown_key = write(
         "unknown_key.toml",
         shipped.replace(
@@ -342,6 +358,16 @@ fn bad_pipeline_input_gives_one_clear_error() {
                 "stage `perception` exited during start-up",
                 "unknown perception backend `detector:yolo`; available: tracker:klt",
             ],
+        ),
+        (
+            vec![
+                "run",
+                "--task",
+                "light-button",
+                "--config",
+                &missing_iceoryx,
+            ],
+            vec![&missing_iceoryx, "pipeline.iceoryx2_config", "nothere.toml"],
         ),
         (
             vec!["run", "--task", "light-button", "--method", "fast"],

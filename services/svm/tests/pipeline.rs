@@ -10,8 +10,8 @@ use shm_types::{
     monotonic_ns, RobotState, StageHealth, TaskGoal, TaskStatus, INTERACTION_PUSH,
     ROBOT_FLAG_DEADLINE_STOP,
 };
-use svm::pipeline::{remove_private_domain, Pipeline, PipelineConfig, StageArgs};
-use svm_stage::{Stage, StageConfig};
+use svm::pipeline::{remove_private_domain, Endpoint, ExtraArgs, Pipeline, PipelineConfig};
+use svm_stage::Stage;
 
 fn config_path() -> PathBuf {
     PathBuf::from(concat!(
@@ -90,9 +90,12 @@ fn a_light_button_episode_succeeds_through_separate_processes() {
 fn killing_the_servo_stops_the_robot_within_the_command_deadline(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let config = PipelineConfig::load(&config_path())?;
-    let prefix = format!("svmkill{}", std::process::id());
-    let domain = format!("svmkill{}_", std::process::id());
-    let mut extra = StageArgs::new();
+    let endpoint = Endpoint {
+        prefix: format!("svmkill{}", std::process::id()),
+        domain: format!("svmkill{}_", std::process::id()),
+        iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
+    };
+    let mut extra = ExtraArgs::new();
     extra.insert(
         "robot".into(),
         ["--task", "book-push", "--seed", "2"]
@@ -100,12 +103,9 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
             .to_vec(),
     );
     {
-        let mut pipeline = Pipeline::start(&config, &prefix, &domain, &extra, false)?;
+        let mut pipeline = Pipeline::start(&config, &endpoint, &extra, false)?;
         pipeline.wait_ready(Duration::from_secs(30))?;
-        let mut observer_config = StageConfig::new("test", "test");
-        observer_config.prefix = prefix.clone();
-        observer_config.domain = domain.clone();
-        let observer = Stage::start(observer_config)?;
+        let observer = Stage::start(endpoint.config("test", "test"))?;
         let names = observer.names().clone();
         let states = observer.input::<RobotState>(&names.robot_state())?;
         let statuses = observer.input::<TaskStatus>(&names.task_status())?;
@@ -130,7 +130,13 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
         }
         assert!(moving, "the servo never moved the robot");
         let _ = statuses.drain(|_| {});
-        let servo_pid = servo_health.latest()?.map(|h| h.pid).unwrap_or(0);
+        // Heartbeats come every 200 ms; wait for the next one.
+        let mut servo_pid = 0;
+        let asked = Instant::now();
+        while servo_pid == 0 && asked.elapsed() < Duration::from_secs(2) {
+            servo_pid = servo_health.latest()?.map(|h| h.pid).unwrap_or(0);
+            std::thread::sleep(Duration::from_millis(10));
+        }
         let expected = pipeline
             .stages
             .iter()
@@ -166,9 +172,9 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
         );
         pipeline.stop();
     }
-    remove_private_domain(&domain);
+    remove_private_domain(&endpoint);
     assert_eq!(
-        shm_files(&domain),
+        shm_files(&endpoint.domain),
         Vec::<String>::new(),
         "iceoryx2 resources left behind"
     );
