@@ -1,4 +1,5 @@
 //! The perception stage's library: the `tracker:klt` backend for clicked targets.
 
+pub mod ego;
 pub mod klt;
 pub mod tracker;

@@ -3,6 +3,7 @@
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use shm_types::{monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, TargetStatus, TaskGoal};
+use svm_perception::ego::Pinhole;
 use svm_perception::klt::Gray;
 use svm_perception::tracker::{PointTracker, TrackerParams};
 use svm_stage::{Flow, Stage, StageArgs, Wake};
@@ -21,6 +22,10 @@ struct Args {
     /// Radius of the sampling disc (pixels).
     #[arg(long, default_value_t = 20.0)]
     radius_px: f32,
+    /// Scene points over the whole image whose motion carries the target where the points
+    /// around it fail (0: the points around the click only, as in the paper).
+    #[arg(long, default_value_t = 60)]
+    scene_points: usize,
 }
 
 fn main() {
@@ -45,6 +50,7 @@ fn run(args: Args) -> Result<()> {
     let params = TrackerParams {
         points: args.points,
         radius_px: args.radius_px,
+        scene_points: args.scene_points,
         ..TrackerParams::default()
     };
     let config = args.stage.config("perception", &args.backend);
@@ -93,7 +99,14 @@ fn run(args: Args) -> Result<()> {
                         let depth = Some(svm_perception::tracker::Depth {
                             depth: &frame.depth[..h.pixels()],
                             scale_m: h.depth_scale_m,
+                            camera: Pinhole {
+                                fx: h.intrinsics.fx,
+                                fy: h.intrinsics.fy,
+                                cx: h.intrinsics.cx,
+                                cy: h.intrinsics.cy,
+                            },
                         });
+                        let mut scene = (0, false);
                         let (target, inliers, lost, occluded) = match tracker.as_mut() {
                             None => {
                                 let click = [g.click_u as f32, g.click_v as f32];
@@ -109,6 +122,7 @@ fn run(args: Args) -> Result<()> {
                             }
                             Some(t) => {
                                 let u = t.update(gray, Some(mask), depth);
+                                scene = (u.scene_inliers, u.from_scene_motion);
                                 (u.target, u.inliers as u32, u.lost, u.occluded)
                             }
                         };
@@ -119,6 +133,8 @@ fn run(args: Args) -> Result<()> {
                             inliers,
                             lost,
                             occluded,
+                            scene_inliers = scene.0,
+                            from_scene_motion = scene.1,
                             "track"
                         );
                         let now = monotonic_ns();

@@ -5,13 +5,15 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::ego::{self, EgoMotion, EgoParams, Pinhole};
 use crate::klt::{corner_score, track_point_checked, Gray, LkParams, Pyramid};
 
-/// A frame's depth image (units of `scale_m`, 0 = none).
+/// A frame's depth image (units of `scale_m`, 0 = none) and the camera that took it.
 #[derive(Clone, Copy, Debug)]
 pub struct Depth<'a> {
     pub depth: &'a [u16],
     pub scale_m: f64,
+    pub camera: Pinhole,
 }
 
 impl Depth<'_> {
@@ -60,7 +62,13 @@ pub struct TrackerParams {
     pub min_inlier_fraction: f32,
     /// A point is an outlier when its motion is further than this from the median (pixels).
     pub outlier_px: f32,
+    /// Scene points tracked over the whole unmasked image for the camera's motion (0: off).
+    pub scene_points: usize,
+    /// The points around the target are trusted over the scene motion when they agree with
+    /// it within this (pixels).
+    pub agree_px: f32,
     pub lk: LkParams,
+    pub ego: EgoParams,
 }
 
 impl Default for TrackerParams {
@@ -71,7 +79,10 @@ impl Default for TrackerParams {
             radius_px: 20.0,
             min_inlier_fraction: 0.25,
             outlier_px: 2.0,
+            scene_points: 60,
+            agree_px: 3.0,
             lk: LkParams::default(),
+            ego: EgoParams::default(),
         }
     }
 }
@@ -87,6 +98,10 @@ pub struct TrackUpdate {
     pub lost: bool,
     /// The target pixel lies in the gripper mask: it moves with the points around it.
     pub occluded: bool,
+    /// Scene points that agreed on the camera's motion (0: no motion estimate).
+    pub scene_inliers: usize,
+    /// The target followed the camera's motion, not the points around it.
+    pub from_scene_motion: bool,
 }
 
 /// Tracks one clicked target across frames.
@@ -97,6 +112,11 @@ pub struct PointTracker {
     points: Vec<[f32; 2]>,
     rng: ChaCha8Rng,
     lost: bool,
+    /// Points over the whole image, for the camera's motion.
+    scene: Vec<[f32; 2]>,
+    previous_depth: Option<(Vec<u16>, f64)>,
+    /// The target's depth in the previous frame (m).
+    target_z: Option<f64>,
 }
 
 impl PointTracker {
@@ -118,12 +138,113 @@ impl PointTracker {
             points: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(seed),
             lost: false,
+            scene: Vec::new(),
+            previous_depth: depth.map(|d| (d.depth.to_vec(), d.scale_m)),
+            target_z: None,
         };
         if !tracker.in_mask(mask, click) {
             tracker.points.push(click);
         }
+        tracker.target_z =
+            depth.and_then(|d| d.median_around(click, tracker.previous.levels[0].width, mask));
         tracker.refill(mask, depth);
+        tracker.refill_scene(mask, depth);
         tracker
+    }
+
+    /// Tops the scene points up: the best-textured unmasked pixel with depth of each cell of
+    /// a coarse grid, so that they spread over the whole view.
+    fn refill_scene(&mut self, mask: Option<&[u8]>, depth: Option<Depth<'_>>) {
+        let Some(depth) = depth else { return };
+        if self.params.scene_points == 0 || self.scene.len() >= self.params.scene_points * 3 / 4 {
+            return;
+        }
+        let level = &self.previous.levels[0];
+        let (w, h) = (level.width, level.height);
+        let cell = 40usize;
+        let mut candidates: Vec<(f32, [f32; 2])> = Vec::new();
+        for cy in 0..h / cell {
+            for cx in 0..w / cell {
+                let mut best: Option<(f32, [f32; 2])> = None;
+                for _ in 0..6 {
+                    let p = [
+                        (cx * cell) as f32 + self.rng.random::<f32>() * cell as f32,
+                        (cy * cell) as f32 + self.rng.random::<f32>() * cell as f32,
+                    ];
+                    if p[0] < 8.0 || p[1] < 8.0 || p[0] > w as f32 - 9.0 || p[1] > h as f32 - 9.0 {
+                        continue;
+                    }
+                    if self.near_mask(mask, p) || depth.at(p, w).is_none() {
+                        continue;
+                    }
+                    let s = corner_score(level, p, self.params.lk.half_window);
+                    if best.is_none_or(|(b, _)| s > b) {
+                        best = Some((s, p));
+                    }
+                }
+                candidates.extend(best.filter(|(s, _)| *s > 4.0 * self.params.lk.min_eigen));
+            }
+        }
+        candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let wanted = self.params.scene_points.saturating_sub(self.scene.len());
+        self.scene
+            .extend(candidates.into_iter().take(wanted).map(|(_, p)| p));
+    }
+
+    /// Tracks the scene points into `next` and fits the camera's motion to them.
+    fn scene_motion(
+        &mut self,
+        next: &Pyramid,
+        mask: Option<&[u8]>,
+        depth: Option<Depth<'_>>,
+    ) -> Option<EgoMotion> {
+        let (Some((previous_depth, scale)), Some(depth)) = (self.previous_depth.as_ref(), depth)
+        else {
+            self.scene.clear();
+            return None;
+        };
+        let width = self.previous.levels[0].width;
+        let previous = Depth {
+            depth: previous_depth,
+            scale_m: *scale,
+            camera: depth.camera,
+        };
+        let mut from = Vec::new();
+        let mut to = Vec::new();
+        for &p in &self.scene {
+            let Some(z) = previous.at(p, width) else {
+                continue;
+            };
+            let Some(q) = track_point_checked(&self.previous, next, p, &self.params.lk) else {
+                continue;
+            };
+            if self.in_mask(mask, q) {
+                continue;
+            }
+            from.push(depth.camera.backproject([p[0] as f64, p[1] as f64], z));
+            to.push(q);
+        }
+        let observed: Vec<[f64; 2]> = to.iter().map(|q| [q[0] as f64, q[1] as f64]).collect();
+        let motion = ego::estimate(&from, &observed, &depth.camera, &self.params.ego);
+        // Keep the points that agree with the motion (all of them when there is none).
+        self.scene = match motion {
+            Some(m) => from
+                .iter()
+                .zip(&to)
+                .filter(|(p, q)| {
+                    depth
+                        .camera
+                        .project(&(m.current_from_previous * **p))
+                        .is_some_and(|uv| {
+                            ((uv[0] - q[0] as f64).powi(2) + (uv[1] - q[1] as f64).powi(2)).sqrt()
+                                <= self.params.ego.inlier_px
+                        })
+                })
+                .map(|(_, q)| *q)
+                .collect(),
+            None => to,
+        };
+        motion
     }
 
     /// Tops the points up to the configured count: random candidates in a disc around the
@@ -213,8 +334,25 @@ impl PointTracker {
                 inliers: 0,
                 lost: true,
                 occluded: false,
+                scene_inliers: 0,
+                from_scene_motion: false,
             };
         }
+        let motion = self.scene_motion(&next, mask, depth);
+        // Where the camera's motion puts the target, from its depth in the previous frame.
+        let predicted = match (motion, self.target_z, depth) {
+            (Some(m), Some(z), Some(d)) => {
+                let p = d
+                    .camera
+                    .backproject([self.target[0] as f64, self.target[1] as f64], z);
+                let q = m.current_from_previous * p;
+                d.camera
+                    .project(&q)
+                    .map(|uv| ([uv[0] as f32, uv[1] as f32], q.z))
+            }
+            _ => None,
+        };
+        let scene_inliers = motion.map_or(0, |m| m.inliers);
         let visible: Vec<[f32; 2]> = self
             .points
             .iter()
@@ -249,7 +387,55 @@ impl PointTracker {
         let needed =
             ((visible.len() as f32 * self.params.min_inlier_fraction).ceil() as usize).max(5);
         self.previous = next;
-        if inliers.len() < needed {
+        self.previous_depth = depth.map(|d| (d.depth.to_vec(), d.scale_m));
+        let local = (inliers.len() >= needed).then_some([self.target[0] + mx, self.target[1] + my]);
+        // The points around the target are precise where the target has texture; where they
+        // disagree with the whole scene's motion, or are too few, the scene wins.
+        let chosen = match (local, predicted) {
+            (Some(l), Some((p, _)))
+                if ((l[0] - p[0]).powi(2) + (l[1] - p[1]).powi(2)).sqrt()
+                    <= self.params.agree_px =>
+            {
+                Some((l, false))
+            }
+            (_, Some((p, _))) => Some((p, true)),
+            (Some(l), None) => Some((l, false)),
+            (None, None) => None,
+        };
+        if let Some((target, from_scene_motion)) = chosen {
+            self.target = target;
+            let width = self.previous.levels[0].width;
+            let measured = depth
+                .filter(|_| !self.in_mask(mask, target))
+                .and_then(|d| d.median_around(target, width, mask));
+            self.target_z = match (measured, predicted) {
+                (Some(m), Some((_, z))) if (m - z).abs() > 0.02 => Some(z),
+                (Some(m), _) => Some(m),
+                (None, Some((_, z))) => Some(z),
+                (None, None) => self.target_z,
+            };
+            let count = inliers.len();
+            // Points that did not follow the target are dropped and sampled anew around it.
+            self.points = if from_scene_motion {
+                Vec::new()
+            } else {
+                inliers
+            };
+            if self.points.len() < (self.params.points + 1) * 3 / 4 {
+                self.refill(mask, depth);
+            }
+            self.refill_scene(mask, depth);
+            return TrackUpdate {
+                target,
+                inliers: count,
+                lost: false,
+                occluded: self.in_mask(mask, target),
+                scene_inliers,
+                from_scene_motion,
+            };
+        }
+        self.refill_scene(mask, depth);
+        {
             if self.near_mask(mask, self.target) {
                 // The target went behind the gripper and the scene around it is covered or
                 // untextured: its position is unknown but it is not lost.
@@ -258,29 +444,19 @@ impl PointTracker {
                     inliers: 0,
                     lost: false,
                     occluded: true,
+                    scene_inliers,
+                    from_scene_motion: false,
                 };
             }
             self.lost = true;
-            return TrackUpdate {
+            TrackUpdate {
                 target: self.target,
                 inliers: inliers.len(),
                 lost: true,
                 occluded: false,
-            };
-        }
-        self.target = [self.target[0] + mx, self.target[1] + my];
-        let count = inliers.len();
-        self.points = inliers;
-        // Keep the point count up by sampling new points around the target, off the gripper.
-        if self.points.len() < (self.params.points + 1) * 3 / 4 {
-            self.refill(mask, depth);
-        }
-        let occluded = self.in_mask(mask, self.target);
-        TrackUpdate {
-            target: self.target,
-            inliers: count,
-            lost: false,
-            occluded,
+                scene_inliers,
+                from_scene_motion: false,
+            }
         }
     }
 }
@@ -435,6 +611,7 @@ mod tests {
             Some(Depth {
                 depth: &depth,
                 scale_m: 1e-4,
+                camera: TEST_CAMERA,
             }),
         );
         assert!(tracker.points().len() > 20);
@@ -448,6 +625,75 @@ mod tests {
             "{:?}",
             tracker.points()
         );
+    }
+
+    const TEST_CAMERA: Pinhole = Pinhole {
+        fx: 383.0,
+        fy: 383.0,
+        cx: 160.0,
+        cy: 120.0,
+    };
+
+    /// `texture` with a uniform square of half size 35 px at `centre` (moving with the scene).
+    fn featureless_target(dx: f32, dy: f32, centre: [f32; 2]) -> Gray {
+        let mut g = texture(320, 240, dx, dy, 6);
+        for y in 0..240 {
+            for x in 0..320 {
+                if (x as f32 - centre[0] - dx).abs() < 35.0
+                    && (y as f32 - centre[1] - dy).abs() < 35.0
+                {
+                    g.data[y * 320 + x] = 128.0;
+                }
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn a_featureless_target_follows_the_scene_motion() {
+        let depth = vec![4000u16; 320 * 240];
+        let frame_depth = Depth {
+            depth: &depth,
+            scale_m: 1e-4,
+            camera: TEST_CAMERA,
+        };
+        let click = [160.0f32, 120.0];
+        let run = |scene_points: usize| {
+            let params = TrackerParams {
+                scene_points,
+                ..TrackerParams::default()
+            };
+            let mut tracker = PointTracker::new(
+                featureless_target(0.0, 0.0, click),
+                click,
+                params,
+                3,
+                None,
+                Some(frame_depth),
+            );
+            let mut last = None;
+            for step in 1..=6 {
+                let shift = (step as f32 * 2.0, step as f32 * -1.5);
+                last = Some(tracker.update(
+                    featureless_target(shift.0, shift.1, click),
+                    None,
+                    Some(frame_depth),
+                ));
+            }
+            last
+        };
+        // The points around the click find no texture on the plain square.
+        let alone = run(0).expect("update");
+        assert!(alone.lost, "{alone:?}");
+        let with_scene = run(60).expect("update");
+        assert!(
+            !with_scene.lost && with_scene.from_scene_motion,
+            "{with_scene:?}"
+        );
+        let (ex, ey) = (click[0] + 12.0, click[1] - 9.0);
+        let error =
+            ((with_scene.target[0] - ex).powi(2) + (with_scene.target[1] - ey).powi(2)).sqrt();
+        assert!(error < 0.5, "{with_scene:?}: {error} px off");
     }
 
     #[test]

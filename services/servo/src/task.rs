@@ -107,8 +107,12 @@ pub struct Task {
     approach: Vector3<f64>,
     settled_since: Option<u64>,
     reason: String,
-    /// The target is behind the gripper: the last estimate is used until the end.
+    /// The target is behind the gripper, or the primitive started: the last estimate is used
+    /// until the end.
     committed: bool,
+    /// The primitive's best distance to its goal so far and when it was reached: a primitive
+    /// that stops making progress (a joint limit, a collision) fails instead of timing out.
+    progress: (f64, u64),
 }
 
 impl Task {
@@ -125,6 +129,7 @@ impl Task {
             settled_since: None,
             reason: String::new(),
             committed: false,
+            progress: (f64::INFINITY, 0),
         }
     }
 
@@ -165,6 +170,7 @@ impl Task {
         self.settled_since = None;
         self.reason.clear();
         self.committed = false;
+        self.progress = (f64::INFINITY, now_ns);
     }
 
     /// Takes a 3D target from the lifter.
@@ -218,6 +224,17 @@ impl Task {
                 point: Point3::origin(),
             }
         }
+    }
+
+    /// Records the primitive's distance `e` to its goal; true when it has not come 1 mm
+    /// closer for 2 s.
+    fn stalled(&mut self, e: f64, now_ns: u64) -> bool {
+        let (best, since) = self.progress;
+        if e < best - 0.001 {
+            self.progress = (e, now_ns);
+            return false;
+        }
+        now_ns.saturating_sub(since) as f64 * 1e-9 > 2.0
     }
 
     fn fail(&mut self, reason: &str) {
@@ -331,6 +348,11 @@ impl Task {
                         if e < self.params.arrive_tolerance_m {
                             let since = *self.settled_since.get_or_insert(now_ns);
                             if (now_ns - since) as f64 * 1e-9 >= self.params.settle_s {
+                                // From here on the target is at arm's length, behind the tool
+                                // and the fingers: its estimates get worse, not better, so the
+                                // primitive acts on the one the servo settled on.
+                                self.committed = true;
+                                self.progress = (f64::INFINITY, now_ns);
                                 self.step = if self.push_task() {
                                     Step::Push { contact_at: None }
                                 } else {
@@ -369,6 +391,8 @@ impl Task {
                         out.error_m = e;
                         if e < 0.002 {
                             self.fail("push found no contact");
+                        } else if self.stalled(e, now_ns) {
+                            self.fail("push blocked: no progress for 2 s (joint limit?)");
                         }
                     }
                     Some(at) => {
@@ -403,6 +427,8 @@ impl Task {
                             self.step = Step::Grasp {
                                 closing_since: Some(now_ns),
                             };
+                        } else if self.stalled(e, now_ns) {
+                            self.fail("grasp approach blocked: no progress for 2 s (joint limit?)");
                         }
                     }
                     Some(since) => {

@@ -95,6 +95,14 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
         domain: format!("svmkill{}_", std::process::id()),
         iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
     };
+    // Removes the private domain even when an assertion below panics.
+    struct DomainGuard(Endpoint);
+    impl Drop for DomainGuard {
+        fn drop(&mut self) {
+            remove_private_domain(&self.0);
+        }
+    }
+    let guard = DomainGuard(endpoint.clone());
     let mut extra = ExtraArgs::new();
     extra.insert(
         "robot".into(),
@@ -172,7 +180,7 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
         );
         pipeline.stop();
     }
-    remove_private_domain(&endpoint);
+    drop(guard);
     assert_eq!(
         shm_files(&endpoint.domain),
         Vec::<String>::new(),
