@@ -65,6 +65,8 @@ fn run(args: Args) -> Result<()> {
     let mut last_phase = TaskPhase::Idle;
     let mut holding = false;
     let mut ticks: u64 = 0;
+    // The trace of the newest target: each command carries the stamps of the frame it acts on.
+    let mut target_trace = shm_types::LatencyTrace::default();
     let mut failure = None;
     stage.run(&[], &[period], |_wake: Wake, stats| {
         let result = (|| -> Result<()> {
@@ -82,9 +84,15 @@ fn run(args: Args) -> Result<()> {
                 if g.goal_id != task.goal_id() {
                     tracing::info!(goal = g.goal_id, "new goal");
                     task.set_goal(&g, now, &kinematics, &joints);
+                    target_trace = shm_types::LatencyTrace::default();
                 }
             }
-            points.drain(|p| task.on_target(p))?;
+            points.drain(|p| {
+                if p.goal_id == task.goal_id() {
+                    target_trace = p.trace;
+                }
+                task.on_target(p)
+            })?;
             if task.goal_id() == 0 {
                 return Ok(());
             }
@@ -107,6 +115,7 @@ fn run(args: Args) -> Result<()> {
                     c.valid_until_ns = now + validity;
                     c.velocity = out.velocity;
                     c.goal_id = task.goal_id();
+                    c.trace = target_trace;
                     c.trace.commanded_ns = now;
                 })?;
             }

@@ -1,6 +1,8 @@
 //! The supervisor and evaluator behind the `svm` CLI.
 
+pub mod bench_transport;
 pub mod episode;
 pub mod picture;
 pub mod pipeline;
+pub mod plots;
 pub mod status;

@@ -141,6 +141,31 @@ enum BenchCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// One frame from one process to another: iceoryx2 against a Unix domain socket and TCP
+    /// on loopback, from 64 B to a 1280x720 RGB-D frame; p50/p99/max latency, throughput and
+    /// the ratio to iceoryx2.
+    Transport {
+        /// A few seconds instead of a minute (fewer messages per size).
+        #[arg(long)]
+        quick: bool,
+        /// Write transport.json and transport.png here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The receiving side of `svm bench transport` (started by it).
+    #[command(hide = true)]
+    TransportPeer {
+        #[arg(long)]
+        transport: String,
+        #[arg(long)]
+        size: usize,
+        #[arg(long)]
+        messages: usize,
+        #[arg(long)]
+        tag: String,
+        #[arg(long, default_value = "")]
+        address: String,
+    },
 }
 
 fn main() {
@@ -190,6 +215,16 @@ fn main() {
         Command::Bench(BenchCommand::Render { frames, seed, out }) => {
             bench_render(frames, seed, out.as_deref())
         }
+        Command::Bench(BenchCommand::Transport { quick, out }) => {
+            bench_transport(quick, out.as_deref())
+        }
+        Command::Bench(BenchCommand::TransportPeer {
+            transport,
+            size,
+            messages,
+            tag,
+            address,
+        }) => svm::bench_transport::peer(&transport, size, messages, &tag, &address),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -484,6 +519,30 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     }
     let i = ((sorted.len() - 1) as f64 * p).round() as usize;
     sorted[i.min(sorted.len() - 1)]
+}
+
+fn bench_transport(quick: bool, out: Option<&Path>) -> Result<()> {
+    let me = std::env::current_exe().context("locating the svm binary")?;
+    let bench = svm::bench_transport::TransportBench::new(quick, me);
+    eprintln!(
+        "svm bench transport: {} and {} messages per size (small, large) per transport…",
+        bench.messages_small, bench.messages_large
+    );
+    let results = bench.run()?;
+    println!("{}", svm::bench_transport::markdown(&results));
+    let frame = results
+        .iter()
+        .filter(|r| r.payload.starts_with("RgbdFrame"))
+        .map(|r| format!("{} {:.1}×", r.transport, r.p50_ratio_to_iceoryx2))
+        .collect::<Vec<_>>()
+        .join(", ");
+    println!("p50 relative to iceoryx2 for a 640x480 RgbdFrame: {frame}");
+    if let Some(dir) = out {
+        let json = svm::bench_transport::write_json(dir, &results)?;
+        let png = svm::plots::transport(dir, &results)?;
+        println!("wrote {} and {}", json.display(), png.display());
+    }
+    Ok(())
 }
 
 fn bench_render(frames: usize, seed: u64, out: Option<&Path>) -> Result<()> {

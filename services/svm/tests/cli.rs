@@ -283,6 +283,46 @@ fn bench_render_prints_a_table() {
 }
 
 #[test]
+fn bench_transport_quick_writes_well_formed_results() {
+    let dir = temp_dir("transport");
+    let out = svm(&[
+        "bench",
+        "transport",
+        "--quick",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("| RgbdFrame 640x480 |"), "{text}");
+    let json = std::fs::read_to_string(dir.join("transport.json")).unwrap_or_default();
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap_or_default();
+    assert_eq!(rows.len(), 5 * 3, "5 sizes × 3 transports: {json}");
+    for row in &rows {
+        let num = |k: &str| row[k].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            row["transport"].is_string() && row["size_bytes"].as_u64().is_some(),
+            "{row}"
+        );
+        assert!(
+            num("p50_us") > 0.0 && num("p50_us") <= num("p99_us") && num("p99_us") <= num("max_us"),
+            "{row}"
+        );
+    }
+    for transport in ["iceoryx2", "uds", "tcp"] {
+        assert!(
+            rows.iter().any(|r| r["transport"] == transport),
+            "{transport}"
+        );
+    }
+    assert!(
+        std::fs::metadata(dir.join("transport.png")).is_ok_and(|m| m.len() > 1000),
+        "transport.png"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn bad_pipeline_input_gives_one_clear_error() {
     let dir = temp_dir("pipeline");
     let _ = std::fs::create_dir_all(&dir);
