@@ -76,17 +76,29 @@ impl Reprojector {
         let mut filled = vec![false; n];
         let camera_from_odom = current.odom_from_camera.inverse();
         let k = current.intrinsics;
+        let mask_box = mask_bounds(current);
+        let depth_range = depth_range(current);
         for source in self.history.iter().rev() {
             if source.width != w || source.height != h {
                 continue;
             }
+            if filled.iter().filter(|&&f| f).count() as u32 >= report.masked {
+                break;
+            }
             let current_from_source = (camera_from_odom * source.odom_from_camera).cast::<f32>();
             let ks = source.intrinsics;
             let mut used = false;
+            // Only the source pixels that can land in the mask: the mask's bounding box seen
+            // from the source at the nearest and farthest depth of the scene, plus a margin.
+            let Some((x0, y0, x1, y1)) = mask_box
+                .and_then(|b| source_window(b, depth_range, current, source, &camera_from_odom))
+            else {
+                continue;
+            };
             // Pixels of this frame that land in the mask are z-buffered among themselves;
             // pixels already filled by a newer frame (z frozen at -inf) are kept.
-            for y in 0..h {
-                for x in 0..w {
+            for y in y0..y1 {
+                for x in x0..x1 {
                     let i = y * w + x;
                     if source.mask[i] > 0 || source.depth[i] == 0 {
                         continue;
@@ -147,6 +159,89 @@ impl Reprojector {
         self.history.push_back(current.clone());
         report
     }
+}
+
+/// The bounding box (x0, y0, x1, y1, exclusive) of the masked pixels.
+fn mask_bounds(frame: &KeptFrame) -> Option<(usize, usize, usize, usize)> {
+    let (w, h) = (frame.width, frame.height);
+    let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            if frame.mask[y * w + x] > 0 {
+                x0 = x0.min(x);
+                y0 = y0.min(y);
+                x1 = x1.max(x + 1);
+                y1 = y1.max(y + 1);
+            }
+        }
+    }
+    (x1 > x0 && y1 > y0).then_some((x0, y0, x1, y1))
+}
+
+/// The nearest and farthest valid depth (m) of a frame's unmasked pixels.
+fn depth_range(frame: &KeptFrame) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for (d, m) in frame.depth.iter().zip(&frame.mask) {
+        if *d > 0 && *m == 0 {
+            let z = *d as f64 * frame.depth_scale_m;
+            lo = lo.min(z);
+            hi = hi.max(z);
+        }
+    }
+    if hi <= 0.0 {
+        (0.07, 1.0)
+    } else {
+        (lo, hi)
+    }
+}
+
+/// The window of `source` whose pixels can warp into the `mask_box` of `current`: the box's
+/// corners back-projected at both ends of the depth range, seen from the source, plus 8 px.
+fn source_window(
+    mask_box: (usize, usize, usize, usize),
+    (near, far): (f64, f64),
+    current: &KeptFrame,
+    source: &KeptFrame,
+    camera_from_odom: &Isometry3<f64>,
+) -> Option<(usize, usize, usize, usize)> {
+    let source_from_current = source.odom_from_camera.inverse() * camera_from_odom.inverse();
+    let (k, ks) = (current.intrinsics, source.intrinsics);
+    let (bx0, by0, bx1, by1) = mask_box;
+    let (mut u0, mut v0, mut u1, mut v1) = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in [(bx0, by0), (bx1, by0), (bx0, by1), (bx1, by1)] {
+        for z in [near, far] {
+            let p = Point3::new(
+                (x as f64 - k.cx) / k.fx * z,
+                (y as f64 - k.cy) / k.fy * z,
+                z,
+            );
+            let q = source_from_current * p;
+            if q.z <= 0.01 {
+                // Behind the source camera: no bound from this corner, use the whole frame.
+                return Some((0, 0, source.width, source.height));
+            }
+            let (u, v) = (ks.fx * q.x / q.z + ks.cx, ks.fy * q.y / q.z + ks.cy);
+            u0 = u0.min(u);
+            v0 = v0.min(v);
+            u1 = u1.max(u);
+            v1 = v1.max(v);
+        }
+    }
+    let clamp = |a: f64, n: usize| (a.max(0.0) as usize).min(n);
+    let (x0, y0) = (
+        clamp(u0 - 8.0, source.width),
+        clamp(v0 - 8.0, source.height),
+    );
+    let (x1, y1) = (
+        clamp(u1 + 9.0, source.width),
+        clamp(v1 + 9.0, source.height),
+    );
+    (x1 > x0 && y1 > y0).then_some((x0, y0, x1, y1))
 }
 
 /// Fills masked pixels not yet `filled`, from the edge inwards; returns how many it filled.

@@ -19,6 +19,7 @@ use svm_kinematics::StretchKinematics;
 use svm_sim::{Contact, GripperModel, Interaction, SceneSpec, TaskFamily, World};
 use svm_stage::{Flow, Stage, Wake};
 
+use crate::bench_pipeline::{cpu_seconds, Telemetry};
 use crate::picture::{contact_sheet, Snapshot};
 use crate::pipeline::{remove_private_domain, Endpoint, ExtraArgs, Pipeline, PipelineConfig};
 
@@ -57,6 +58,9 @@ pub struct EpisodeOptions {
     pub log_stages: bool,
     /// Record every camera frame and robot state into this folder (`svm record`).
     pub record: Option<PathBuf>,
+    /// Collect the servo's commands, the stages' heartbeats and their CPU time
+    /// (`svm bench pipeline`).
+    pub telemetry: bool,
 }
 
 /// A phase change with its time since the goal.
@@ -83,6 +87,8 @@ pub struct EpisodeResult {
     pub picture: PathBuf,
     pub frames_seen: u64,
     pub stage_pids: Vec<(String, u32)>,
+    #[serde(skip)]
+    pub telemetry: Option<Telemetry>,
 }
 
 fn phase_name(p: TaskPhase) -> &'static str {
@@ -205,6 +211,17 @@ fn drive(
         .map(svm_camera::recording::Recorder::new)
         .transpose()?;
     let mut goals = stage.output::<TaskGoal>(&names.task_goal())?;
+    let commands = stage.input::<shm_types::RobotCommand>(&names.robot_command())?;
+    let healths = crate::pipeline::STAGES
+        .iter()
+        .map(|s| {
+            stage
+                .input::<shm_types::StageHealth>(&names.health(s))
+                .map(|i| (s.to_string(), i))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut telemetry = opts.telemetry.then(Telemetry::default);
+    let mut cpu_at_goal: Vec<(String, f64)> = Vec::new();
 
     let family = opts.task;
     let interaction = match family.interaction() {
@@ -245,6 +262,15 @@ fn drive(
     ];
     stage.run(&inputs, &[Duration::from_millis(100)], |wake, _| {
         let step = (|| -> anyhow::Result<Flow> {
+            if let Some(t) = telemetry.as_mut() {
+                // From the goal to the end only: the stages' start-up is not the pipeline's
+                // steady state.
+                if goal_sent.is_some() && terminal.is_none() {
+                    commands.drain(|c| t.commands.push(*c))?;
+                } else {
+                    commands.drain(|_| {})?;
+                }
+            }
             match wake {
                 Wake::Input(2) => {
                     if let Some(t) = truths.latest()? {
@@ -300,6 +326,12 @@ fn drive(
                         };
                         goals.publish(|g| *g = goal)?;
                         goal_sent = Some((goal, Instant::now()));
+                        if telemetry.is_some() {
+                            cpu_at_goal = pids
+                                .iter()
+                                .filter_map(|(n, pid)| cpu_seconds(*pid).map(|s| (n.clone(), s)))
+                                .collect();
+                        }
                     }
                     if last_snapshot.elapsed() >= Duration::from_millis(400) {
                         last_snapshot = Instant::now();
@@ -378,6 +410,26 @@ fn drive(
     if let Some(e) = failure {
         return Err(e);
     }
+    if let Some(t) = telemetry.as_mut() {
+        t.window_s = goal_sent.map_or(0.0, |(_, sent)| {
+            done_at
+                .unwrap_or_else(Instant::now)
+                .duration_since(sent)
+                .as_secs_f64()
+        });
+        t.cpu_s = cpu_at_goal
+            .iter()
+            .filter_map(|(n, before)| {
+                let pid = pids.iter().find(|(m, _)| m == n)?.1;
+                cpu_seconds(pid).map(|now| (n.clone(), now - before))
+            })
+            .collect();
+        for (name, input) in &healths {
+            if let Some(h) = input.latest()? {
+                t.health.push((name.clone(), *h));
+            }
+        }
+    }
     if let Some(r) = recorder {
         let frames = r.finish()?;
         if let Some(dir) = &opts.record {
@@ -447,6 +499,7 @@ fn drive(
         picture,
         frames_seen,
         stage_pids: pids,
+        telemetry,
     })
 }
 

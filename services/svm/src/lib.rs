@@ -1,5 +1,6 @@
 //! The supervisor and evaluator behind the `svm` CLI.
 
+pub mod bench_pipeline;
 pub mod bench_transport;
 pub mod episode;
 pub mod picture;

@@ -152,6 +152,24 @@ enum BenchCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The full sim pipeline running episodes of a clicked-target task: per-stage processing
+    /// time, capture→command latency from the commands' traces, servo period and jitter,
+    /// frames dropped, CPU per process.
+    Pipeline {
+        /// Seconds of episodes to measure (episodes run back to back until reached).
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        #[arg(long, default_value = "light-button")]
+        task: String,
+        /// Seed of the first episode (the next ones count up).
+        #[arg(long, default_value_t = 100)]
+        seed: u64,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write pipeline.json and the plots here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// The receiving side of `svm bench transport` (started by it).
     #[command(hide = true)]
     TransportPeer {
@@ -218,6 +236,13 @@ fn main() {
         Command::Bench(BenchCommand::Transport { quick, out }) => {
             bench_transport(quick, out.as_deref())
         }
+        Command::Bench(BenchCommand::Pipeline {
+            seconds,
+            task,
+            seed,
+            config,
+            out,
+        }) => bench_pipeline(seconds, &task, seed, config, out.as_deref()),
         Command::Bench(BenchCommand::TransportPeer {
             transport,
             size,
@@ -400,6 +425,7 @@ fn run(
         timeout_s,
         log_stages: verbose,
         record,
+        telemetry: false,
     };
     let result = run_episode(&options)?;
     println!("{}", serde_json::to_string_pretty(&result)?);
@@ -519,6 +545,68 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     }
     let i = ((sorted.len() - 1) as f64 * p).round() as usize;
     sorted[i.min(sorted.len() - 1)]
+}
+
+fn bench_pipeline(
+    seconds: f64,
+    task: &str,
+    seed: u64,
+    config: Option<PathBuf>,
+    out: Option<&Path>,
+) -> Result<()> {
+    let family: TaskFamily = task.parse()?;
+    if family.interaction() == svm_sim::Interaction::Grasp {
+        bail!("`{family}` needs a detector; bench a clicked-target task: light-button, book-push, toggle-switch");
+    }
+    if !seconds.is_finite() || seconds <= 0.0 {
+        bail!("--seconds must be positive");
+    }
+    let (config, _) = pipeline_config(config)?;
+    let pictures = std::env::temp_dir().join(format!("svm-bench-pipeline-{}", std::process::id()));
+    let mut aggregate = svm::bench_pipeline::PipelineAggregate::default();
+    let mut next_seed = seed;
+    while aggregate.seconds() < seconds {
+        let options = EpisodeOptions {
+            config: config.clone(),
+            scenes: None,
+            task: family,
+            seed: next_seed,
+            method: Method::Svm,
+            out: pictures.clone(),
+            timeout_s: 90.0,
+            log_stages: false,
+            record: None,
+            telemetry: true,
+        };
+        let result = run_episode(&options)?;
+        eprintln!(
+            "seed {next_seed}: {} in {:.1} s ({:.0} of {seconds:.0} s measured)",
+            if result.success { "success" } else { "failure" },
+            result.duration_s,
+            aggregate.seconds() + result.telemetry.as_ref().map_or(0.0, |t| t.window_s)
+        );
+        if let Some(t) = &result.telemetry {
+            aggregate.add(t);
+        }
+        next_seed += 1;
+    }
+    let _ = std::fs::remove_dir_all(&pictures);
+    let report = aggregate.report(family.name());
+    println!("{}", svm::bench_pipeline::markdown(&report));
+    if let Some(dir) = out {
+        let json = svm::bench_pipeline::write_json(dir, &report)?;
+        let plots = aggregate.plots(dir)?;
+        println!(
+            "wrote {} and {}",
+            json.display(),
+            plots
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok(())
 }
 
 fn bench_transport(quick: bool, out: Option<&Path>) -> Result<()> {

@@ -87,6 +87,74 @@ fn a_light_button_episode_succeeds_through_separate_processes() {
 }
 
 #[test]
+fn bench_pipeline_writes_well_formed_results() {
+    let dir = std::env::temp_dir().join(format!("svm-it-bench-{}", std::process::id()));
+    let output = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args([
+            "bench",
+            "pipeline",
+            "--seconds",
+            "1",
+            "--seed",
+            "3",
+            "--out",
+        ])
+        .arg(&dir)
+        .output();
+    let output = match output {
+        Ok(o) => o,
+        Err(e) => panic!("cannot run svm: {e}"),
+    };
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        output.status.success(),
+        "svm bench pipeline failed: {stderr}"
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("capture → command (end to end)"),
+        "{stdout}"
+    );
+    let json = std::fs::read_to_string(dir.join("pipeline.json")).unwrap_or_default();
+    let report: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
+    let stages: Vec<&str> = report["stages"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|s| s["name"].as_str())
+        .collect();
+    assert_eq!(
+        stages,
+        [
+            "robot",
+            "camera",
+            "inpainter",
+            "perception",
+            "lifter",
+            "servo"
+        ],
+        "{json}"
+    );
+    for key in ["end_to_end_ms", "servo_period_ms", "servo_jitter_ms"] {
+        let spread = &report[key];
+        assert!(spread["n"].as_u64().unwrap_or(0) > 0, "{key}: {json}");
+        let (p50, p99, max) = (
+            spread["p50"].as_f64().unwrap_or(f64::NAN),
+            spread["p99"].as_f64().unwrap_or(f64::NAN),
+            spread["max"].as_f64().unwrap_or(f64::NAN),
+        );
+        assert!(p50 <= p99 && p99 <= max, "{key}: {spread}");
+    }
+    for png in ["pipeline_latency.png", "servo_period.png"] {
+        assert!(
+            std::fs::metadata(dir.join(png)).is_ok_and(|m| m.len() > 1000),
+            "{png}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn killing_the_servo_stops_the_robot_within_the_command_deadline(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let config = PipelineConfig::load(&config_path())?;
