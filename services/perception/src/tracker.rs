@@ -373,13 +373,41 @@ impl PointTracker {
             v.sort_by(|a, b| a.total_cmp(b));
             v[v.len() / 2]
         };
-        let mx = median(tracked.iter().map(|(p, q)| q[0] - p[0]).collect());
-        let my = median(tracked.iter().map(|(p, q)| q[1] - p[1]).collect());
+        // The points move with the target under a translation and a scale change (Median
+        // Flow): during an approach the view expands, and when the gripper hides one side of
+        // the target the points all sit on the other, where a plain median translation
+        // would drag the target outwards.
+        let mut ratios = Vec::new();
+        for (i, (pi, qi)) in tracked.iter().enumerate() {
+            for (pj, qj) in tracked.iter().skip(i + 1).step_by(1 + tracked.len() / 16) {
+                let before = ((pi[0] - pj[0]).powi(2) + (pi[1] - pj[1]).powi(2)).sqrt();
+                if before > 5.0 {
+                    let after = ((qi[0] - qj[0]).powi(2) + (qi[1] - qj[1]).powi(2)).sqrt();
+                    ratios.push(after / before);
+                }
+            }
+        }
+        let scale = if ratios.is_empty() {
+            1.0
+        } else {
+            median(ratios).clamp(0.8, 1.25)
+        };
+        let t0 = self.target;
+        // Each point's vote for where the target went.
+        let vote = |p: &[f32; 2], q: &[f32; 2]| {
+            [q[0] + scale * (t0[0] - p[0]), q[1] + scale * (t0[1] - p[1])]
+        };
+        let mx = median(tracked.iter().map(|(p, q)| vote(p, q)[0]).collect()) - t0[0];
+        let my = median(tracked.iter().map(|(p, q)| vote(p, q)[1]).collect()) - t0[1];
         let inliers: Vec<[f32; 2]> = tracked
             .iter()
             .filter(|(p, q)| {
-                ((q[0] - p[0] - mx).powi(2) + (q[1] - p[1] - my).powi(2)).sqrt()
-                    <= self.params.outlier_px
+                let v = vote(p, q);
+                ((v[0] - t0[0] - mx).powi(2) + (v[1] - t0[1] - my).powi(2)).sqrt()
+                    <= self
+                        .params
+                        .outlier_px
+                        .max(0.1 * (scale - 1.0).abs() * self.params.radius_px)
             })
             .map(|(_, q)| *q)
             .collect();
@@ -647,6 +675,54 @@ mod tests {
             }
         }
         g
+    }
+
+    #[test]
+    fn a_zoom_does_not_drag_a_target_whose_points_are_on_one_side() {
+        // The view expands by 3 % a frame about the image centre (an approach); the target
+        // sits 40 px below the centre and the mask hides everything below it, so every
+        // point lies above the target.
+        let (w, h) = (320usize, 240usize);
+        let centre = [160.0f32, 120.0];
+        let zoomed = |s: f32| {
+            let base = texture(w, h, 0.0, 0.0, 12);
+            let mut out = base.clone();
+            for y in 0..h {
+                for x in 0..w {
+                    let sx = centre[0] + (x as f32 - centre[0]) / s;
+                    let sy = centre[1] + (y as f32 - centre[1]) / s;
+                    out.data[y * w + x] = base.sample(sx, sy);
+                }
+            }
+            out
+        };
+        let click = [160.0f32, 160.0];
+        let mut mask = vec![0u8; w * h];
+        for y in 163..h {
+            for x in 0..w {
+                mask[y * w + x] = 255;
+            }
+        }
+        let params = TrackerParams {
+            scene_points: 0,
+            ..TrackerParams::default()
+        };
+        let mut tracker = PointTracker::new(zoomed(1.0), click, params, 4, Some(&mask), None);
+        let mut s = 1.0f32;
+        for _ in 0..5 {
+            s *= 1.03;
+            tracker.update(zoomed(s), Some(&mask), None);
+        }
+        let expected = [
+            centre[0] + (click[0] - centre[0]) * s,
+            centre[1] + (click[1] - centre[1]) * s,
+        ];
+        let t = tracker.target();
+        let error = ((t[0] - expected[0]).powi(2) + (t[1] - expected[1]).powi(2)).sqrt();
+        assert!(
+            error < 1.0,
+            "target {t:?}, expected {expected:?}: {error} px off"
+        );
     }
 
     #[test]

@@ -383,6 +383,30 @@ impl IceoryxDomain {
             .map_err(|e| anyhow::anyhow!("service name {s}: {e:?}"))
     }
 
+    /// The frame topic (one slot: the sender waits for each acknowledgement).
+    fn frames(&self, tag: &str) -> Result<SliceTopic> {
+        self.node
+            .service_builder(&Self::name(&format!("{tag}/frame"))?)
+            .publish_subscribe::<[u8]>()
+            .subscriber_max_buffer_size(1)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("frame service: {e:?}"))
+    }
+
+    /// The acknowledgement topic.
+    fn acks(&self, tag: &str) -> Result<AckTopic> {
+        self.node
+            .service_builder(&Self::name(&format!("{tag}/ack"))?)
+            .publish_subscribe::<u64>()
+            .subscriber_max_buffer_size(4)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("ack service: {e:?}"))
+    }
+
     fn event(
         &self,
         name: &str,
@@ -407,6 +431,10 @@ impl Drop for IceoryxDomain {
     }
 }
 
+type SliceTopic =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
+type AckTopic =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, u64, ()>;
 type SlicePublisher = iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>;
 type SliceSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>;
 type AckPublisher = iceoryx2::port::publisher::Publisher<ipc::Service, u64, ()>;
@@ -422,14 +450,7 @@ struct IceoryxSender {
 impl IceoryxSender {
     fn new(domain: &IceoryxDomain, tag: &str, size: usize) -> Result<Self> {
         let frames = domain
-            .node
-            .service_builder(&IceoryxDomain::name(&format!("{tag}/frame"))?)
-            .publish_subscribe::<[u8]>()
-            .subscriber_max_buffer_size(1)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| anyhow::anyhow!("frame service: {e:?}"))?
+            .frames(tag)?
             .publisher_builder()
             .initial_max_slice_len(size)
             .create()
@@ -440,14 +461,7 @@ impl IceoryxSender {
             .create()
             .map_err(|e| anyhow::anyhow!("frame notifier: {e:?}"))?;
         let acks = domain
-            .node
-            .service_builder(&IceoryxDomain::name(&format!("{tag}/ack"))?)
-            .publish_subscribe::<u64>()
-            .subscriber_max_buffer_size(4)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| anyhow::anyhow!("ack service: {e:?}"))?
+            .acks(tag)?
             .subscriber_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("ack subscriber: {e:?}"))?;
@@ -517,14 +531,7 @@ struct IceoryxReceiver {
 impl IceoryxReceiver {
     fn new(domain: &IceoryxDomain, tag: &str) -> Result<Self> {
         let frames = domain
-            .node
-            .service_builder(&IceoryxDomain::name(&format!("{tag}/frame"))?)
-            .publish_subscribe::<[u8]>()
-            .subscriber_max_buffer_size(1)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| anyhow::anyhow!("frame service: {e:?}"))?
+            .frames(tag)?
             .subscriber_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("frame subscriber: {e:?}"))?;
@@ -534,14 +541,7 @@ impl IceoryxReceiver {
             .create()
             .map_err(|e| anyhow::anyhow!("frame listener: {e:?}"))?;
         let acks = domain
-            .node
-            .service_builder(&IceoryxDomain::name(&format!("{tag}/ack"))?)
-            .publish_subscribe::<u64>()
-            .subscriber_max_buffer_size(4)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| anyhow::anyhow!("ack service: {e:?}"))?
+            .acks(tag)?
             .publisher_builder()
             .create()
             .map_err(|e| anyhow::anyhow!("ack publisher: {e:?}"))?;

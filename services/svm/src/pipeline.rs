@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -246,6 +247,18 @@ impl Pipeline {
                 .stdin(Stdio::null())
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped());
+            // A stage must not outlive its supervisor: if `svm` is killed (even with SIGKILL),
+            // the kernel sends the stage SIGTERM and it stops the robot-facing loop cleanly.
+            // SAFETY: the closure runs in the child between fork and exec and only calls
+            // prctl, which is async-signal-safe.
+            unsafe {
+                command.pre_exec(|| {
+                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
             let mut child = match command.spawn() {
                 Ok(c) => c,
                 Err(source) => {

@@ -19,6 +19,16 @@ fn register_font() {
     });
 }
 
+/// Writes the PNG.
+fn finish(
+    root: DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    path: &Path,
+) -> Result<PathBuf> {
+    root.present()
+        .map_err(|e| anyhow!("cannot write {}: {e:?}", path.display()))?;
+    Ok(path.to_path_buf())
+}
+
 fn colour(i: usize) -> RGBColor {
     [
         RGBColor(31, 119, 180),
@@ -97,8 +107,7 @@ pub fn transport(dir: &Path, results: &[TransportResult]) -> Result<PathBuf> {
         .border_style(BLACK)
         .draw()
         .map_err(&err)?;
-    root.present().map_err(&err)?;
-    Ok(path.clone())
+    finish(root, &path)
 }
 
 /// A histogram-like CDF plot of several latency series (ms), one line each.
@@ -158,6 +167,5 @@ pub fn cdf(
         .border_style(BLACK)
         .draw()
         .map_err(&err)?;
-    root.present().map_err(&err)?;
-    Ok(path.clone())
+    finish(root, &path)
 }
