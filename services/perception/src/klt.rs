@@ -143,6 +143,10 @@ pub struct LkParams {
     pub max_fb_error: f32,
     /// Minimum eigenvalue of the structure tensor per window pixel (texture-less windows fail).
     pub min_eigen: f32,
+    /// Minimum ratio of the structure tensor's eigenvalues at full resolution: a window on a
+    /// straight edge (a plain paddle's or spine's side) fixes the motion across the edge only
+    /// and lets the motion along it slide, so it is rejected.
+    pub min_eigen_ratio: f32,
 }
 
 impl Default for LkParams {
@@ -154,6 +158,7 @@ impl Default for LkParams {
             epsilon: 0.01,
             max_fb_error: 1.0,
             min_eigen: 1e-2,
+            min_eigen_ratio: 0.05,
         }
     }
 }
@@ -206,7 +211,11 @@ pub fn track_point(
         let det = gxx * gyy - gxy * gxy;
         let trace = gxx + gyy;
         let min_eigen = 0.5 * (trace - ((gxx - gyy).powi(2) + 4.0 * gxy * gxy).sqrt());
-        if det.abs() < 1e-9 || min_eigen / n < params.min_eigen {
+        let max_eigen = trace - min_eigen;
+        if det.abs() < 1e-9
+            || min_eigen / n < params.min_eigen
+            || (level == 0 && min_eigen < params.min_eigen_ratio * max_eigen)
+        {
             return None;
         }
         let mut v = [0.0f32; 2];

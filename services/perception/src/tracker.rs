@@ -559,6 +559,33 @@ mod tests {
     }
 
     #[test]
+    fn a_window_on_a_straight_edge_is_refused() {
+        // A soft vertical edge with a faint horizontal ripple: enough texture for the
+        // absolute threshold, but the motion along the edge is not observable.
+        let edge = |dx: f32| Gray {
+            width: 160,
+            height: 160,
+            data: (0..160 * 160)
+                .map(|i| {
+                    let (x, y) = ((i % 160) as f32 - dx, (i / 160) as f32);
+                    40.0 + 160.0 / (1.0 + (-(x - 80.0) / 2.0).exp()) + 2.0 * (y / 3.0).sin()
+                })
+                .collect(),
+        };
+        let params = LkParams::default();
+        let (a, b) = (
+            Pyramid::new(edge(0.0), params.levels),
+            Pyramid::new(edge(2.0), params.levels),
+        );
+        assert_eq!(track_point_checked(&a, &b, [80.0, 80.0], &params), None);
+        let permissive = LkParams {
+            min_eigen_ratio: 0.0,
+            ..params
+        };
+        assert!(track_point_checked(&a, &b, [80.0, 80.0], &permissive).is_some());
+    }
+
+    #[test]
     fn a_static_gripper_beside_the_points_does_not_drag_them() {
         // The scene moves by (6, -4) px; a dark gripper blob stays put below the points, and
         // appears only in the second frame (the first was inpainted), as when the
