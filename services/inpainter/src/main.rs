@@ -58,110 +58,97 @@ fn run(args: Args) -> Result<()> {
     let mask_config = MaskConfig::default();
     let mut gripper = 0.0;
     let mut failure = None;
-    stage.run(
-        &[frames.listener(), states.listener()],
-        &[],
-        |wake, stats| {
-            let result = (|| -> Result<()> {
-                match wake {
-                    Wake::Input(1) => {
-                        states.drain(|s| {
-                            gripper = s.position[8];
-                            history.push(s);
-                        })?;
+    // Woken by frames only: the robot states (100 Hz, buffered 16 deep, more than arrive
+    // between two frames) are taken when a frame needs its capture pose.
+    stage.run(&[frames.listener()], &[], |wake, stats| {
+        let result = (|| -> Result<()> {
+            match wake {
+                Wake::Input(_) => {
+                    states.drain(|s| {
+                        gripper = s.position[8];
+                        history.push(s);
+                    })?;
+                    let Some(frame) = frames.latest()? else {
+                        return Ok(());
+                    };
+                    let started = std::time::Instant::now();
+                    let h = frame.header;
+                    let (w, hh) = (h.width, h.height);
+                    if masks
+                        .as_ref()
+                        .is_none_or(|(mw, mh, _)| (*mw, *mh) != (w, hh))
+                    {
+                        masks = Some((
+                            w,
+                            hh,
+                            GripperMask::new(&mask_config, w as usize, hh as usize),
+                        ));
                     }
-                    Wake::Input(_) => {
-                        // States first: the frame's capture stamp is looked up in the history,
-                        // and a state wake-up in the same round is handled after this one.
-                        states.drain(|s| {
-                            gripper = s.position[8];
-                            history.push(s);
-                        })?;
-                        let Some(frame) = frames.latest()? else {
-                            return Ok(());
-                        };
-                        let started = std::time::Instant::now();
-                        let h = frame.header;
-                        let (w, hh) = (h.width, h.height);
-                        if masks
-                            .as_ref()
-                            .is_none_or(|(mw, mh, _)| (*mw, *mh) != (w, hh))
-                        {
-                            masks = Some((
-                                w,
-                                hh,
-                                GripperMask::new(&mask_config, w as usize, hh as usize),
-                            ));
+                    let Some((_, _, m)) = masks.as_ref() else {
+                        return Ok(());
+                    };
+                    let mask = m.for_gripper(gripper);
+                    let n = h.pixels();
+                    // The camera pose at capture time, from the robot-state history.
+                    let pose = history
+                        .at(h.capture_ns)
+                        .ok()
+                        .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
+                    let kept = match (reproject, pose) {
+                        (true, Some(odom_from_camera)) => Some(KeptFrame {
+                            sequence: h.sequence,
+                            width: w as usize,
+                            height: hh as usize,
+                            rgb: frame.rgb[..3 * n].to_vec(),
+                            depth: frame.depth[..n].to_vec(),
+                            mask: mask[..n].to_vec(),
+                            depth_scale_m: h.depth_scale_m,
+                            intrinsics: h.intrinsics,
+                            odom_from_camera,
+                        }),
+                        (true, None) => {
+                            tracing::debug!(
+                                seq = h.sequence,
+                                "no robot state at the capture stamp: frame not inpainted"
+                            );
+                            None
                         }
-                        let Some((_, _, m)) = masks.as_ref() else {
-                            return Ok(());
-                        };
-                        let mask = m.for_gripper(gripper);
-                        let n = h.pixels();
-                        // The camera pose at capture time, from the robot-state history.
-                        let pose = history
-                            .at(h.capture_ns)
-                            .ok()
-                            .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
-                        let kept = match (reproject, pose) {
-                            (true, Some(odom_from_camera)) => Some(KeptFrame {
-                                sequence: h.sequence,
-                                width: w as usize,
-                                height: hh as usize,
-                                rgb: frame.rgb[..3 * n].to_vec(),
-                                depth: frame.depth[..n].to_vec(),
-                                mask: mask[..n].to_vec(),
-                                depth_scale_m: h.depth_scale_m,
-                                intrinsics: h.intrinsics,
-                                odom_from_camera,
-                            }),
-                            (true, None) => {
-                                tracing::debug!(
-                                    seq = h.sequence,
-                                    "no robot state at the capture stamp: frame not inpainted"
-                                );
-                                None
+                        (false, _) => None,
+                    };
+                    let sources = reprojector.sources();
+                    out.publish(|o| {
+                        o.header = h;
+                        o.rgb[..3 * n].copy_from_slice(&frame.rgb[..3 * n]);
+                        o.depth[..n].copy_from_slice(&frame.depth[..n]);
+                        o.mask[..n].copy_from_slice(&mask[..n]);
+                        if let Some(kept) = &kept {
+                            let report =
+                                reprojector.inpaint(kept, &mut o.rgb[..3 * n], &mut o.depth[..n]);
+                            o.inpainted = 1;
+                            o.filled_from_sources = report.from_sources;
+                            o.filled_by_fallback = report.by_fallback;
+                            o.source_count = sources.len().min(MAX_INPAINT_SOURCES) as u32;
+                            for (slot, seq) in o.source_sequences.iter_mut().zip(&sources) {
+                                *slot = *seq;
                             }
-                            (false, _) => None,
-                        };
-                        let sources = reprojector.sources();
-                        out.publish(|o| {
-                            o.header = h;
-                            o.rgb[..3 * n].copy_from_slice(&frame.rgb[..3 * n]);
-                            o.depth[..n].copy_from_slice(&frame.depth[..n]);
-                            o.mask[..n].copy_from_slice(&mask[..n]);
-                            if let Some(kept) = &kept {
-                                let report = reprojector.inpaint(
-                                    kept,
-                                    &mut o.rgb[..3 * n],
-                                    &mut o.depth[..n],
-                                );
-                                o.inpainted = 1;
-                                o.filled_from_sources = report.from_sources;
-                                o.filled_by_fallback = report.by_fallback;
-                                o.source_count = sources.len().min(MAX_INPAINT_SOURCES) as u32;
-                                for (slot, seq) in o.source_sequences.iter_mut().zip(&sources) {
-                                    *slot = *seq;
-                                }
-                            }
-                            o.header.trace.inpainted_ns = monotonic_ns();
-                        })?;
-                        stats.dropped = frames.skipped();
-                        stats.record(h.sequence, started.elapsed());
-                    }
-                    Wake::Tick(_) => {}
+                        }
+                        o.header.trace.inpainted_ns = monotonic_ns();
+                    })?;
+                    stats.dropped = frames.skipped();
+                    stats.record(h.sequence, started.elapsed());
                 }
-                Ok(())
-            })();
-            match result {
-                Ok(()) => Flow::Continue,
-                Err(e) => {
-                    failure = Some(e);
-                    Flow::Stop
-                }
+                Wake::Tick(_) => {}
             }
-        },
-    )?;
+            Ok(())
+        })();
+        match result {
+            Ok(()) => Flow::Continue,
+            Err(e) => {
+                failure = Some(e);
+                Flow::Stop
+            }
+        }
+    })?;
     match failure {
         Some(e) => Err(e),
         None => Ok(()),

@@ -74,6 +74,7 @@ impl Reprojector {
         self.zbuffer.clear();
         self.zbuffer.resize(n, f32::INFINITY);
         let mut filled = vec![false; n];
+        let mut filled_count = 0u32;
         let camera_from_odom = current.odom_from_camera.inverse();
         let k = current.intrinsics;
         let mask_box = mask_bounds(current);
@@ -82,7 +83,7 @@ impl Reprojector {
             if source.width != w || source.height != h {
                 continue;
             }
-            if filled.iter().filter(|&&f| f).count() as u32 >= report.masked {
+            if filled_count >= report.masked {
                 break;
             }
             let current_from_source = (camera_from_odom * source.odom_from_camera).cast::<f32>();
@@ -134,7 +135,10 @@ impl Reprojector {
                                 .round()
                                 .clamp(1.0, u16::MAX as f64)
                                 as u16;
-                            filled[j] = true;
+                            if !filled[j] {
+                                filled[j] = true;
+                                filled_count += 1;
+                            }
                             used = true;
                         }
                     }
@@ -150,7 +154,7 @@ impl Reprojector {
                 report.sources_used += 1;
             }
         }
-        report.from_sources = filled.iter().filter(|&&f| f).count() as u32;
+        report.from_sources = filled_count;
         report.by_fallback = fill_holes(current, &mut filled, rgb, depth);
 
         if self.history.len() == self.capacity {

@@ -87,6 +87,11 @@ impl Default for TrackerParams {
     }
 }
 
+/// Euclidean distance of two pixels.
+fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
 /// Distance to the gripper mask within which a failing track counts as occluded, not lost.
 pub const NEAR_MASK_PX: f32 = 15.0;
 
@@ -380,9 +385,9 @@ impl PointTracker {
         let mut ratios = Vec::new();
         for (i, (pi, qi)) in tracked.iter().enumerate() {
             for (pj, qj) in tracked.iter().skip(i + 1).step_by(1 + tracked.len() / 16) {
-                let before = ((pi[0] - pj[0]).powi(2) + (pi[1] - pj[1]).powi(2)).sqrt();
+                let before = distance(*pi, *pj);
                 if before > 5.0 {
-                    let after = ((qi[0] - qj[0]).powi(2) + (qi[1] - qj[1]).powi(2)).sqrt();
+                    let after = distance(*qi, *qj);
                     ratios.push(after / before);
                 }
             }
@@ -403,7 +408,7 @@ impl PointTracker {
             .iter()
             .filter(|(p, q)| {
                 let v = vote(p, q);
-                ((v[0] - t0[0] - mx).powi(2) + (v[1] - t0[1] - my).powi(2)).sqrt()
+                distance(v, [t0[0] + mx, t0[1] + my])
                     <= self
                         .params
                         .outlier_px
@@ -420,12 +425,7 @@ impl PointTracker {
         // The points around the target are precise where the target has texture; where they
         // disagree with the whole scene's motion, or are too few, the scene wins.
         let chosen = match (local, predicted) {
-            (Some(l), Some((p, _)))
-                if ((l[0] - p[0]).powi(2) + (l[1] - p[1]).powi(2)).sqrt()
-                    <= self.params.agree_px =>
-            {
-                Some((l, false))
-            }
+            (Some(l), Some((p, _))) if distance(l, p) <= self.params.agree_px => Some((l, false)),
             (_, Some((p, _))) => Some((p, true)),
             (Some(l), None) => Some((l, false)),
             (None, None) => None,

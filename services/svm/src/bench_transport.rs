@@ -17,6 +17,8 @@ use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 use shm_types::{monotonic_ns, RgbdFrame};
 
+use crate::pipeline::{Endpoint, PrivateDomain};
+
 /// The transports compared.
 pub const TRANSPORTS: [&str; 3] = ["iceoryx2", "uds", "tcp"];
 
@@ -351,9 +353,9 @@ impl<T: Read + Write> ReadWrite for T {}
 
 /// A private iceoryx2 domain for one measurement, removed when dropped by its creator.
 struct IceoryxDomain {
-    config: iceoryx2::config::Config,
     node: Node<ipc::Service>,
-    owner: bool,
+    /// Declared after the node, so that it is dropped after it.
+    _owned: Option<PrivateDomain>,
 }
 
 impl IceoryxDomain {
@@ -366,15 +368,19 @@ impl IceoryxDomain {
     }
 
     fn make(tag: &str, owner: bool) -> Result<Self> {
-        let config = svm_stage::iceoryx_config(&format!("{tag}_"), None)?;
+        let endpoint = Endpoint {
+            prefix: tag.to_string(),
+            domain: format!("{tag}_"),
+            iceoryx2_config: None,
+        };
+        let config = svm_stage::iceoryx_config(&endpoint.domain, None)?;
         let node = NodeBuilder::new()
             .config(&config)
             .create::<ipc::Service>()
             .map_err(|e| anyhow::anyhow!("iceoryx2 node: {e:?}"))?;
         Ok(Self {
-            config,
             node,
-            owner,
+            _owned: owner.then(|| PrivateDomain(endpoint)),
         })
     }
 
@@ -416,18 +422,6 @@ impl IceoryxDomain {
             .event()
             .open_or_create()
             .map_err(|e| anyhow::anyhow!("event service {name}: {e:?}"))
-    }
-}
-
-impl Drop for IceoryxDomain {
-    fn drop(&mut self) {
-        if self.owner {
-            // SAFETY: the domain is private to this measurement (named after this process and
-            // the payload), and its peer has exited by now.
-            let _ = unsafe {
-                iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&self.config)
-            };
-        }
     }
 }
 

@@ -21,7 +21,7 @@ use svm_stage::{Flow, Stage, Wake};
 
 use crate::bench_pipeline::{cpu_seconds, Telemetry};
 use crate::picture::{contact_sheet, Snapshot};
-use crate::pipeline::{remove_private_domain, Endpoint, ExtraArgs, Pipeline, PipelineConfig};
+use crate::pipeline::{Endpoint, ExtraArgs, Pipeline, PipelineConfig, PrivateDomain};
 
 /// The methods of the paper's Table I.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -180,15 +180,6 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
         outcome
     };
     result
-}
-
-/// Removes a private iceoryx2 domain when dropped.
-struct PrivateDomain(Endpoint);
-
-impl Drop for PrivateDomain {
-    fn drop(&mut self) {
-        remove_private_domain(&self.0);
-    }
 }
 
 fn drive(

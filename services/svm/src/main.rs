@@ -55,39 +55,18 @@ enum Command {
     /// Record an episode: every camera frame (PNG, 16-bit PNG depth) and robot state with
     /// its stamps and intrinsics, for the camera's `replay` backend.
     Record {
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long)]
-        task: String,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        #[arg(long, default_value = "svm")]
-        method: String,
+        #[command(flatten)]
+        episode: EpisodeArgs,
+        /// The recording folder (the episode picture goes there too).
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 90.0)]
-        timeout_s: f64,
     },
     /// One episode end to end; prints a JSON result and writes a picture of the episode.
     Run {
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long)]
-        task: String,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// svm, svm-no-inpaint or open-loop.
-        #[arg(long, default_value = "svm")]
-        method: String,
-        #[arg(long)]
-        scenes: Option<PathBuf>,
+        #[command(flatten)]
+        episode: EpisodeArgs,
         #[arg(long, default_value = "out/run")]
         out: PathBuf,
-        #[arg(long, default_value_t = 90.0)]
-        timeout_s: f64,
-        /// Forward the stages' logs to stderr.
-        #[arg(long)]
-        verbose: bool,
     },
     /// Look at the simulated world.
     #[command(subcommand)]
@@ -95,6 +74,27 @@ enum Command {
     /// Benchmarks that print numbers and ratios.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+/// What one episode runs (`svm run`, `svm record`).
+#[derive(clap::Args)]
+struct EpisodeArgs {
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long)]
+    task: String,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// svm, svm-no-inpaint or open-loop.
+    #[arg(long, default_value = "svm")]
+    method: String,
+    #[arg(long)]
+    scenes: Option<PathBuf>,
+    #[arg(long, default_value_t = 90.0)]
+    timeout_s: f64,
+    /// Forward the stages' logs to stderr.
+    #[arg(long)]
+    verbose: bool,
 }
 
 #[derive(Subcommand)]
@@ -192,36 +192,8 @@ fn main() {
         Command::Up { config, task, seed } => up(config, &task, seed),
         Command::Down { config } => down(config),
         Command::Status { config, json } => status(config, json),
-        Command::Run {
-            config,
-            task,
-            seed,
-            method,
-            scenes,
-            out,
-            timeout_s,
-            verbose,
-        } => run(
-            config, &task, seed, &method, scenes, out, timeout_s, verbose, None,
-        ),
-        Command::Record {
-            config,
-            task,
-            seed,
-            method,
-            out,
-            timeout_s,
-        } => run(
-            config,
-            &task,
-            seed,
-            &method,
-            None,
-            out.clone(),
-            timeout_s,
-            false,
-            Some(out),
-        ),
+        Command::Run { episode, out } => run(episode, out, None),
+        Command::Record { episode, out } => run(episode, out.clone(), Some(out)),
         Command::Sim(SimCommand::Render {
             task,
             seed,
@@ -397,18 +369,16 @@ fn status(config: Option<PathBuf>, json: bool) -> Result<()> {
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run(
-    config: Option<PathBuf>,
-    task: &str,
-    seed: u64,
-    method: &str,
-    scenes: Option<PathBuf>,
-    out: PathBuf,
-    timeout_s: f64,
-    verbose: bool,
-    record: Option<PathBuf>,
-) -> Result<()> {
+fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()> {
+    let EpisodeArgs {
+        config,
+        task,
+        seed,
+        method,
+        scenes,
+        timeout_s,
+        verbose,
+    } = episode;
     let family: TaskFamily = task.parse()?;
     let method: Method = method.parse().map_err(|e: String| anyhow::anyhow!(e))?;
     if family.interaction() == svm_sim::Interaction::Grasp {

@@ -437,6 +437,16 @@ impl Drop for Pipeline {
     }
 }
 
+/// Removes a private iceoryx2 domain when dropped: declare it before the processes and
+/// nodes of the domain, so that it is dropped after them, on error paths too.
+pub struct PrivateDomain(pub Endpoint);
+
+impl Drop for PrivateDomain {
+    fn drop(&mut self) {
+        remove_private_domain(&self.0);
+    }
+}
+
 /// Removes the management segment of a private iceoryx2 domain once nothing uses it.
 pub fn remove_private_domain(endpoint: &Endpoint) {
     if endpoint.domain.is_empty() {

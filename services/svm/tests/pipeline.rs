@@ -10,7 +10,7 @@ use shm_types::{
     monotonic_ns, RobotState, StageHealth, TaskGoal, TaskStatus, INTERACTION_PUSH,
     ROBOT_FLAG_DEADLINE_STOP,
 };
-use svm::pipeline::{remove_private_domain, Endpoint, ExtraArgs, Pipeline, PipelineConfig};
+use svm::pipeline::{Endpoint, ExtraArgs, Pipeline, PipelineConfig, PrivateDomain};
 use svm_stage::Stage;
 
 fn config_path() -> PathBuf {
@@ -164,13 +164,7 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
         iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
     };
     // Removes the private domain even when an assertion below panics.
-    struct DomainGuard(Endpoint);
-    impl Drop for DomainGuard {
-        fn drop(&mut self) {
-            remove_private_domain(&self.0);
-        }
-    }
-    let guard = DomainGuard(endpoint.clone());
+    let guard = PrivateDomain(endpoint.clone());
     let mut extra = ExtraArgs::new();
     extra.insert(
         "robot".into(),
