@@ -10,6 +10,8 @@ seed="${1:-0}"
 out="${2:-out/demo}"
 
 mkdir -p "$(dirname "$out")"
+# ONNX Runtime for the detector: libonnxruntime.so from the onnxruntime wheel on PyPI.
+scripts/setup-ort.sh >/dev/null
 cargo build --release --locked --workspace --bins
 ./target/release/svm run --task light-button --seed "$seed" --out "$out" | tee "$out.json"
 ./target/release/svm sim render --task all --seed "$seed" --out "$out/scenes" > /dev/null

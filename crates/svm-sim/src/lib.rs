@@ -7,6 +7,7 @@
 //! (target points, gripper masks, true poses); pipeline stages see pixels, depth and the
 //! reported robot state only.
 
+pub mod dataset;
 pub mod export;
 pub mod geometry;
 pub mod material;

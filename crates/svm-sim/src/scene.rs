@@ -61,6 +61,15 @@ impl TaskFamily {
         }
     }
 
+    /// Whether the user names the target by its label (knobs, handles: found by a detector)
+    /// rather than clicking it (buttons, books, switches: tracked), as in the paper's Table I.
+    pub fn semantic(self) -> bool {
+        matches!(
+            self,
+            TaskFamily::KnobCabinet | TaskFamily::KnobDrawer | TaskFamily::HandleCabinet
+        )
+    }
+
     /// The semantic label of the target, as a detector would name it.
     pub fn label(self) -> &'static str {
         match self {

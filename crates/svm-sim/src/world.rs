@@ -266,6 +266,13 @@ pub struct Judgement {
 }
 
 /// The whole simulated world of one episode.
+/// Whether a render draws the robot's own meshes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum RobotInView {
+    Shown,
+    Hidden,
+}
+
 pub struct World {
     pub scene: Scene,
     pub robot: SimRobot,
@@ -367,15 +374,30 @@ impl World {
         self.render_poses(frame);
     }
 
+    /// Renders the wrist camera from the true camera pose with the robot left out: the view a
+    /// camera at the same pose would have if the gripper were not there (detector training
+    /// data, and the gripper-free reference of `svm bench detector`).
+    pub fn render_without_robot(&mut self, frame: &mut Frame) {
+        self.robot.true_link_poses(&mut self.poses);
+        self.render_views(frame, RobotInView::Hidden);
+    }
+
     fn render_poses(&mut self, frame: &mut Frame) {
+        self.render_views(frame, RobotInView::Shown);
+    }
+
+    fn render_views(&mut self, frame: &mut Frame, robot_in_view: RobotInView) {
         let odom_from_camera = self.poses[self.robot.kinematics().links.camera.0];
-        let mut robot: Vec<(Isometry3<f64>, &LinkMesh)> = self
-            .gripper
-            .meshes
-            .iter()
-            .map(|(link, mesh)| (self.poses[link.0], mesh))
-            .collect();
-        if self.holds_push_tool() {
+        let mut robot: Vec<(Isometry3<f64>, &LinkMesh)> = match robot_in_view {
+            RobotInView::Shown => self
+                .gripper
+                .meshes
+                .iter()
+                .map(|(link, mesh)| (self.poses[link.0], mesh))
+                .collect(),
+            RobotInView::Hidden => Vec::new(),
+        };
+        if robot_in_view == RobotInView::Shown && self.holds_push_tool() {
             let grasp = self.poses[self.robot.kinematics().links.grasp_center.0];
             robot.push((grasp, &self.gripper.push_tool.mesh));
         }

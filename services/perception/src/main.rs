@@ -1,8 +1,16 @@
-//! `svm-perception`: the perception stage. Backend `tracker:klt`: tracks a clicked target.
+//! `svm-perception`: the perception stage. Clicked targets are tracked (`tracker:klt`); with
+//! backend `detector:onnx` semantic targets (a goal with a label) are detected on every frame
+//! by the ONNX detector of `--detector FILE`, and clicks are still tracked.
+
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use shm_types::{monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, TargetStatus, TaskGoal};
+use shm_types::{
+    monotonic_ns, FrameHeader, InpaintedFrame, PixelSource, PixelTarget, RgbdFrame, TargetStatus,
+    TaskGoal,
+};
+use svm_perception::detector::{select_target, Detector, FrameSource};
 use svm_perception::ego::Pinhole;
 use svm_perception::klt::Gray;
 use svm_perception::tracker::{PointTracker, TrackerParams};
@@ -11,9 +19,14 @@ use svm_stage::{Flow, Stage, StageArgs, Wake};
 #[derive(Parser)]
 #[command(name = "svm-perception", about = "SVM perception stage")]
 struct Args {
-    /// Backend: `tracker:klt`.
+    /// Backend: `tracker:klt` (clicked targets) or `detector:onnx` (semantic targets by
+    /// `--detector`, clicked ones tracked).
     #[arg(long, default_value = "tracker:klt")]
     backend: String,
+    /// Detector file (TOML: model, layout, labels → classes, threshold, input frame); needed by
+    /// `detector:onnx`.
+    #[arg(long)]
+    detector: Option<PathBuf>,
     #[command(flatten)]
     stage: StageArgs,
     /// Points sampled around the click.
@@ -28,6 +41,62 @@ struct Args {
     scene_points: usize,
 }
 
+/// The target among the detections of `label`: boxes mostly on the gripper mask dropped, then
+/// the one nearest the image centre (the paper's rule); with the number of detections.
+fn detect(
+    detector: &mut Detector,
+    header: &FrameHeader,
+    rgb: &[u8],
+    mask: Option<&[u8]>,
+    label: &str,
+) -> Result<(Option<svm_perception::detector::Detection>, usize)> {
+    let (w, h) = (header.width as usize, header.height as usize);
+    let detections = detector.detect(&rgb[..3 * w * h], w, h, label)?;
+    let target = select_target(&detections, mask, w, h, detector.file.max_box_on_mask);
+    tracing::debug!(
+        seq = header.sequence,
+        detections = detections.len(),
+        chosen = target.is_some(),
+        "detect"
+    );
+    Ok((target, detections.len()))
+}
+
+fn publish_detection(
+    pixels: &mut svm_stage::Output<PixelTarget>,
+    header: &FrameHeader,
+    goal: &TaskGoal,
+    (target, count): (Option<svm_perception::detector::Detection>, usize),
+) -> Result<()> {
+    let now = monotonic_ns();
+    pixels.publish(|p| {
+        p.frame_sequence = header.sequence;
+        p.capture_ns = header.capture_ns;
+        p.goal_id = goal.goal_id;
+        p.source = PixelSource::Detector as u32;
+        p.inliers = count as u32;
+        match target {
+            Some(d) => {
+                p.u = d.point[0] as f64;
+                p.v = d.point[1] as f64;
+                p.score = d.score;
+                p.bbox = d.bbox;
+                p.status = TargetStatus::Valid as u32;
+            }
+            None => {
+                p.u = f64::NAN;
+                p.v = f64::NAN;
+                p.score = 0.0;
+                p.bbox = [0.0; 4];
+                p.status = TargetStatus::Lost as u32;
+            }
+        }
+        p.trace = header.trace;
+        p.trace.localized_ns = now;
+    })?;
+    Ok(())
+}
+
 fn main() {
     svm_stage::init_tracing();
     if let Err(e) = run(Args::parse()) {
@@ -38,12 +107,14 @@ fn main() {
 }
 
 fn run(args: Args) -> Result<()> {
-    if args.backend != "tracker:klt" {
-        bail!(
-            "unknown perception backend `{}`; available: tracker:klt",
-            args.backend
-        );
-    }
+    let mut detector = match (args.backend.as_str(), &args.detector) {
+        ("tracker:klt", _) => None,
+        ("detector:onnx", Some(path)) => Some(Detector::load(path)?),
+        ("detector:onnx", None) => bail!("backend detector:onnx needs --detector FILE"),
+        (other, _) => {
+            bail!("unknown perception backend `{other}`; available: tracker:klt, detector:onnx")
+        }
+    };
     if args.points == 0 || args.radius_px <= 0.0 {
         bail!("--points and --radius-px must be positive");
     }
@@ -61,117 +132,165 @@ fn run(args: Args) -> Result<()> {
     let frames = stage.input::<InpaintedFrame>(&names.inpainter_frame())?;
     let goals = stage.input::<TaskGoal>(&names.task_goal())?;
     let mut pixels = stage.output::<PixelTarget>(&names.perception_pixel())?;
+    // The detector's input is the camera's frame where its file says `source = "raw"`.
+    let raw_frames = match &detector {
+        Some(d) if d.file.source == FrameSource::Raw => {
+            Some(stage.input::<RgbdFrame>(&names.camera_rgbd())?)
+        }
+        _ => None,
+    };
+    let mut listeners = vec![frames.listener(), goals.listener()];
+    if let Some(raw) = &raw_frames {
+        listeners.push(raw.listener());
+    }
 
     let mut goal: Option<TaskGoal> = None;
     let mut tracker: Option<PointTracker> = None;
     let mut failure = None;
-    stage.run(
-        &[frames.listener(), goals.listener()],
-        &[],
-        |wake, stats| {
-            let result = (|| -> Result<()> {
-                match wake {
-                    Wake::Input(1) => {
-                        if let Some(g) = goals.latest()? {
-                            if goal.is_none_or(|old| old.goal_id != g.goal_id) {
-                                tracing::info!(
-                                    goal = g.goal_id,
-                                    u = g.click_u,
-                                    v = g.click_v,
-                                    "new goal"
+    stage.run(&listeners, &[], |wake, stats| {
+        let result = (|| -> Result<()> {
+            match wake {
+                Wake::Input(1) => {
+                    if let Some(g) = goals.latest()? {
+                        if goal.is_none_or(|old| old.goal_id != g.goal_id) {
+                            tracing::info!(
+                                goal = g.goal_id,
+                                u = g.click_u,
+                                v = g.click_v,
+                                "new goal"
+                            );
+                            let semantic = !g.label.as_str().is_empty();
+                            goal = (g.goal_id != 0).then_some(*g);
+                            if semantic && detector.is_none() {
+                                tracing::error!(
+                                    label = g.label.as_str(),
+                                    "a semantic goal needs backend detector:onnx; ignored"
                                 );
-                                goal =
-                                    (g.goal_id != 0 && g.label.as_str().is_empty()).then_some(*g);
-                                tracker = None;
+                                goal = None;
                             }
+                            tracker = None;
                         }
                     }
-                    Wake::Tick(_) => {}
-                    Wake::Input(_) => {
-                        let Some(frame) = frames.latest()? else {
-                            return Ok(());
-                        };
-                        let Some(g) = goal else { return Ok(()) };
-                        let started = std::time::Instant::now();
-                        let h = frame.header;
-                        let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
-                        let mask = &frame.mask[..h.pixels()];
-                        let depth = Some(svm_perception::tracker::Depth {
-                            depth: &frame.depth[..h.pixels()],
-                            scale_m: h.depth_scale_m,
-                            camera: Pinhole {
-                                fx: h.intrinsics.fx,
-                                fy: h.intrinsics.fy,
-                                cx: h.intrinsics.cx,
-                                cy: h.intrinsics.cy,
-                            },
-                        });
-                        let mut scene = (0, false);
-                        let (target, inliers, lost, occluded) = match tracker.as_mut() {
-                            None => {
-                                let click = [g.click_u as f32, g.click_v as f32];
-                                tracker = Some(PointTracker::new(
-                                    gray,
-                                    click,
-                                    params,
-                                    g.goal_id,
-                                    Some(mask),
-                                    depth,
-                                ));
-                                (click, params.points as u32 + 1, false, false)
-                            }
-                            Some(t) => {
-                                let u = t.update(gray, Some(mask), depth);
-                                scene = (u.scene_inliers, u.from_scene_motion);
-                                (u.target, u.inliers as u32, u.lost, u.occluded)
-                            }
-                        };
-                        tracing::debug!(
-                            seq = h.sequence,
-                            u = target[0],
-                            v = target[1],
-                            inliers,
-                            lost,
-                            occluded,
-                            scene_inliers = scene.0,
-                            from_scene_motion = scene.1,
-                            "track"
-                        );
-                        let now = monotonic_ns();
-                        pixels.publish(|p| {
-                            p.frame_sequence = h.sequence;
-                            p.capture_ns = h.capture_ns;
-                            p.goal_id = g.goal_id;
-                            p.u = target[0] as f64;
-                            p.v = target[1] as f64;
-                            p.score = 1.0;
-                            p.source = PixelSource::Tracker as u32;
-                            p.status = if lost {
-                                TargetStatus::Lost as u32
-                            } else if occluded {
-                                TargetStatus::Occluded as u32
-                            } else {
-                                TargetStatus::Valid as u32
-                            };
-                            p.inliers = inliers;
-                            p.trace = h.trace;
-                            p.trace.localized_ns = now;
-                        })?;
-                        stats.dropped = frames.skipped();
-                        stats.record(h.sequence, started.elapsed());
-                    }
                 }
-                Ok(())
-            })();
-            match result {
-                Ok(()) => Flow::Continue,
-                Err(e) => {
-                    failure = Some(e);
-                    Flow::Stop
+                Wake::Tick(_) => {}
+                Wake::Input(source) => {
+                    let Some(g) = goal else { return Ok(()) };
+                    if let Some(d) = detector.as_mut().filter(|_| !g.label.as_str().is_empty()) {
+                        // Semantic target: detect on the configured frame only.
+                        let started = std::time::Instant::now();
+                        let (header, target, skipped) = match (&raw_frames, source) {
+                            (Some(raw), 2) => {
+                                let Some(f) = raw.latest()? else {
+                                    return Ok(());
+                                };
+                                let target = detect(d, &f.header, &f.rgb, None, g.label.as_str())?;
+                                (f.header, target, raw.skipped())
+                            }
+                            (None, 0) => {
+                                let Some(f) = frames.latest()? else {
+                                    return Ok(());
+                                };
+                                let target = detect(
+                                    d,
+                                    &f.header,
+                                    &f.rgb,
+                                    Some(&f.mask[..f.header.pixels()]),
+                                    g.label.as_str(),
+                                )?;
+                                (f.header, target, frames.skipped())
+                            }
+                            _ => return Ok(()),
+                        };
+                        publish_detection(&mut pixels, &header, &g, target)?;
+                        stats.dropped = skipped;
+                        stats.record(header.sequence, started.elapsed());
+                        return Ok(());
+                    }
+                    if source != 0 {
+                        return Ok(());
+                    }
+                    let Some(frame) = frames.latest()? else {
+                        return Ok(());
+                    };
+                    let started = std::time::Instant::now();
+                    let h = frame.header;
+                    let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
+                    let mask = &frame.mask[..h.pixels()];
+                    let depth = Some(svm_perception::tracker::Depth {
+                        depth: &frame.depth[..h.pixels()],
+                        scale_m: h.depth_scale_m,
+                        camera: Pinhole {
+                            fx: h.intrinsics.fx,
+                            fy: h.intrinsics.fy,
+                            cx: h.intrinsics.cx,
+                            cy: h.intrinsics.cy,
+                        },
+                    });
+                    let mut scene = (0, false);
+                    let (target, inliers, lost, occluded) = match tracker.as_mut() {
+                        None => {
+                            let click = [g.click_u as f32, g.click_v as f32];
+                            tracker = Some(PointTracker::new(
+                                gray,
+                                click,
+                                params,
+                                g.goal_id,
+                                Some(mask),
+                                depth,
+                            ));
+                            (click, params.points as u32 + 1, false, false)
+                        }
+                        Some(t) => {
+                            let u = t.update(gray, Some(mask), depth);
+                            scene = (u.scene_inliers, u.from_scene_motion);
+                            (u.target, u.inliers as u32, u.lost, u.occluded)
+                        }
+                    };
+                    tracing::debug!(
+                        seq = h.sequence,
+                        u = target[0],
+                        v = target[1],
+                        inliers,
+                        lost,
+                        occluded,
+                        scene_inliers = scene.0,
+                        from_scene_motion = scene.1,
+                        "track"
+                    );
+                    let now = monotonic_ns();
+                    pixels.publish(|p| {
+                        p.frame_sequence = h.sequence;
+                        p.capture_ns = h.capture_ns;
+                        p.goal_id = g.goal_id;
+                        p.u = target[0] as f64;
+                        p.v = target[1] as f64;
+                        p.score = 1.0;
+                        p.source = PixelSource::Tracker as u32;
+                        p.status = if lost {
+                            TargetStatus::Lost as u32
+                        } else if occluded {
+                            TargetStatus::Occluded as u32
+                        } else {
+                            TargetStatus::Valid as u32
+                        };
+                        p.inliers = inliers;
+                        p.trace = h.trace;
+                        p.trace.localized_ns = now;
+                    })?;
+                    stats.dropped = frames.skipped();
+                    stats.record(h.sequence, started.elapsed());
                 }
             }
-        },
-    )?;
+            Ok(())
+        })();
+        match result {
+            Ok(()) => Flow::Continue,
+            Err(e) => {
+                failure = Some(e);
+                Flow::Stop
+            }
+        }
+    })?;
     match failure {
         Some(e) => Err(e),
         None => Ok(()),

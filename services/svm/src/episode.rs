@@ -11,9 +11,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 use shm_types::{
-    monotonic_ns, InpaintedFrame, PixelTarget, RgbdFrame, SimWorld, TargetStatus, TaskGoal,
-    TaskPhase, TaskStatus, Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OPEN_LOOP, INTERACTION_GRASP,
-    INTERACTION_PUSH,
+    monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, RgbdFrame, SimWorld, TargetStatus,
+    TaskGoal, TaskPhase, TaskStatus, Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OPEN_LOOP,
+    INTERACTION_GRASP, INTERACTION_PUSH,
 };
 use svm_kinematics::StretchKinematics;
 use svm_sim::{Contact, GripperModel, Interaction, SceneSpec, TaskFamily, World};
@@ -63,6 +63,21 @@ pub struct EpisodeOptions {
     pub telemetry: bool,
 }
 
+/// Margin around a detector's box within which the true target pixel counts as a hit (the
+/// truth is sampled when the box arrives, a frame or two after its capture).
+const HIT_MARGIN_PX: f64 = 6.0;
+
+/// How the detector did on the frames of a semantic episode.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct DetectorHits {
+    /// Detector outputs judged.
+    pub frames: u64,
+    /// Outputs with a detection.
+    pub detected: u64,
+    /// Outputs whose chosen box held the true target.
+    pub hits: u64,
+}
+
 /// A phase change with its time since the goal.
 #[derive(Clone, Debug, Serialize)]
 pub struct PhaseMark {
@@ -86,6 +101,8 @@ pub struct EpisodeResult {
     pub click_px: [f64; 2],
     pub picture: PathBuf,
     pub frames_seen: u64,
+    /// Semantic tasks: the detector's outputs during the episode.
+    pub detector: Option<DetectorHits>,
     pub stage_pids: Vec<(String, u32)>,
     #[serde(skip)]
     pub telemetry: Option<Telemetry>,
@@ -120,6 +137,18 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
         // SVM without inpainting: the same pipeline with the inpainter passing frames through.
         for stage in config.stages.iter_mut().filter(|s| s.name == "inpainter") {
             stage.backend = "passthrough".into();
+        }
+    }
+    if opts.task.semantic() {
+        let perception = config.stages.iter().find(|s| s.name == "perception");
+        if perception.is_none_or(|s| s.backend != "detector:onnx") {
+            anyhow::bail!(
+                "{}: `{}` names its target by label (`{}`), so the perception stage needs backend `detector:onnx` with a detector file; this config has {}",
+                opts.config.display(),
+                opts.task,
+                opts.task.label(),
+                perception.map_or("no perception stage".to_string(), |s| format!("`{}`", s.backend))
+            );
         }
     }
     let spec = match &opts.scenes {
@@ -237,6 +266,9 @@ fn drive(
     let mut snapshots: Vec<Snapshot> = Vec::new();
     let mut last_snapshot = Instant::now() - Duration::from_secs(10);
     let mut latest_pixel: Option<PixelTarget> = None;
+    // Semantic tasks: the newest detector output not judged yet, and the tally.
+    let mut fresh_pixel: Option<PixelTarget> = None;
+    let mut detector_hits = family.semantic().then(DetectorHits::default);
     let mut latest_inpainted: Option<(u64, Vec<u8>, Vec<u8>)> = None;
     let mut frames_seen = 0u64;
     let mut click = [f64::NAN; 2];
@@ -269,7 +301,12 @@ fn drive(
                     }
                 }
                 Wake::Input(3) => {
-                    pixels.drain(|p| latest_pixel = Some(*p))?;
+                    pixels.drain(|p| {
+                        latest_pixel = Some(*p);
+                        if p.source == PixelSource::Detector as u32 {
+                            fresh_pixel = Some(*p);
+                        }
+                    })?;
                 }
                 Wake::Input(4) => {
                     if let Some(f) = inpainted.latest()? {
@@ -295,6 +332,45 @@ fn drive(
                         return Ok(Flow::Continue);
                     };
                     let joints = svm_state::joints(&t.true_position);
+                    if let (Some(p), Some(hits)) = (fresh_pixel.take(), detector_hits.as_mut()) {
+                        // Was the true target inside the box the detector chose?
+                        hits.frames += 1;
+                        if p.status == TargetStatus::Valid as u32 {
+                            hits.detected += 1;
+                            let truth_px =
+                                world.project_for_true_joints(&joints, &world.scene.target.point);
+                            if truth_px.is_some_and(|[u, v]| {
+                                let b = p.bbox.map(f64::from);
+                                u >= b[0] - HIT_MARGIN_PX
+                                    && u <= b[2] + HIT_MARGIN_PX
+                                    && v >= b[1] - HIT_MARGIN_PX
+                                    && v <= b[3] + HIT_MARGIN_PX
+                            }) {
+                                hits.hits += 1;
+                            }
+                        }
+                    }
+                    if goal_sent.is_none() && family.semantic() {
+                        // The user names the target; the detector finds it.
+                        let goal = TaskGoal {
+                            goal_id: 1,
+                            stamp_ns: monotonic_ns(),
+                            label: Text64::new(family.label()),
+                            click_u: f64::NAN,
+                            click_v: f64::NAN,
+                            click_frame_sequence: h.sequence,
+                            interaction,
+                            flags,
+                        };
+                        goals.publish(|g| *g = goal)?;
+                        goal_sent = Some((goal, Instant::now()));
+                        if telemetry.is_some() {
+                            cpu_at_goal = pids
+                                .iter()
+                                .filter_map(|(n, pid)| cpu_seconds(*pid).map(|s| (n.clone(), s)))
+                                .collect();
+                        }
+                    }
                     if goal_sent.is_none() {
                         // The user clicks the target on this first frame: truth plus click noise.
                         let Some([u, v]) =
@@ -489,6 +565,7 @@ fn drive(
         click_px: click,
         picture,
         frames_seen,
+        detector: detector_hits,
         stage_pids: pids,
         telemetry,
     })

@@ -68,6 +68,32 @@ enum Command {
         #[arg(long, default_value = "out/run")]
         out: PathBuf,
     },
+    /// Tasks × methods × N seeded episodes through the real pipeline: the paper's Table I in
+    /// table.md and on stdout, results.json (one entry per episode), a picture of every failed
+    /// episode in pictures/.
+    Eval {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Comma-separated families, or `all`.
+        #[arg(long, default_value = "all")]
+        tasks: String,
+        /// Comma-separated methods (svm, svm-no-inpaint, open-loop), or `all`.
+        #[arg(long, default_value = "all")]
+        methods: String,
+        /// Episodes per task and method.
+        #[arg(long, default_value_t = 10)]
+        episodes: u64,
+        /// Episode i of every cell uses seed S + i.
+        #[arg(long, default_value_t = 100)]
+        seed: u64,
+        /// Scene-distribution spec (TOML) for held-out distributions.
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        #[arg(long, default_value_t = 90.0)]
+        timeout_s: f64,
+        #[arg(long, default_value = "out/eval")]
+        out: PathBuf,
+    },
     /// Look at the simulated world.
     #[command(subcommand)]
     Sim(SimCommand),
@@ -112,6 +138,23 @@ enum SimCommand {
         #[arg(long)]
         joints: Option<String>,
         /// Scene-distribution spec (TOML); default: the shipped config/scenes/default.toml.
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Labelled detector training images of all six families from varied viewpoints, rendered
+    /// without the gripper: images/*.png, labels/*.txt (YOLO), classes.txt, index.json.
+    Dataset {
+        /// Number of images (the families take turns).
+        #[arg(long, default_value_t = 2000)]
+        n: usize,
+        /// First scene seed; the default keeps training scenes apart from evaluation seeds.
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+        /// Labels to box, comma-separated, in class-id order.
+        #[arg(long, default_value = "knob,handle")]
+        classes: String,
         #[arg(long)]
         scenes: Option<PathBuf>,
         #[arg(long)]
@@ -170,6 +213,31 @@ enum BenchCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The detector on the same approach views three ways — raw (gripper in view),
+    /// inpainted, and rendered without the robot — hit rate of the chosen box per task, and
+    /// inference time per frame.
+    Detector {
+        /// Detector file; default: the shipped config/detectors/sim.toml.
+        #[arg(long)]
+        detector: Option<PathBuf>,
+        /// Comma-separated families.
+        #[arg(long, default_value = "knob-cabinet,knob-drawer,handle-cabinet")]
+        tasks: String,
+        /// First seed (fresh scenes: the detector trained on seeds from 1 000 000).
+        #[arg(long, default_value_t = 300)]
+        seed: u64,
+        /// Approaches (scenes) per task.
+        #[arg(long, default_value_t = 10)]
+        episodes: u64,
+        /// Views per approach.
+        #[arg(long, default_value_t = 12)]
+        views: usize,
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// Write detector.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// The receiving side of `svm bench transport` (started by it).
     #[command(hide = true)]
     TransportPeer {
@@ -194,6 +262,25 @@ fn main() {
         Command::Status { config, json } => status(config, json),
         Command::Run { episode, out } => run(episode, out, None),
         Command::Record { episode, out } => run(episode, out.clone(), Some(out)),
+        Command::Eval {
+            config,
+            tasks,
+            methods,
+            episodes,
+            seed,
+            scenes,
+            timeout_s,
+            out,
+        } => eval(EvalArgs {
+            config,
+            tasks,
+            methods,
+            episodes,
+            seed,
+            scenes,
+            timeout_s,
+            out,
+        }),
         Command::Sim(SimCommand::Render {
             task,
             seed,
@@ -202,6 +289,33 @@ fn main() {
             out,
         }) => sim_render(&task, seed, joints.as_deref(), scenes.as_deref(), &out),
         Command::Sim(SimCommand::Fk { joints, frame }) => sim_fk(&joints, &frame),
+        Command::Sim(SimCommand::Dataset {
+            n,
+            seed,
+            classes,
+            scenes,
+            out,
+        }) => sim_dataset(n, seed, &classes, scenes.as_deref(), &out),
+        Command::Bench(BenchCommand::Detector {
+            detector,
+            tasks,
+            seed,
+            episodes,
+            views,
+            scenes,
+            out,
+        }) => bench_detector(
+            &detector.unwrap_or_else(|| {
+                svm::episode::default_config()
+                    .with_file_name("detectors")
+                    .join("sim.toml")
+            }),
+            &tasks,
+            seed..seed + episodes,
+            views,
+            scenes.as_deref(),
+            out.as_deref(),
+        ),
         Command::Bench(BenchCommand::Render { frames, seed, out }) => {
             bench_render(frames, seed, out.as_deref())
         }
@@ -381,9 +495,6 @@ fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()
     } = episode;
     let family: TaskFamily = task.parse()?;
     let method: Method = method.parse().map_err(|e: String| anyhow::anyhow!(e))?;
-    if family.interaction() == svm_sim::Interaction::Grasp {
-        bail!("`{family}` needs a detector for its semantic target, which comes with the semantic-targets issue; clicked-target tasks: light-button, book-push, toggle-switch");
-    }
     let (config, _) = pipeline_config(config)?;
     let options = EpisodeOptions {
         config,
@@ -400,6 +511,62 @@ fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()
     let result = run_episode(&options)?;
     println!("{}", serde_json::to_string_pretty(&result)?);
     eprintln!("picture: {}", result.picture.display());
+    Ok(())
+}
+
+struct EvalArgs {
+    config: Option<PathBuf>,
+    tasks: String,
+    methods: String,
+    episodes: u64,
+    seed: u64,
+    scenes: Option<PathBuf>,
+    timeout_s: f64,
+    out: PathBuf,
+}
+
+fn eval(args: EvalArgs) -> Result<()> {
+    let tasks = if args.tasks == "all" {
+        TaskFamily::ALL.to_vec()
+    } else {
+        args.tasks
+            .split(',')
+            .map(|t| t.trim().parse::<TaskFamily>())
+            .collect::<Result<Vec<_>, _>>()?
+    };
+    let methods = if args.methods == "all" {
+        vec![Method::OpenLoop, Method::SvmNoInpaint, Method::Svm]
+    } else {
+        args.methods
+            .split(',')
+            .map(|m| m.trim().parse::<Method>().map_err(|e| anyhow::anyhow!(e)))
+            .collect::<Result<Vec<_>>>()?
+    };
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (config, _) = pipeline_config(args.config)?;
+    if let Some(p) = &args.scenes {
+        SceneSpec::load(p)?;
+    }
+    let opts = svm::eval::EvalOptions {
+        config,
+        scenes: args.scenes,
+        tasks,
+        methods,
+        episodes: args.episodes,
+        seed: args.seed,
+        out: args.out.clone(),
+        timeout_s: args.timeout_s,
+    };
+    let report = svm::eval::run(&opts)?;
+    svm::eval::write(&report, &args.out)?;
+    print!("{}", svm::eval::markdown(&report));
+    println!(
+        "wrote {} and {}",
+        args.out.join("table.md").display(),
+        args.out.join("results.json").display()
+    );
     Ok(())
 }
 
@@ -486,6 +653,88 @@ fn sim_render(
     Ok(())
 }
 
+fn bench_detector(
+    detector: &Path,
+    tasks: &str,
+    seeds: std::ops::Range<u64>,
+    views: usize,
+    scenes: Option<&Path>,
+    out: Option<&Path>,
+) -> Result<()> {
+    let tasks = tasks
+        .split(',')
+        .map(|t| t.trim().parse::<TaskFamily>())
+        .collect::<Result<Vec<_>, _>>()?;
+    let result = svm::bench_detector::run(&svm::bench_detector::DetectorBenchOptions {
+        detector,
+        tasks,
+        seeds,
+        views,
+        scenes,
+        pictures: out,
+    })?;
+    print!("{}", svm::bench_detector::markdown(&result));
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+        let path = dir.join("detector.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&result)?)
+            .with_context(|| format!("write {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn sim_dataset(
+    images: usize,
+    seed: u64,
+    classes: &str,
+    scenes: Option<&Path>,
+    out: &Path,
+) -> Result<()> {
+    let classes: Vec<String> = classes
+        .split(',')
+        .map(|c| c.trim().to_string())
+        .filter(|c| !c.is_empty())
+        .collect();
+    if classes.is_empty() || images == 0 {
+        bail!("--classes needs at least one label and --n at least one image");
+    }
+    let spec = load_spec(scenes)?;
+    let (kinematics, gripper) = load_robot()?;
+    let opts = svm_sim::dataset::DatasetOptions {
+        images,
+        seed,
+        classes,
+        ..Default::default()
+    };
+    let started = std::time::Instant::now();
+    let index = svm_sim::dataset::write_dataset(&spec, kinematics, gripper, &opts, out, |done| {
+        if done % 200 == 0 || done == images {
+            eprintln!(
+                "{done}/{images} images ({:.0} s)",
+                started.elapsed().as_secs_f64()
+            );
+        }
+    })?;
+    let mut per_class = vec![0usize; opts.classes.len()];
+    for b in index.iter().flat_map(|i| &i.boxes) {
+        per_class[b.class] += 1;
+    }
+    let empty = index.iter().filter(|i| i.boxes.is_empty()).count();
+    let counts: Vec<String> = opts
+        .classes
+        .iter()
+        .zip(&per_class)
+        .map(|(c, n)| format!("{c} {n}"))
+        .collect();
+    println!(
+        "wrote {images} images to {} | boxes: {} | images without a box: {empty}",
+        out.display(),
+        counts.join(", ")
+    );
+    Ok(())
+}
+
 fn sim_fk(joints: &str, frame: &str) -> Result<()> {
     let kinematics = StretchKinematics::load_default()?;
     let values = parse_joints(joints)?;
@@ -525,9 +774,6 @@ fn bench_pipeline(
     out: Option<&Path>,
 ) -> Result<()> {
     let family: TaskFamily = task.parse()?;
-    if family.interaction() == svm_sim::Interaction::Grasp {
-        bail!("`{family}` needs a detector; bench a clicked-target task: light-button, book-push, toggle-switch");
-    }
     if !seconds.is_finite() || seconds <= 0.0 {
         bail!("--seconds must be positive");
     }

@@ -42,6 +42,10 @@ pub struct StageSection {
     pub backend: String,
     #[serde(default)]
     pub args: Vec<String>,
+    /// Flags whose value is a file, relative to this config: `files = { detector =
+    /// "detectors/sim.toml" }` passes `--detector <config dir>/detectors/sim.toml`.
+    #[serde(default)]
+    pub files: BTreeMap<String, PathBuf>,
 }
 
 /// A pipeline config file.
@@ -137,6 +141,14 @@ impl PipelineConfig {
             svm_stage::iceoryx_config(&config.pipeline.domain, Some(file))
                 .map_err(|e| invalid("pipeline.iceoryx2_config".into(), e.to_string()))?;
         }
+        let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        for stage in &mut config.stages {
+            for file in stage.files.values_mut() {
+                if file.is_relative() {
+                    *file = base.join(&*file);
+                }
+            }
+        }
         let mut seen = BTreeMap::new();
         for (i, stage) in config.stages.iter().enumerate() {
             if !STAGES.contains(&stage.name.as_str()) {
@@ -148,6 +160,14 @@ impl PipelineConfig {
                         STAGES.join(", ")
                     ),
                 ));
+            }
+            for (flag, file) in &stage.files {
+                if !file.exists() {
+                    return Err(invalid(
+                        format!("stages[{i}].files.{flag}"),
+                        format!("{} does not exist", file.display()),
+                    ));
+                }
             }
             if seen.insert(stage.name.clone(), i).is_some() {
                 return Err(invalid(
@@ -243,6 +263,12 @@ impl Pipeline {
                         .flat_map(|f| [std::ffi::OsStr::new("--iceoryx2-config"), f.as_os_str()]),
                 )
                 .args(&stage.args)
+                .args(stage.files.iter().flat_map(|(flag, file)| {
+                    [
+                        std::ffi::OsString::from(format!("--{flag}")),
+                        file.clone().into_os_string(),
+                    ]
+                }))
                 .args(extra.get(&stage.name).into_iter().flatten())
                 .stdin(Stdio::null())
                 .stdout(Stdio::piped())

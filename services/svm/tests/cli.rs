@@ -330,7 +330,17 @@ fn bad_pipeline_input_gives_one_clear_error() {
         env!("CARGO_MANIFEST_DIR"),
         "/../../config/sim.toml"
     ))
-    .unwrap_or_default();
+    .unwrap_or_default()
+    .replace(
+        "\"detectors/sim.toml\"",
+        &format!(
+            "{:?}",
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../config/detectors/sim.toml"
+            )
+        ),
+    );
     let write = |name: &str, text: String| {
         let path = dir.join(name);
         let _ = std::fs::write(&path, text);
@@ -365,7 +375,15 @@ fn bad_pipeline_input_gives_one_clear_error() {
     );
     let unknown_backend = write(
         "unknown_backend.toml",
-        shipped.replace("backend = \"tracker:klt\"", "backend = \"detector:yolo\""),
+        shipped.replace("backend = \"detector:onnx\"", "backend = \"detector:yolo\""),
+    );
+    let tracker_only = write(
+        "tracker_only.toml",
+        shipped.replace("backend = \"detector:onnx\"", "backend = \"tracker:klt\""),
+    );
+    let missing_detector = write(
+        "missing_detector.toml",
+        shipped.replace("config/detectors/sim.toml", "config/detectors/nothere.toml"),
     );
     let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
         (
@@ -396,7 +414,7 @@ fn bad_pipeline_input_gives_one_clear_error() {
             ],
             vec![
                 "stage `perception` exited during start-up",
-                "unknown perception backend `detector:yolo`; available: tracker:klt",
+                "unknown perception backend `detector:yolo`; available: tracker:klt, detector:onnx",
             ],
         ),
         (
@@ -414,8 +432,22 @@ fn bad_pipeline_input_gives_one_clear_error() {
             vec!["unknown method `fast`"],
         ),
         (
-            vec!["run", "--task", "knob-cabinet"],
-            vec!["needs a detector"],
+            vec![
+                "run",
+                "--task",
+                "knob-cabinet",
+                "--config",
+                &missing_detector,
+            ],
+            vec![
+                &missing_detector,
+                "stages[3].files.detector",
+                "nothere.toml",
+            ],
+        ),
+        (
+            vec!["run", "--task", "knob-cabinet", "--config", &tracker_only],
+            vec![&tracker_only, "detector:onnx", "`tracker:klt`"],
         ),
     ];
     for (args, messages) in cases {
@@ -431,5 +463,78 @@ fn bad_pipeline_input_gives_one_clear_error() {
             "{args:?}: {err}"
         );
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sim_dataset_writes_images_and_yolo_labels() {
+    let dir = temp_dir("dataset");
+    let out = svm(&[
+        "sim",
+        "dataset",
+        "--n",
+        "12",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let classes = std::fs::read_to_string(dir.join("classes.txt")).expect("classes.txt");
+    assert_eq!(classes.lines().collect::<Vec<_>>(), ["knob", "handle"]);
+    let mut boxes = 0;
+    for i in 0..12 {
+        assert!(dir.join(format!("images/{i:06}.png")).is_file());
+        let labels =
+            std::fs::read_to_string(dir.join(format!("labels/{i:06}.txt"))).expect("label file");
+        for line in labels.lines() {
+            let fields: Vec<f64> = line
+                .split_whitespace()
+                .map(|f| f.parse().expect("number"))
+                .collect();
+            assert_eq!(fields.len(), 5, "{line}");
+            assert!(fields[0] == 0.0 || fields[0] == 1.0, "{line}");
+            assert!(
+                fields[1..].iter().all(|v| (0.0..=1.0).contains(v)),
+                "{line}"
+            );
+            boxes += 1;
+        }
+    }
+    // The knob and handle families come first in every six images.
+    assert!(boxes >= 4, "{boxes} boxes in 12 images");
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).expect("index.json"))
+            .expect("json");
+    assert_eq!(index.as_array().map(Vec::len), Some(12));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bench_detector_writes_hit_rates() {
+    let dir = temp_dir("bench-detector");
+    let out = svm(&[
+        "bench",
+        "detector",
+        "--tasks",
+        "knob-cabinet",
+        "--episodes",
+        "1",
+        "--views",
+        "3",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("| knob-cabinet | 3 |"), "{stdout}");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("detector.json")).expect("detector.json"),
+    )
+    .expect("json");
+    let row = &json["rows"][0];
+    for kind in ["raw", "inpainted", "gripper_free"] {
+        assert_eq!(row[kind]["views"], 3, "{json}");
+    }
+    assert!(json["inference_ms_p50"].as_f64().is_some_and(|v| v > 0.0));
+    assert!(dir.join("views_knob-cabinet.png").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }

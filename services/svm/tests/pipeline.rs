@@ -250,3 +250,93 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
     );
     Ok(())
 }
+
+#[test]
+fn a_knob_episode_finds_its_target_with_the_detector() {
+    let out_dir = std::env::temp_dir().join(format!("svm-it-knob-{}", std::process::id()));
+    let output = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args(["run", "--task", "knob-cabinet", "--seed", "100", "--out"])
+        .arg(&out_dir)
+        .output()
+        .expect("run svm");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "svm run failed: {stderr}");
+    let result: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap_or_default();
+    // The goal was the label: the detector, not a click, gave the target.
+    assert!(result["click_px"][0].is_null(), "{result}");
+    let frames = result["detector"]["frames"].as_u64().unwrap_or(0);
+    let hits = result["detector"]["hits"].as_u64().unwrap_or(0);
+    assert!(frames > 10 && hits * 10 >= frames * 8, "{result}");
+    assert_eq!(result["success"], true, "{result}\n{stderr}");
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
+#[test]
+fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
+    let out_dir = std::env::temp_dir().join(format!("svm-it-eval-{}", std::process::id()));
+    let output = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args([
+            "eval",
+            "--tasks",
+            "all",
+            "--methods",
+            "all",
+            "--episodes",
+            "1",
+            "--out",
+        ])
+        .arg(&out_dir)
+        .output()
+        .expect("run svm eval");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "svm eval failed: {stderr}");
+    assert!(
+        stderr.contains("[18/18]") && stderr.contains("ETA"),
+        "{stderr}"
+    );
+    let table = std::fs::read_to_string(out_dir.join("table.md")).expect("table.md");
+    let header = table.lines().next().unwrap_or_default();
+    for task in [
+        "knob-cabinet",
+        "knob-drawer",
+        "handle-cabinet",
+        "light-button",
+        "book-push",
+        "toggle-switch",
+    ] {
+        assert!(header.contains(task), "{table}");
+    }
+    for method in ["| Open loop |", "| SVM without inpainting |", "| SVM |"] {
+        let row = table
+            .lines()
+            .find(|l| l.starts_with(method))
+            .unwrap_or_else(|| panic!("no row {method}: {table}"));
+        assert_eq!(row.matches("/1 |").count(), 6, "{row}");
+        assert!(row.contains("/6 ("), "{row}");
+    }
+    assert!(table.contains("Failures by cause"), "{table}");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out_dir.join("results.json")).expect("results.json"),
+    )
+    .expect("json");
+    let entries = json["entries"].as_array().cloned().unwrap_or_default();
+    assert_eq!(entries.len(), 18);
+    for e in &entries {
+        for key in [
+            "task",
+            "method",
+            "seed",
+            "success",
+            "final_error_m",
+            "duration_s",
+        ] {
+            assert!(!e[key].is_null(), "{key} missing: {e}");
+        }
+        if e["success"] == false {
+            assert!(e["failure_category"].is_string(), "{e}");
+            let picture = e["picture"].as_str().unwrap_or_default();
+            assert!(std::path::Path::new(picture).is_file(), "{e}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out_dir);
+}

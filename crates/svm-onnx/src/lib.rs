@@ -1,0 +1,510 @@
+//! ONNX Runtime for the SVM stages.
+//!
+//! - [`init`]: the one ort environment of a process, with ONNX Runtime's shared library loaded
+//!   at run time (`ort`'s `load-dynamic`): from [`RuntimeConfig::library`], else
+//!   `ORT_DYLIB_PATH`, else the copy `scripts/setup-ort.sh` extracts from the `onnxruntime`
+//!   wheel into `.ort/lib/` of this workspace.
+//! - [`open_session`]: a session on the configured execution provider (CPU, or CUDA /
+//!   TensorRT behind the cargo features `cuda` / `tensorrt`, registered so that a missing GPU
+//!   is an error rather than a silent fall back to the CPU).
+//! - [`check_signature`]: the model's inputs and outputs against the names, element types and
+//!   shapes a stage expects, so a wrong export is refused when the stage starts, naming the
+//!   tensor.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+pub use ort;
+use ort::environment::Environment;
+use ort::session::Session;
+pub use ort::value::TensorElementType;
+use ort::value::ValueType;
+
+/// The ONNX Runtime release the project is built and tested against (`ort` 2.0.0-rc.15 needs
+/// the 1.31 API).
+pub const ONNXRUNTIME_VERSION: &str = "1.31.1";
+
+/// Where `scripts/setup-ort.sh` puts the library, relative to the workspace root.
+pub const SETUP_LIBRARY: &str = ".ort/lib/libonnxruntime.so.1.31.1";
+
+/// The workspace's own copy of the library (see [`SETUP_LIBRARY`]).
+pub fn setup_library_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(SETUP_LIBRARY)
+}
+
+/// Which execution provider runs the sessions.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Provider {
+    #[default]
+    Cpu,
+    Cuda {
+        device_id: i32,
+    },
+    TensorRt {
+        device_id: i32,
+    },
+}
+
+impl std::str::FromStr for Provider {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "cpu" => Ok(Provider::Cpu),
+            "cuda" => Ok(Provider::Cuda { device_id: 0 }),
+            "tensorrt" => Ok(Provider::TensorRt { device_id: 0 }),
+            other => Err(format!(
+                "unknown execution provider `{other}`; providers: cpu, cuda, tensorrt"
+            )),
+        }
+    }
+}
+
+impl fmt::Display for Provider {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Provider::Cpu => f.write_str("cpu"),
+            Provider::Cuda { device_id } => write!(f, "cuda:{device_id}"),
+            Provider::TensorRt { device_id } => write!(f, "tensorrt:{device_id}"),
+        }
+    }
+}
+
+/// How the process runs ONNX models.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RuntimeConfig {
+    /// `libonnxruntime.so`; `None`: `ORT_DYLIB_PATH`, then [`setup_library_path`].
+    pub library: Option<PathBuf>,
+    pub provider: Provider,
+    /// Threads of one operator (ONNX Runtime's intra-op pool); 0 lets ONNX Runtime choose.
+    pub intra_threads: usize,
+}
+
+/// Why the runtime could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum InitError {
+    #[error("ONNX Runtime library not found at {path} ({origin}); run `scripts/setup-ort.sh` (it extracts libonnxruntime.so.{ONNXRUNTIME_VERSION} from the onnxruntime {ONNXRUNTIME_VERSION} wheel on PyPI into .ort/lib), or point ORT_DYLIB_PATH or the config key `runtime.library` at a libonnxruntime.so of version 1.31 or newer")]
+    LibraryMissing { path: PathBuf, origin: &'static str },
+    #[error("cannot load the ONNX Runtime library {path}: {message}")]
+    Load { path: PathBuf, message: String },
+    #[error("cannot create the ONNX Runtime environment: {0}")]
+    Environment(String),
+    #[error("the ONNX Runtime of this process was already started with {existing:?}; a process has one environment")]
+    AlreadyStarted { existing: Box<RuntimeConfig> },
+}
+
+/// The library [`init`] would load, and where that choice came from.
+pub fn resolve_library(config: &RuntimeConfig) -> (PathBuf, &'static str) {
+    if let Some(p) = &config.library {
+        return (p.clone(), "runtime.library");
+    }
+    match std::env::var_os("ORT_DYLIB_PATH") {
+        Some(p) if !p.is_empty() => (PathBuf::from(p), "ORT_DYLIB_PATH"),
+        _ => (setup_library_path(), "the workspace's .ort/lib"),
+    }
+}
+
+struct Runtime {
+    environment: Environment,
+    config: RuntimeConfig,
+}
+
+static RUNTIME: OnceLock<Runtime> = OnceLock::new();
+
+/// Starts the process's ONNX Runtime (once; later calls with the same config return it).
+pub fn init(config: &RuntimeConfig) -> Result<&'static Environment, InitError> {
+    if let Some(rt) = RUNTIME.get() {
+        if rt.config != *config {
+            return Err(InitError::AlreadyStarted {
+                existing: Box::new(rt.config.clone()),
+            });
+        }
+        return Ok(&rt.environment);
+    }
+    let (path, origin) = resolve_library(config);
+    if !path.is_file() {
+        return Err(InitError::LibraryMissing { path, origin });
+    }
+    let builder = ort::init_from(&path).map_err(|e| InitError::Load {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    let environment = builder
+        .with_name("svm")
+        .build()
+        .map_err(|e| InitError::Environment(e.to_string()))?;
+    tracing::info!(library = %path.display(), provider = %config.provider, "ONNX Runtime started");
+    let rt = RUNTIME.get_or_init(|| Runtime {
+        environment,
+        config: config.clone(),
+    });
+    Ok(&rt.environment)
+}
+
+/// Why a model could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenSessionError {
+    #[error("model {path} not found")]
+    Missing { path: PathBuf },
+    #[error(transparent)]
+    Runtime(#[from] InitError),
+    #[error("{path}: execution provider {provider} could not be registered: {message}")]
+    Provider {
+        path: PathBuf,
+        provider: Provider,
+        message: String,
+    },
+    #[error("{path}: execution provider {provider} needs svm-onnx built with the cargo feature `{feature}`")]
+    ProviderNotBuilt {
+        path: PathBuf,
+        provider: Provider,
+        feature: &'static str,
+    },
+    #[error("{path}: ONNX Runtime refused the model: {message}")]
+    Model { path: PathBuf, message: String },
+}
+
+/// Opens `path` on the process's runtime (started with `config` if it was not yet).
+pub fn open_session(path: &Path, config: &RuntimeConfig) -> Result<Session, OpenSessionError> {
+    if !path.is_file() {
+        return Err(OpenSessionError::Missing {
+            path: path.to_path_buf(),
+        });
+    }
+    let environment = init(config)?;
+    let model_error = |message: String| OpenSessionError::Model {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut builder = Session::builder(environment).map_err(|e| model_error(e.to_string()))?;
+    if config.intra_threads > 0 {
+        builder = builder
+            .with_intra_threads(config.intra_threads)
+            .map_err(|e| model_error(e.to_string()))?;
+    }
+    builder = register_provider(builder, path, config.provider)?;
+    builder
+        .commit_from_file(path)
+        .map_err(|e| model_error(e.to_string()))
+}
+
+#[allow(unused_variables)]
+fn register_provider(
+    builder: ort::session::builder::SessionBuilder,
+    path: &Path,
+    provider: Provider,
+) -> Result<ort::session::builder::SessionBuilder, OpenSessionError> {
+    let registration_error =
+        |e: ort::Error<ort::session::builder::SessionBuilder>| OpenSessionError::Provider {
+            path: path.to_path_buf(),
+            provider,
+            message: e.to_string(),
+        };
+    match provider {
+        Provider::Cpu => Ok(builder),
+        #[cfg(feature = "cuda")]
+        Provider::Cuda { device_id } => builder
+            .with_execution_providers([ort::ep::CUDA::default()
+                .with_device_id(device_id)
+                .build()
+                .error_on_failure()])
+            .map_err(registration_error),
+        #[cfg(not(feature = "cuda"))]
+        Provider::Cuda { .. } => Err(OpenSessionError::ProviderNotBuilt {
+            path: path.to_path_buf(),
+            provider,
+            feature: "cuda",
+        }),
+        #[cfg(feature = "tensorrt")]
+        Provider::TensorRt { device_id } => builder
+            .with_execution_providers([ort::ep::TensorRT::default()
+                .with_device_id(device_id)
+                .build()
+                .error_on_failure()])
+            .map_err(registration_error),
+        #[cfg(not(feature = "tensorrt"))]
+        Provider::TensorRt { .. } => Err(OpenSessionError::ProviderNotBuilt {
+            path: path.to_path_buf(),
+            provider,
+            feature: "tensorrt",
+        }),
+    }
+}
+
+/// One dimension of an expected tensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dim {
+    /// Exactly this size (a dynamic dimension of the model also passes).
+    Fixed(i64),
+    /// Any size, fixed or dynamic.
+    Any,
+}
+
+/// A tensor a stage expects of a model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TensorSpec {
+    pub name: String,
+    pub element: TensorElementType,
+    pub dims: Vec<Dim>,
+}
+
+impl TensorSpec {
+    pub fn new(name: impl Into<String>, element: TensorElementType, dims: &[Dim]) -> Self {
+        Self {
+            name: name.into(),
+            element,
+            dims: dims.to_vec(),
+        }
+    }
+}
+
+fn dims_text(dims: &[Dim]) -> String {
+    let parts: Vec<String> = dims
+        .iter()
+        .map(|d| match d {
+            Dim::Fixed(n) => n.to_string(),
+            Dim::Any => "?".into(),
+        })
+        .collect();
+    format!("[{}]", parts.join(", "))
+}
+
+fn shape_text(shape: &[i64]) -> String {
+    let parts: Vec<String> = shape
+        .iter()
+        .map(|&d| if d < 0 { "?".into() } else { d.to_string() })
+        .collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// Inputs or outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    Input,
+    Output,
+}
+
+impl fmt::Display for Side {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Side::Input => "input",
+            Side::Output => "output",
+        })
+    }
+}
+
+/// How a model differs from what the stage expects.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SignatureError {
+    #[error("{model}: no {side} tensor `{name}` (the model's {side}s: {found})")]
+    Missing {
+        model: String,
+        side: Side,
+        name: String,
+        found: String,
+    },
+    #[error("{model}: {side} tensor `{name}` is {found}, expected {expected}")]
+    ElementType {
+        model: String,
+        side: Side,
+        name: String,
+        expected: String,
+        found: String,
+    },
+    #[error("{model}: {side} tensor `{name}` has shape {found}, expected {expected}")]
+    Shape {
+        model: String,
+        side: Side,
+        name: String,
+        expected: String,
+        found: String,
+    },
+    #[error("{model}: {side} `{name}` is not a tensor")]
+    NotTensor {
+        model: String,
+        side: Side,
+        name: String,
+    },
+}
+
+/// A model tensor as the stage sees it: name, element type, shape (-1 = dynamic).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelTensor {
+    pub name: String,
+    pub element: Option<TensorElementType>,
+    pub shape: Vec<i64>,
+}
+
+/// The inputs and outputs of an open session.
+pub fn session_tensors(session: &Session) -> (Vec<ModelTensor>, Vec<ModelTensor>) {
+    let list = |outlets: &[ort::value::Outlet]| {
+        outlets
+            .iter()
+            .map(|o| match o.dtype() {
+                ValueType::Tensor { ty, shape, .. } => ModelTensor {
+                    name: o.name().to_string(),
+                    element: Some(*ty),
+                    shape: shape.to_vec(),
+                },
+                _ => ModelTensor {
+                    name: o.name().to_string(),
+                    element: None,
+                    shape: Vec::new(),
+                },
+            })
+            .collect()
+    };
+    (list(session.inputs()), list(session.outputs()))
+}
+
+/// Checks `found` (one side of a model) against `expected`; returns the model's shape of each
+/// expected tensor, in order.
+pub fn check_tensors(
+    model: &str,
+    side: Side,
+    expected: &[TensorSpec],
+    found: &[ModelTensor],
+) -> Result<Vec<Vec<i64>>, SignatureError> {
+    let mut shapes = Vec::with_capacity(expected.len());
+    for spec in expected {
+        let Some(t) = found.iter().find(|t| t.name == spec.name) else {
+            let names: Vec<String> = found
+                .iter()
+                .map(|t| format!("`{}` {}", t.name, shape_text(&t.shape)))
+                .collect();
+            return Err(SignatureError::Missing {
+                model: model.into(),
+                side,
+                name: spec.name.clone(),
+                found: names.join(", "),
+            });
+        };
+        let Some(element) = t.element else {
+            return Err(SignatureError::NotTensor {
+                model: model.into(),
+                side,
+                name: spec.name.clone(),
+            });
+        };
+        if element != spec.element {
+            return Err(SignatureError::ElementType {
+                model: model.into(),
+                side,
+                name: spec.name.clone(),
+                expected: format!("{}", spec.element),
+                found: format!("{element}"),
+            });
+        }
+        let fits = t.shape.len() == spec.dims.len()
+            && t.shape.iter().zip(&spec.dims).all(|(&d, s)| match s {
+                Dim::Any => true,
+                Dim::Fixed(n) => d < 0 || d == *n,
+            });
+        if !fits {
+            return Err(SignatureError::Shape {
+                model: model.into(),
+                side,
+                name: spec.name.clone(),
+                expected: dims_text(&spec.dims),
+                found: shape_text(&t.shape),
+            });
+        }
+        shapes.push(t.shape.clone());
+    }
+    Ok(shapes)
+}
+
+/// The shapes of the expected inputs and outputs, or the first mismatch.
+pub type Signature = (Vec<Vec<i64>>, Vec<Vec<i64>>);
+
+/// Checks an open session against the expected inputs and outputs.
+pub fn check_signature(
+    model: &Path,
+    session: &Session,
+    inputs: &[TensorSpec],
+    outputs: &[TensorSpec],
+) -> Result<Signature, SignatureError> {
+    let name = model.display().to_string();
+    let (found_in, found_out) = session_tensors(session);
+    Ok((
+        check_tensors(&name, Side::Input, inputs, &found_in)?,
+        check_tensors(&name, Side::Output, outputs, &found_out)?,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tensor(name: &str, shape: &[i64]) -> ModelTensor {
+        ModelTensor {
+            name: name.into(),
+            element: Some(TensorElementType::Float32),
+            shape: shape.to_vec(),
+        }
+    }
+
+    #[test]
+    fn signature_names_the_wrong_tensor() {
+        let expected = [TensorSpec::new(
+            "images",
+            TensorElementType::Float32,
+            &[Dim::Fixed(1), Dim::Fixed(3), Dim::Any, Dim::Any],
+        )];
+        let ok = check_tensors(
+            "m",
+            Side::Input,
+            &expected,
+            &[tensor("images", &[1, 3, 320, 320])],
+        );
+        assert_eq!(ok, Ok(vec![vec![1, 3, 320, 320]]));
+        let dynamic = check_tensors(
+            "m",
+            Side::Input,
+            &expected,
+            &[tensor("images", &[-1, 3, -1, -1])],
+        );
+        assert!(dynamic.is_ok());
+        let renamed = check_tensors(
+            "m",
+            Side::Input,
+            &expected,
+            &[tensor("input", &[1, 3, 320, 320])],
+        );
+        let msg = renamed.unwrap_err().to_string();
+        assert!(msg.contains("`images`") && msg.contains("`input`"), "{msg}");
+        let wrong = check_tensors(
+            "m",
+            Side::Input,
+            &expected,
+            &[tensor("images", &[1, 1, 320, 320])],
+        );
+        let msg = wrong.unwrap_err().to_string();
+        assert!(
+            msg.contains("[1, 1, 320, 320]") && msg.contains("[1, 3, ?, ?]"),
+            "{msg}"
+        );
+        let mut int = tensor("images", &[1, 3, 320, 320]);
+        int.element = Some(TensorElementType::Int64);
+        let msg = check_tensors("m", Side::Input, &expected, &[int])
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("is i64, expected f32"), "{msg}");
+    }
+
+    #[test]
+    fn a_missing_library_gives_the_setup_hint() {
+        let config = RuntimeConfig {
+            library: Some(PathBuf::from("/nonexistent/libonnxruntime.so")),
+            ..Default::default()
+        };
+        let msg = match init(&config) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("a missing library must not start"),
+        };
+        assert!(msg.contains("scripts/setup-ort.sh"), "{msg}");
+        assert!(msg.contains("/nonexistent/libonnxruntime.so"), "{msg}");
+    }
+}

@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""Builds the tiny ONNX models under models/test/ that the test suite loads through ort.
+
+- detic_tiny.onnx: exactly the Detic/Detectron2 instance-segmentation signature the
+  `detic` layout expects: input `image` [3, H, W] float32 (dynamic H, W); outputs `boxes`
+  [N, 4], `scores` [N], `classes` [N] int64, `masks` [N, 1, 28, 28]. Two fixed instances
+  (LVIS class 617 `knob` with a mask lit only in its right half, class 540 `handle`) whose
+  scores scale with the brightest input pixel / 255, so a black image detects nothing.
+- yolo_wrong_input.onnx: a YOLO-layout model whose input is called `input` (not `images`).
+- yolo_wrong_output.onnx: input `images` [1, 3, 64, 64], output `output0` [1, 3, 16]
+  (fewer than 4 + 1 channels).
+
+    python scripts/make_test_models.py   (needs the `onnx` and `numpy` packages)
+"""
+
+import os
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+OUT = os.path.join(os.path.dirname(__file__), "..", "models", "test")
+
+
+def const(name, array):
+    return helper.make_node("Constant", [], [name], value=numpy_helper.from_array(array, name + "_value"))
+
+
+def save(graph, name):
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="svm make_test_models")
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, os.path.join(OUT, name))
+
+
+def detic():
+    boxes = np.array([[100, 80, 180, 160], [300, 200, 420, 230]], np.float32)
+    scores = np.array([0.9, 0.8], np.float32)
+    classes = np.array([617, 540], np.int64)
+    masks = np.zeros((2, 1, 28, 28), np.float32)
+    masks[0, 0, :, 14:] = 1.0       # knob: right half -> point at x = 100 + 80 * 0.75 = 160
+    masks[1, 0, :, :] = 1.0
+    nodes = [
+        const("boxes_c", boxes), const("scores_c", scores), const("classes_c", classes),
+        const("masks_c", masks), const("inv255", np.array(1.0 / 255.0, np.float32)),
+        helper.make_node("ReduceMax", ["image"], ["peak"], keepdims=0),
+        helper.make_node("Mul", ["peak", "inv255"], ["gain"]),
+        helper.make_node("Mul", ["scores_c", "gain"], ["scores"]),
+        helper.make_node("Identity", ["boxes_c"], ["boxes"]),
+        helper.make_node("Identity", ["classes_c"], ["classes"]),
+        helper.make_node("Identity", ["masks_c"], ["masks"]),
+    ]
+    graph = helper.make_graph(
+        nodes, "detic_tiny",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [3, "height", "width"])],
+        [
+            helper.make_tensor_value_info("boxes", TensorProto.FLOAT, ["n", 4]),
+            helper.make_tensor_value_info("scores", TensorProto.FLOAT, ["n"]),
+            helper.make_tensor_value_info("classes", TensorProto.INT64, ["n"]),
+            helper.make_tensor_value_info("masks", TensorProto.FLOAT, ["n", 1, 28, 28]),
+        ],
+    )
+    save(graph, "detic_tiny.onnx")
+
+
+def yolo(name, input_name, out_channels):
+    nodes = [
+        helper.make_node("ReduceMean", [input_name], ["pooled"], axes=[2, 3], keepdims=0),
+        const("w", np.ones((3, out_channels * 16), np.float32)),
+        helper.make_node("MatMul", ["pooled", "w"], ["flat"]),
+        const("shape", np.array([1, out_channels, 16], np.int64)),
+        helper.make_node("Reshape", ["flat", "shape"], ["output0"]),
+    ]
+    graph = helper.make_graph(
+        nodes, name,
+        [helper.make_tensor_value_info(input_name, TensorProto.FLOAT, [1, 3, 64, 64])],
+        [helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, out_channels, 16])],
+    )
+    save(graph, name + ".onnx")
+
+
+if __name__ == "__main__":
+    os.makedirs(OUT, exist_ok=True)
+    detic()
+    yolo("yolo_wrong_input", "input", 6)
+    yolo("yolo_wrong_output", "images", 3)
+    print("wrote", sorted(os.listdir(OUT)))

@@ -1,0 +1,989 @@
+//! The semantic localizer (`detector:onnx`): an ONNX detector export, its decoder, NMS and the
+//! paper's rule that the detection nearest the image centre is the target.
+//!
+//! Two export layouts are decoded:
+//! - [`Layout::Yolo`] — Ultralytics YOLOv8/YOLO11 and YOLO-World with baked-in classes: input
+//!   `[1, 3, S, S]` float32 RGB in [0, 1] on a letterboxed image (gray 114), output
+//!   `[1, 4 + nc, N]` with cx, cy, w, h in input pixels and per-class scores. The 2D point is the
+//!   box centre.
+//! - [`Layout::Detic`] — Detectron2/Detic instance segmentation (e.g. the LVIS export, where
+//!   `handle` is class 540 and `knob` 617): input `[3, H, W]` float32 in 0–255 (BGR by
+//!   default; the model normalises), outputs boxes `[N, 4]` (x0, y0, x1, y1 in input pixels),
+//!   scores `[N]`, classes `[N]` int64 and masks `[N, 1, M, M]` per-box mask probabilities. The
+//!   2D point is the mask's centre, as in the paper.
+//!
+//! A TOML file describes a detector (see `config/detectors/`); the decoders are pure functions
+//! with unit tests, [`Detector`] runs them on an ort session.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use svm_onnx::ort::session::Session;
+use svm_onnx::ort::value::TensorRef;
+use svm_onnx::{Dim, Provider, RuntimeConfig, TensorElementType, TensorSpec};
+
+/// Which export layout the model has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    Yolo,
+    Detic,
+}
+
+/// Which frame the detector sees.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FrameSource {
+    /// The inpainter's frame (the gripper painted out, or passed through).
+    #[default]
+    Inpainted,
+    /// The camera's frame, gripper and all.
+    Raw,
+}
+
+/// Channel order of the model's input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channels {
+    Rgb,
+    Bgr,
+}
+
+/// One label of the task (`knob`) and the model classes that mean it.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabelClasses {
+    pub classes: Vec<i64>,
+    /// Overrides the file's `score_threshold` for this label.
+    pub score_threshold: Option<f32>,
+}
+
+/// Tensor names of the export.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TensorNames {
+    pub input: Option<String>,
+    /// YOLO: the one output.
+    pub output: String,
+    /// Detic: the four outputs.
+    pub boxes: String,
+    pub scores: String,
+    pub classes: String,
+    pub masks: String,
+}
+
+impl Default for TensorNames {
+    fn default() -> Self {
+        Self {
+            input: None,
+            output: "output0".into(),
+            boxes: "boxes".into(),
+            scores: "scores".into(),
+            classes: "classes".into(),
+            masks: "masks".into(),
+        }
+    }
+}
+
+/// `[runtime]` of a detector file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeSection {
+    /// libonnxruntime.so; empty: `ORT_DYLIB_PATH`, then `.ort/lib` of the workspace.
+    pub library: String,
+    /// `cpu`, `cuda` or `tensorrt`.
+    pub provider: String,
+    pub intra_threads: usize,
+}
+
+impl Default for RuntimeSection {
+    fn default() -> Self {
+        Self {
+            library: String::new(),
+            provider: "cpu".into(),
+            intra_threads: 1,
+        }
+    }
+}
+
+/// A detector file (`config/detectors/*.toml`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorFile {
+    /// The ONNX model, relative to the file.
+    pub model: PathBuf,
+    pub layout: Layout,
+    #[serde(default)]
+    pub source: FrameSource,
+    #[serde(default = "default_threshold")]
+    pub score_threshold: f32,
+    #[serde(default = "default_nms")]
+    pub nms_iou: f32,
+    /// Boxes with more than this fraction of their pixels on the gripper mask are taken for
+    /// the gripper and never chosen (1.0: keep all; needs the inpainter's frame, which carries
+    /// the mask).
+    #[serde(default = "default_max_on_mask")]
+    pub max_box_on_mask: f32,
+    /// Input side for models with a dynamic input size (YOLO: square side; Detic: ignored,
+    /// the frame goes in at its own size).
+    #[serde(default = "default_input_size")]
+    pub input_size: usize,
+    pub channels: Option<Channels>,
+    #[serde(default)]
+    pub tensors: TensorNames,
+    #[serde(default)]
+    pub runtime: RuntimeSection,
+    pub labels: BTreeMap<String, LabelClasses>,
+}
+
+fn default_threshold() -> f32 {
+    0.4
+}
+fn default_nms() -> f32 {
+    0.5
+}
+fn default_max_on_mask() -> f32 {
+    0.5
+}
+fn default_input_size() -> usize {
+    640
+}
+
+/// Why a detector could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadDetectorError {
+    #[error("cannot read detector file {path}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("detector file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("detector file {path}: key `{key}`: {message}")]
+    Invalid {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
+    #[error(transparent)]
+    Session(#[from] svm_onnx::OpenSessionError),
+    #[error(transparent)]
+    Signature(#[from] svm_onnx::SignatureError),
+}
+
+/// A box in frame pixels with its score, model class and 2D target point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Detection {
+    /// `[x0, y0, x1, y1]` in frame pixels.
+    pub bbox: [f32; 4],
+    pub score: f32,
+    pub class: i64,
+    /// The point to reach: the box centre (YOLO) or the mask centre (Detic), frame pixels.
+    pub point: [f32; 2],
+}
+
+/// The map from model input pixels back to frame pixels: `frame = (input - pad) / scale`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InputTransform {
+    pub scale_x: f32,
+    pub scale_y: f32,
+    pub pad_x: f32,
+    pub pad_y: f32,
+}
+
+impl InputTransform {
+    pub fn frame_from_input(&self, x: f32, y: f32) -> [f32; 2] {
+        [
+            (x - self.pad_x) / self.scale_x,
+            (y - self.pad_y) / self.scale_y,
+        ]
+    }
+}
+
+/// Letterboxes interleaved RGB8 `w`×`h` into a planar float `[3, size, size]` buffer (values
+/// `/ 255`, gray 114 padding, bilinear), the Ultralytics preprocessing.
+pub fn letterbox(
+    rgb: &[u8],
+    w: usize,
+    h: usize,
+    size: usize,
+    channels: Channels,
+    out: &mut Vec<f32>,
+) -> InputTransform {
+    let scale = (size as f32 / w as f32).min(size as f32 / h as f32);
+    let nw = ((w as f32 * scale).round() as usize).min(size);
+    let nh = ((h as f32 * scale).round() as usize).min(size);
+    let px = (size - nw) / 2;
+    let py = (size - nh) / 2;
+    out.clear();
+    out.resize(3 * size * size, 114.0 / 255.0);
+    let plane = size * size;
+    let order: [usize; 3] = match channels {
+        Channels::Rgb => [0, 1, 2],
+        Channels::Bgr => [2, 1, 0],
+    };
+    for y in 0..nh {
+        let sy = ((y as f32 + 0.5) / scale - 0.5).clamp(0.0, (h - 1) as f32);
+        let y0 = sy as usize;
+        let y1 = (y0 + 1).min(h - 1);
+        let fy = sy - y0 as f32;
+        for x in 0..nw {
+            let sx = ((x as f32 + 0.5) / scale - 0.5).clamp(0.0, (w - 1) as f32);
+            let x0 = sx as usize;
+            let x1 = (x0 + 1).min(w - 1);
+            let fx = sx - x0 as f32;
+            let o = (y + py) * size + x + px;
+            for (c, &src) in order.iter().enumerate() {
+                let p = |xx: usize, yy: usize| rgb[3 * (yy * w + xx) + src] as f32;
+                let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
+                let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
+                out[c * plane + o] = (top * (1.0 - fy) + bottom * fy) / 255.0;
+            }
+        }
+    }
+    InputTransform {
+        scale_x: scale,
+        scale_y: scale,
+        pad_x: px as f32,
+        pad_y: py as f32,
+    }
+}
+
+/// Class ids wanted for a label and their score threshold.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Wanted {
+    pub classes: Vec<i64>,
+    pub score_threshold: f32,
+}
+
+/// Decodes a YOLO `[1, 4 + nc, n]` output (channel-major, as exported) into frame-pixel
+/// detections of the wanted classes; one detection per anchor (its best wanted class).
+pub fn decode_yolo(
+    output: &[f32],
+    channels: usize,
+    n: usize,
+    transform: &InputTransform,
+    wanted: &Wanted,
+) -> Vec<Detection> {
+    let mut out = Vec::new();
+    if channels < 5 || output.len() < channels * n {
+        return out;
+    }
+    let at = |c: usize, i: usize| output[c * n + i];
+    for i in 0..n {
+        let mut best: Option<(f32, i64)> = None;
+        for &class in &wanted.classes {
+            let c = 4 + class as usize;
+            if class < 0 || c >= channels {
+                continue;
+            }
+            let s = at(c, i);
+            if s >= wanted.score_threshold && best.is_none_or(|(b, _)| s > b) {
+                best = Some((s, class));
+            }
+        }
+        let Some((score, class)) = best else { continue };
+        let (cx, cy, bw, bh) = (at(0, i), at(1, i), at(2, i), at(3, i));
+        let [x0, y0] = transform.frame_from_input(cx - bw / 2.0, cy - bh / 2.0);
+        let [x1, y1] = transform.frame_from_input(cx + bw / 2.0, cy + bh / 2.0);
+        out.push(Detection {
+            bbox: [x0, y0, x1, y1],
+            score,
+            class,
+            point: [(x0 + x1) / 2.0, (y0 + y1) / 2.0],
+        });
+    }
+    out
+}
+
+/// Decodes Detic/Detectron2 outputs: `boxes [N, 4]` xyxy in input pixels, `scores [N]`,
+/// `classes [N]`, `masks [N, 1, m, m]` probabilities over each box. The point is the centroid
+/// of the mask above 0.5 (the box centre where the mask is empty).
+pub fn decode_detic(
+    boxes: &[f32],
+    scores: &[f32],
+    classes: &[i64],
+    masks: &[f32],
+    mask_side: usize,
+    transform: &InputTransform,
+    wanted: &Wanted,
+) -> Vec<Detection> {
+    let n = scores.len().min(classes.len()).min(boxes.len() / 4);
+    let per_mask = mask_side * mask_side;
+    let mut out = Vec::new();
+    for i in 0..n {
+        if scores[i] < wanted.score_threshold || !wanted.classes.contains(&classes[i]) {
+            continue;
+        }
+        let b = &boxes[4 * i..4 * i + 4];
+        let mut point_in = [(b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0];
+        if per_mask > 0 && masks.len() >= (i + 1) * per_mask {
+            let m = &masks[i * per_mask..(i + 1) * per_mask];
+            let (mut sx, mut sy, mut count) = (0.0f32, 0.0f32, 0.0f32);
+            for (k, &p) in m.iter().enumerate() {
+                if p > 0.5 {
+                    sx += (k % mask_side) as f32 + 0.5;
+                    sy += (k / mask_side) as f32 + 0.5;
+                    count += 1.0;
+                }
+            }
+            if count > 0.0 {
+                let side = mask_side as f32;
+                point_in = [
+                    b[0] + (b[2] - b[0]) * sx / count / side,
+                    b[1] + (b[3] - b[1]) * sy / count / side,
+                ];
+            }
+        }
+        let [x0, y0] = transform.frame_from_input(b[0], b[1]);
+        let [x1, y1] = transform.frame_from_input(b[2], b[3]);
+        out.push(Detection {
+            bbox: [x0, y0, x1, y1],
+            score: scores[i],
+            class: classes[i],
+            point: transform.frame_from_input(point_in[0], point_in[1]),
+        });
+    }
+    out
+}
+
+fn iou(a: &[f32; 4], b: &[f32; 4]) -> f32 {
+    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = ix * iy;
+    let area = |r: &[f32; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
+    inter / (area(a) + area(b) - inter).max(1e-9)
+}
+
+/// Greedy non-maximum suppression (class-agnostic: every wanted class means the same label).
+pub fn nms(mut detections: Vec<Detection>, iou_threshold: f32) -> Vec<Detection> {
+    detections.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut kept: Vec<Detection> = Vec::new();
+    for d in detections {
+        if kept.iter().all(|k| iou(&k.bbox, &d.bbox) < iou_threshold) {
+            kept.push(d);
+        }
+    }
+    kept
+}
+
+/// The fraction of a box's pixels that are on the mask (255 = gripper).
+pub fn masked_fraction(bbox: [f32; 4], mask: &[u8], width: usize, height: usize) -> f32 {
+    let clamp = |v: f32, hi: usize| (v.max(0.0) as usize).min(hi);
+    let (x0, x1) = (clamp(bbox[0], width), clamp(bbox[2].ceil(), width));
+    let (y0, y1) = (clamp(bbox[1], height), clamp(bbox[3].ceil(), height));
+    if x1 <= x0 || y1 <= y0 {
+        return 0.0;
+    }
+    let masked: usize = (y0..y1)
+        .map(|y| {
+            mask[y * width + x0..y * width + x1]
+                .iter()
+                .filter(|&&m| m > 0)
+                .count()
+        })
+        .sum();
+    masked as f32 / ((x1 - x0) * (y1 - y0)) as f32
+}
+
+/// The target among the detections: boxes lying mostly on the gripper mask are the gripper
+/// (a detector that never saw this gripper fires on its fingers), the rest go to the paper's
+/// nearest-to-centre rule. `max_on_mask` ≥ 1 or no mask keeps every box.
+pub fn select_target(
+    detections: &[Detection],
+    mask: Option<&[u8]>,
+    width: usize,
+    height: usize,
+    max_on_mask: f32,
+) -> Option<Detection> {
+    match mask {
+        Some(m) if max_on_mask < 1.0 => {
+            let kept: Vec<Detection> = detections
+                .iter()
+                .copied()
+                .filter(|d| masked_fraction(d.bbox, m, width, height) <= max_on_mask)
+                .collect();
+            nearest_to_centre(&kept, width, height)
+        }
+        _ => nearest_to_centre(detections, width, height),
+    }
+}
+
+/// The paper's rule: the detection whose point is nearest the image centre.
+pub fn nearest_to_centre(
+    detections: &[Detection],
+    width: usize,
+    height: usize,
+) -> Option<Detection> {
+    let (cx, cy) = (width as f32 / 2.0, height as f32 / 2.0);
+    detections.iter().copied().min_by(|a, b| {
+        let da = (a.point[0] - cx).powi(2) + (a.point[1] - cy).powi(2);
+        let db = (b.point[0] - cx).powi(2) + (b.point[1] - cy).powi(2);
+        da.total_cmp(&db)
+    })
+}
+
+/// Why a frame could not be run.
+#[derive(Debug, thiserror::Error)]
+pub enum DetectError {
+    #[error("no class of detector {path} is mapped to label `{label}` (labels: {known})")]
+    UnknownLabel {
+        path: PathBuf,
+        label: String,
+        known: String,
+    },
+    #[error("{path}: inference failed: {message}")]
+    Run { path: PathBuf, message: String },
+    #[error("{path}: output `{tensor}`: {message}")]
+    Output {
+        path: PathBuf,
+        tensor: String,
+        message: String,
+    },
+}
+
+/// A loaded detector: an ort session checked against its layout.
+pub struct Detector {
+    pub file: DetectorFile,
+    pub path: PathBuf,
+    pub model_path: PathBuf,
+    session: Session,
+    input_name: String,
+    /// YOLO: square input side. Detic: fixed `[h, w]` or `None` for the frame's own size.
+    input_hw: Option<[usize; 2]>,
+    /// YOLO: channels (4 + nc) of the output.
+    yolo_channels: Option<usize>,
+    buffer: Vec<f32>,
+}
+
+fn invalid(path: &Path, key: &str, message: impl Into<String>) -> LoadDetectorError {
+    LoadDetectorError::Invalid {
+        path: path.to_path_buf(),
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+impl DetectorFile {
+    /// Reads and checks a detector file.
+    pub fn load(path: &Path) -> Result<Self, LoadDetectorError> {
+        let text = std::fs::read_to_string(path).map_err(|source| LoadDetectorError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let file: DetectorFile = toml::from_str(&text).map_err(|e| LoadDetectorError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        if !(0.0..=1.0).contains(&file.score_threshold) {
+            return Err(invalid(path, "score_threshold", "must be within [0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&file.nms_iou) {
+            return Err(invalid(path, "nms_iou", "must be within [0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&file.max_box_on_mask) {
+            return Err(invalid(path, "max_box_on_mask", "must be within [0, 1]"));
+        }
+        if file.labels.is_empty() {
+            return Err(invalid(
+                path,
+                "labels",
+                "map at least one label to class ids",
+            ));
+        }
+        for (label, l) in &file.labels {
+            if l.classes.is_empty() || l.classes.iter().any(|&c| c < 0) {
+                return Err(invalid(
+                    path,
+                    &format!("labels.{label}.classes"),
+                    "needs one or more class ids ≥ 0",
+                ));
+            }
+        }
+        file.runtime
+            .provider
+            .parse::<Provider>()
+            .map_err(|e| invalid(path, "runtime.provider", e))?;
+        Ok(file)
+    }
+
+    /// The runtime this file asks for (library relative to the file).
+    pub fn runtime_config(&self, path: &Path) -> RuntimeConfig {
+        let base = path.parent().unwrap_or(Path::new("."));
+        RuntimeConfig {
+            library: (!self.runtime.library.is_empty()).then(|| base.join(&self.runtime.library)),
+            provider: self.runtime.provider.parse().unwrap_or_default(),
+            intra_threads: self.runtime.intra_threads,
+        }
+    }
+
+    /// What to keep for `label`.
+    pub fn wanted(&self, path: &Path, label: &str) -> Result<Wanted, DetectError> {
+        let Some(l) = self.labels.get(label) else {
+            return Err(DetectError::UnknownLabel {
+                path: path.to_path_buf(),
+                label: label.into(),
+                known: self.labels.keys().cloned().collect::<Vec<_>>().join(", "),
+            });
+        };
+        Ok(Wanted {
+            classes: l.classes.clone(),
+            score_threshold: l.score_threshold.unwrap_or(self.score_threshold),
+        })
+    }
+}
+
+impl Detector {
+    /// Loads the file, opens the model and checks its inputs and outputs against the layout.
+    pub fn load(path: &Path) -> Result<Self, LoadDetectorError> {
+        let file = DetectorFile::load(path)?;
+        let model_path = path.parent().unwrap_or(Path::new(".")).join(&file.model);
+        let session = svm_onnx::open_session(&model_path, &file.runtime_config(path))?;
+        let f32t = TensorElementType::Float32;
+        let (input_name, input_hw, yolo_channels) = match file.layout {
+            Layout::Yolo => {
+                let name = file
+                    .tensors
+                    .input
+                    .clone()
+                    .unwrap_or_else(|| "images".into());
+                let (ins, outs) = svm_onnx::check_signature(
+                    &model_path,
+                    &session,
+                    &[TensorSpec::new(
+                        &name,
+                        f32t,
+                        &[Dim::Fixed(1), Dim::Fixed(3), Dim::Any, Dim::Any],
+                    )],
+                    &[TensorSpec::new(
+                        &file.tensors.output,
+                        f32t,
+                        &[Dim::Fixed(1), Dim::Any, Dim::Any],
+                    )],
+                )?;
+                let (h, w) = (ins[0][2], ins[0][3]);
+                let side = match (h, w) {
+                    (h, w) if h > 0 && w > 0 && h == w => h as usize,
+                    (h, w) if h < 0 && w < 0 => file.input_size,
+                    _ => {
+                        return Err(svm_onnx::SignatureError::Shape {
+                            model: model_path.display().to_string(),
+                            side: svm_onnx::Side::Input,
+                            name,
+                            expected: "[1, 3, S, S] (square letterbox)".into(),
+                            found: format!("{:?}", ins[0]),
+                        }
+                        .into())
+                    }
+                };
+                let channels = outs[0][1];
+                if (0..5).contains(&channels) {
+                    return Err(svm_onnx::SignatureError::Shape {
+                        model: model_path.display().to_string(),
+                        side: svm_onnx::Side::Output,
+                        name: file.tensors.output.clone(),
+                        expected: "[1, 4 + classes, N]".into(),
+                        found: format!("{:?}", outs[0]),
+                    }
+                    .into());
+                }
+                if channels > 0 {
+                    for (label, l) in &file.labels {
+                        if let Some(c) = l.classes.iter().find(|&&c| 4 + c >= channels) {
+                            return Err(invalid(
+                                path,
+                                &format!("labels.{label}.classes"),
+                                format!(
+                                    "class {c} does not exist: `{}` has {} classes",
+                                    file.tensors.output,
+                                    channels - 4
+                                ),
+                            ));
+                        }
+                    }
+                }
+                (
+                    name,
+                    Some([side, side]),
+                    (channels > 0).then_some(channels as usize),
+                )
+            }
+            Layout::Detic => {
+                let name = file.tensors.input.clone().unwrap_or_else(|| "image".into());
+                let t = &file.tensors;
+                let (ins, _) = svm_onnx::check_signature(
+                    &model_path,
+                    &session,
+                    &[TensorSpec::new(
+                        &name,
+                        f32t,
+                        &[Dim::Fixed(3), Dim::Any, Dim::Any],
+                    )],
+                    &[
+                        TensorSpec::new(&t.boxes, f32t, &[Dim::Any, Dim::Fixed(4)]),
+                        TensorSpec::new(&t.scores, f32t, &[Dim::Any]),
+                        TensorSpec::new(&t.classes, TensorElementType::Int64, &[Dim::Any]),
+                        TensorSpec::new(
+                            &t.masks,
+                            f32t,
+                            &[Dim::Any, Dim::Fixed(1), Dim::Any, Dim::Any],
+                        ),
+                    ],
+                )?;
+                let (h, w) = (ins[0][1], ins[0][2]);
+                let hw = (h > 0 && w > 0).then_some([h as usize, w as usize]);
+                (name, hw, None)
+            }
+        };
+        tracing::info!(
+            model = %model_path.display(),
+            layout = ?file.layout,
+            input = %input_name,
+            "detector loaded"
+        );
+        Ok(Self {
+            path: path.to_path_buf(),
+            model_path,
+            file,
+            session,
+            input_name,
+            input_hw,
+            yolo_channels,
+            buffer: Vec::new(),
+        })
+    }
+
+    /// Detections of `label` in an interleaved RGB8 frame, after NMS, best first.
+    pub fn detect(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+        label: &str,
+    ) -> Result<Vec<Detection>, DetectError> {
+        let wanted = self.file.wanted(&self.path, label)?;
+        let run_error = |path: &Path, e: svm_onnx::ort::Error| DetectError::Run {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let channels = self.file.channels.unwrap_or(match self.file.layout {
+            Layout::Yolo => Channels::Rgb,
+            Layout::Detic => Channels::Bgr,
+        });
+        let detections = match self.file.layout {
+            Layout::Yolo => {
+                let side = self.input_hw.map_or(self.file.input_size, |[s, _]| s);
+                let transform = letterbox(rgb, width, height, side, channels, &mut self.buffer);
+                let input = TensorRef::from_array_view(([1usize, 3, side, side], &self.buffer[..]))
+                    .map_err(|e| run_error(&self.model_path, e))?;
+                let outputs = self
+                    .session
+                    .run(svm_onnx::ort::inputs![self.input_name.as_str() => input])
+                    .map_err(|e| run_error(&self.model_path, e))?;
+                let name = &self.file.tensors.output;
+                let output_error = |message: String| DetectError::Output {
+                    path: self.model_path.clone(),
+                    tensor: name.clone(),
+                    message,
+                };
+                let value = outputs
+                    .get(name.as_str())
+                    .ok_or_else(|| output_error("missing from the outputs".into()))?;
+                let (shape, data) = value
+                    .try_extract_tensor::<f32>()
+                    .map_err(|e| output_error(e.to_string()))?;
+                if shape.len() != 3 || shape[0] != 1 {
+                    return Err(output_error(format!(
+                        "shape {shape:?}, expected [1, 4 + nc, N]"
+                    )));
+                }
+                let (c, n) = (shape[1] as usize, shape[2] as usize);
+                if self.yolo_channels.is_some_and(|expected| expected != c) || c < 5 {
+                    return Err(output_error(format!("{c} channels per box")));
+                }
+                decode_yolo(data, c, n, &transform, &wanted)
+            }
+            Layout::Detic => {
+                let [h, w] = self.input_hw.unwrap_or([height, width]);
+                let transform = planar_resize(rgb, width, height, w, h, channels, &mut self.buffer);
+                let input = TensorRef::from_array_view(([3usize, h, w], &self.buffer[..]))
+                    .map_err(|e| run_error(&self.model_path, e))?;
+                let outputs = self
+                    .session
+                    .run(svm_onnx::ort::inputs![self.input_name.as_str() => input])
+                    .map_err(|e| run_error(&self.model_path, e))?;
+                let t = &self.file.tensors;
+                let get_f32 = |name: &str| -> Result<(Vec<i64>, Vec<f32>), DetectError> {
+                    let v = outputs.get(name).ok_or_else(|| DetectError::Output {
+                        path: self.model_path.clone(),
+                        tensor: name.into(),
+                        message: "missing from the outputs".into(),
+                    })?;
+                    let (s, d) =
+                        v.try_extract_tensor::<f32>()
+                            .map_err(|e| DetectError::Output {
+                                path: self.model_path.clone(),
+                                tensor: name.into(),
+                                message: e.to_string(),
+                            })?;
+                    Ok((s.to_vec(), d.to_vec()))
+                };
+                let (_, boxes) = get_f32(&t.boxes)?;
+                let (_, scores) = get_f32(&t.scores)?;
+                let (mask_shape, masks) = get_f32(&t.masks)?;
+                let classes_value =
+                    outputs
+                        .get(t.classes.as_str())
+                        .ok_or_else(|| DetectError::Output {
+                            path: self.model_path.clone(),
+                            tensor: t.classes.clone(),
+                            message: "missing from the outputs".into(),
+                        })?;
+                let (_, classes) =
+                    classes_value
+                        .try_extract_tensor::<i64>()
+                        .map_err(|e| DetectError::Output {
+                            path: self.model_path.clone(),
+                            tensor: t.classes.clone(),
+                            message: e.to_string(),
+                        })?;
+                let side = mask_shape.last().copied().unwrap_or(0).max(0) as usize;
+                decode_detic(&boxes, &scores, classes, &masks, side, &transform, &wanted)
+            }
+        };
+        Ok(nms(detections, self.file.nms_iou))
+    }
+}
+
+/// Resizes interleaved RGB8 to a planar `[3, h, w]` float buffer in 0–255 (nearest pixel; a
+/// no-op copy at the frame's own size).
+fn planar_resize(
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    w: usize,
+    h: usize,
+    channels: Channels,
+    out: &mut Vec<f32>,
+) -> InputTransform {
+    out.clear();
+    out.resize(3 * w * h, 0.0);
+    let order: [usize; 3] = match channels {
+        Channels::Rgb => [0, 1, 2],
+        Channels::Bgr => [2, 1, 0],
+    };
+    let (sx, sy) = (w as f32 / width as f32, h as f32 / height as f32);
+    for y in 0..h {
+        let src_y = (((y as f32 + 0.5) / sy) as usize).min(height - 1);
+        for x in 0..w {
+            let src_x = (((x as f32 + 0.5) / sx) as usize).min(width - 1);
+            let p = 3 * (src_y * width + src_x);
+            for (c, &o) in order.iter().enumerate() {
+                out[c * w * h + y * w + x] = rgb[p + o] as f32;
+            }
+        }
+    }
+    InputTransform {
+        scale_x: sx,
+        scale_y: sy,
+        pad_x: 0.0,
+        pad_y: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wanted(classes: &[i64]) -> Wanted {
+        Wanted {
+            classes: classes.to_vec(),
+            score_threshold: 0.5,
+        }
+    }
+
+    #[test]
+    fn letterbox_maps_back_to_frame_pixels() {
+        let (w, h) = (640, 480);
+        let mut rgb = vec![0u8; 3 * w * h];
+        // A white square at (400..440, 100..140).
+        for y in 100..140 {
+            for x in 400..440 {
+                rgb[3 * (y * w + x)..3 * (y * w + x) + 3].copy_from_slice(&[255, 255, 255]);
+            }
+        }
+        let mut buf = Vec::new();
+        let t = letterbox(&rgb, w, h, 320, Channels::Rgb, &mut buf);
+        assert_eq!((t.scale_x, t.pad_x, t.pad_y), (0.5, 0.0, 40.0));
+        // Input pixel (210, 100) is frame (420, 120): inside the square.
+        assert!(buf[100 * 320 + 210] > 0.99);
+        assert!(
+            (buf[10 * 320 + 10] - 114.0 / 255.0).abs() < 1e-6,
+            "padding is gray 114"
+        );
+        assert_eq!(t.frame_from_input(210.0, 100.0), [420.0, 120.0]);
+    }
+
+    #[test]
+    fn yolo_decoder_keeps_wanted_classes_above_threshold() {
+        // nc = 2, n = 3 anchors, channel-major.
+        let n = 3;
+        let mut out = vec![0.0f32; 6 * n];
+        let set = |out: &mut Vec<f32>, i: usize, v: [f32; 6]| {
+            for (c, x) in v.iter().enumerate() {
+                out[c * n + i] = *x;
+            }
+        };
+        set(&mut out, 0, [100.0, 100.0, 20.0, 10.0, 0.9, 0.1]);
+        set(&mut out, 1, [200.0, 150.0, 40.0, 40.0, 0.2, 0.8]);
+        set(&mut out, 2, [50.0, 50.0, 10.0, 10.0, 0.3, 0.3]);
+        let t = InputTransform {
+            scale_x: 0.5,
+            scale_y: 0.5,
+            pad_x: 0.0,
+            pad_y: 40.0,
+        };
+        let knobs = decode_yolo(&out, 6, n, &t, &wanted(&[0]));
+        assert_eq!(knobs.len(), 1);
+        assert_eq!(knobs[0].bbox, [180.0, 110.0, 220.0, 130.0]);
+        assert_eq!(knobs[0].point, [200.0, 120.0]);
+        let handles = decode_yolo(&out, 6, n, &t, &wanted(&[1]));
+        assert_eq!(handles.len(), 1);
+        assert_eq!(handles[0].class, 1);
+        assert!(
+            decode_yolo(&out, 6, n, &t, &wanted(&[7])).is_empty(),
+            "no such class"
+        );
+    }
+
+    #[test]
+    fn detic_point_is_the_mask_centre() {
+        let side = 4;
+        // One box 0..40 × 0..40; its mask lights only the right column.
+        let boxes = [0.0, 0.0, 40.0, 40.0, 0.0, 0.0, 10.0, 10.0];
+        let scores = [0.9, 0.95];
+        let classes = [617i64, 3];
+        let mut masks = vec![0.0f32; 2 * side * side];
+        for r in 0..side {
+            masks[r * side + 3] = 1.0;
+        }
+        let identity = InputTransform {
+            scale_x: 1.0,
+            scale_y: 1.0,
+            pad_x: 0.0,
+            pad_y: 0.0,
+        };
+        let d = decode_detic(
+            &boxes,
+            &scores,
+            &classes,
+            &masks,
+            side,
+            &identity,
+            &wanted(&[617]),
+        );
+        assert_eq!(d.len(), 1, "class 3 is not wanted");
+        assert_eq!(d[0].point, [35.0, 20.0]);
+        assert_eq!(d[0].bbox, [0.0, 0.0, 40.0, 40.0]);
+    }
+
+    #[test]
+    fn nms_and_centre_rule() {
+        let d = |x: f32, s: f32| Detection {
+            bbox: [x, 100.0, x + 40.0, 140.0],
+            score: s,
+            class: 0,
+            point: [x + 20.0, 120.0],
+        };
+        let kept = nms(vec![d(100.0, 0.6), d(105.0, 0.9), d(300.0, 0.5)], 0.5);
+        assert_eq!(kept.len(), 2);
+        assert_eq!(kept[0].score, 0.9);
+        let centre = nearest_to_centre(&kept, 640, 480).expect("one");
+        assert_eq!(
+            centre.bbox[0], 300.0,
+            "the box nearer (320, 240) wins over the higher score"
+        );
+    }
+
+    #[test]
+    fn boxes_on_the_gripper_mask_are_not_chosen() {
+        let (w, h) = (640, 480);
+        let mut mask = vec![0u8; w * h];
+        for y in 300..480 {
+            for x in 250..400 {
+                mask[y * w + x] = 255;
+            }
+        }
+        let gripper = Detection {
+            bbox: [280.0, 310.0, 360.0, 380.0],
+            score: 0.9,
+            class: 0,
+            point: [320.0, 345.0],
+        };
+        let target = Detection {
+            bbox: [500.0, 40.0, 540.0, 80.0],
+            score: 0.8,
+            class: 0,
+            point: [520.0, 60.0],
+        };
+        assert_eq!(masked_fraction(gripper.bbox, &mask, w, h), 1.0);
+        assert_eq!(masked_fraction(target.bbox, &mask, w, h), 0.0);
+        let both = [gripper, target];
+        assert_eq!(
+            nearest_to_centre(&both, w, h),
+            Some(gripper),
+            "the centre rule alone"
+        );
+        assert_eq!(select_target(&both, Some(&mask), w, h, 0.5), Some(target));
+        assert_eq!(select_target(&both, Some(&mask), w, h, 1.0), Some(gripper));
+        assert_eq!(select_target(&both, None, w, h, 0.5), Some(gripper));
+    }
+
+    #[test]
+    fn bad_detector_files_name_the_key() {
+        let dir = std::env::temp_dir().join(format!("svm-det-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let write = |name: &str, text: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, text).expect("write");
+            p
+        };
+        let p = write("a.toml", "model = \"m.onnx\"\nlayout = \"yolo\"\nscore_threshold = 2.0\n[labels.knob]\nclasses = [0]\n");
+        assert!(DetectorFile::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("score_threshold"));
+        let p = write(
+            "b.toml",
+            "model = \"m.onnx\"\nlayout = \"ssd\"\n[labels.knob]\nclasses = [0]\n",
+        );
+        let msg = DetectorFile::load(&p).unwrap_err().to_string();
+        assert!(msg.contains("b.toml") && msg.contains("ssd"), "{msg}");
+        let p = write(
+            "c.toml",
+            "model = \"m.onnx\"\nlayout = \"yolo\"\n[labels.knob]\nclasses = []\n",
+        );
+        assert!(DetectorFile::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("labels.knob.classes"));
+        let p = write(
+            "d.toml",
+            "model = \"m.onnx\"\nlayout = \"yolo\"\n[labels.knob]\nclasses = [0]\n",
+        );
+        let file = DetectorFile::load(&p).expect("valid");
+        assert!(file
+            .wanted(&p, "handle")
+            .unwrap_err()
+            .to_string()
+            .contains("label `handle`"));
+        let err = match Detector::load(&p) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("missing model"),
+        };
+        assert!(err.contains("m.onnx") && err.contains("not found"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
