@@ -350,43 +350,28 @@ fn drive(
                             }
                         }
                     }
-                    if goal_sent.is_none() && family.semantic() {
-                        // The user names the target; the detector finds it.
-                        let goal = TaskGoal {
-                            goal_id: 1,
-                            stamp_ns: monotonic_ns(),
-                            label: Text64::new(family.label()),
-                            click_u: f64::NAN,
-                            click_v: f64::NAN,
-                            click_frame_sequence: h.sequence,
-                            interaction,
-                            flags,
-                        };
-                        goals.publish(|g| *g = goal)?;
-                        goal_sent = Some((goal, Instant::now()));
-                        if telemetry.is_some() {
-                            cpu_at_goal = pids
-                                .iter()
-                                .filter_map(|(n, pid)| cpu_seconds(*pid).map(|s| (n.clone(), s)))
-                                .collect();
-                        }
-                    }
                     if goal_sent.is_none() {
-                        // The user clicks the target on this first frame: truth plus click noise.
-                        let Some([u, v]) =
-                            world.project_for_true_joints(&joints, &world.scene.target.point)
-                        else {
-                            anyhow::bail!(
-                                "the target is not in front of the camera at the start pose"
-                            );
+                        // Semantic tasks name the target (the detector finds it); the others
+                        // click it on this first frame: truth plus click noise.
+                        let (label, click_uv) = if family.semantic() {
+                            (Text64::new(family.label()), [f64::NAN; 2])
+                        } else {
+                            let Some([u, v]) =
+                                world.project_for_true_joints(&joints, &world.scene.target.point)
+                            else {
+                                anyhow::bail!(
+                                    "the target is not in front of the camera at the start pose"
+                                );
+                            };
+                            click = [u + noise.sample(&mut rng), v + noise.sample(&mut rng)];
+                            (Text64::default(), click)
                         };
-                        click = [u + noise.sample(&mut rng), v + noise.sample(&mut rng)];
                         let goal = TaskGoal {
                             goal_id: 1,
                             stamp_ns: monotonic_ns(),
-                            label: Text64::default(),
-                            click_u: click[0],
-                            click_v: click[1],
+                            label,
+                            click_u: click_uv[0],
+                            click_v: click_uv[1],
                             click_frame_sequence: h.sequence,
                             interaction,
                             flags,

@@ -71,29 +71,7 @@ enum Command {
     /// Tasks × methods × N seeded episodes through the real pipeline: the paper's Table I in
     /// table.md and on stdout, results.json (one entry per episode), a picture of every failed
     /// episode in pictures/.
-    Eval {
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Comma-separated families, or `all`.
-        #[arg(long, default_value = "all")]
-        tasks: String,
-        /// Comma-separated methods (svm, svm-no-inpaint, open-loop), or `all`.
-        #[arg(long, default_value = "all")]
-        methods: String,
-        /// Episodes per task and method.
-        #[arg(long, default_value_t = 10)]
-        episodes: u64,
-        /// Episode i of every cell uses seed S + i.
-        #[arg(long, default_value_t = 100)]
-        seed: u64,
-        /// Scene-distribution spec (TOML) for held-out distributions.
-        #[arg(long)]
-        scenes: Option<PathBuf>,
-        #[arg(long, default_value_t = 90.0)]
-        timeout_s: f64,
-        #[arg(long, default_value = "out/eval")]
-        out: PathBuf,
-    },
+    Eval(EvalArgs),
     /// Look at the simulated world.
     #[command(subcommand)]
     Sim(SimCommand),
@@ -262,25 +240,7 @@ fn main() {
         Command::Status { config, json } => status(config, json),
         Command::Run { episode, out } => run(episode, out, None),
         Command::Record { episode, out } => run(episode, out.clone(), Some(out)),
-        Command::Eval {
-            config,
-            tasks,
-            methods,
-            episodes,
-            seed,
-            scenes,
-            timeout_s,
-            out,
-        } => eval(EvalArgs {
-            config,
-            tasks,
-            methods,
-            episodes,
-            seed,
-            scenes,
-            timeout_s,
-            out,
-        }),
+        Command::Eval(args) => eval(args),
         Command::Sim(SimCommand::Render {
             task,
             seed,
@@ -514,14 +474,29 @@ fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()
     Ok(())
 }
 
+/// What `svm eval` runs.
+#[derive(clap::Args)]
 struct EvalArgs {
+    #[arg(long)]
     config: Option<PathBuf>,
+    /// Comma-separated families, or `all`.
+    #[arg(long, default_value = "all")]
     tasks: String,
+    /// Comma-separated methods (svm, svm-no-inpaint, open-loop), or `all`.
+    #[arg(long, default_value = "all")]
     methods: String,
+    /// Episodes per task and method.
+    #[arg(long, default_value_t = 10)]
     episodes: u64,
+    /// Episode i of every cell uses seed S + i.
+    #[arg(long, default_value_t = 100)]
     seed: u64,
+    /// Scene-distribution spec (TOML) for held-out distributions.
+    #[arg(long)]
     scenes: Option<PathBuf>,
+    #[arg(long, default_value_t = 90.0)]
     timeout_s: f64,
+    #[arg(long, default_value = "out/eval")]
     out: PathBuf,
 }
 
