@@ -521,6 +521,29 @@ impl Stage {
         publish_heartbeat(&mut self.health, &self.stats, &self.config, self.state)
     }
 
+    /// [`Stage::run`] for a handler that fails rather than stops: the loop runs until
+    /// SIGTERM/SIGINT or the handler's first error. The outer result is the runtime's, the
+    /// inner one the handler's (`stage.run_fallible(...)??` in a binary).
+    pub fn run_fallible<E>(
+        &mut self,
+        inputs: &[&Listener<ipc::Service>],
+        ticks: &[Duration],
+        mut on_wake: impl FnMut(Wake, &mut HealthStats) -> Result<(), E>,
+    ) -> Result<Result<StopReason, E>, StageError> {
+        let mut failure = None;
+        let reason = self.run(inputs, ticks, |wake, stats| match on_wake(wake, stats) {
+            Ok(()) => Flow::Continue,
+            Err(e) => {
+                failure = Some(e);
+                Flow::Stop
+            }
+        })?;
+        Ok(match failure {
+            Some(e) => Err(e),
+            None => Ok(reason),
+        })
+    }
+
     /// Waits on the inputs' listeners and the tick intervals and calls `on_wake` for each
     /// event, publishing the heartbeat on its own interval, until SIGTERM/SIGINT or
     /// [`Flow::Stop`]. Blocks in the WaitSet between events: no busy loop.

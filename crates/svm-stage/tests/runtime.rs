@@ -85,3 +85,27 @@ fn data_wakes_the_subscriber_and_heartbeats_flow() -> Result<(), Box<dyn std::er
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&domain_config) }?;
     Ok(())
 }
+
+#[test]
+fn a_failing_handler_stops_the_loop_with_its_error() -> Result<(), Box<dyn std::error::Error>> {
+    let mut c = config("fallible");
+    c.domain = format!("svmt{}rf_", std::process::id());
+    let domain_config = svm_stage::iceoryx_config(&c.domain, None)?;
+    {
+        let mut stage = Stage::start(c)?;
+        let mut ticks = 0;
+        let outcome = stage.run_fallible(&[], &[Duration::from_millis(2)], |_, _| {
+            ticks += 1;
+            if ticks == 3 {
+                Err(format!("tick {ticks} failed"))
+            } else {
+                Ok(())
+            }
+        })?;
+        assert_eq!(outcome, Err("tick 3 failed".to_string()));
+        assert_eq!(ticks, 3, "no call after the error");
+    }
+    // SAFETY: the domain is private to this test and its node is dropped.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&domain_config) }?;
+    Ok(())
+}

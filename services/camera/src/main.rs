@@ -11,7 +11,7 @@ use shm_types::{RgbdFrame, SimWorld};
 use svm_camera::SimCamera;
 use svm_kinematics::StretchKinematics;
 use svm_sim::{GripperModel, SceneSpec};
-use svm_stage::{Flow, Stage, StageArgs, Wake};
+use svm_stage::{Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-camera", about = "SVM camera stage")]
@@ -69,10 +69,11 @@ fn run(args: Args) -> Result<()> {
     tracing::info!(fps, pid = std::process::id(), "camera sim running");
 
     let mut latest: Option<SimWorld> = None;
-    let mut failure = None;
     let period = Duration::from_secs_f64(1.0 / fps);
-    stage.run(&[truth.listener()], &[period], |wake, stats| {
-        let result = (|| -> Result<()> {
+    stage.run_fallible(
+        &[truth.listener()],
+        &[period],
+        |wake: Wake, stats| -> Result<()> {
             match wake {
                 Wake::Input(_) => {
                     if let Some(w) = truth.latest()? {
@@ -95,19 +96,9 @@ fn run(args: Args) -> Result<()> {
                 }
             }
             Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
-            }
-        }
-    })?;
-    match failure {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+        },
+    )??;
+    Ok(())
 }
 
 /// Plays a recorded episode at its mean recorded frame rate, with fresh capture stamps.
@@ -132,27 +123,20 @@ fn replay(args: Args) -> Result<()> {
     tracing::info!(frames, recording = %dir.display(), period_ms = period.as_secs_f64() * 1e3, "camera replay running");
     let mut index = 0usize;
     let mut sequence = 0u64;
-    let mut failure = None;
-    stage.run(&[], &[period], |_wake: Wake, stats| {
+    stage.run_fallible(&[], &[period], |_wake: Wake, stats| {
         if index >= frames {
             if !args.repeat {
-                return Flow::Continue;
+                return Ok(());
             }
             index = 0;
         }
         sequence += 1;
         let started = std::time::Instant::now();
         let now = shm_types::monotonic_ns();
-        if let Err(e) = out.publish(|f| replay.write(index, sequence, now, f)) {
-            failure = Some(e);
-            return Flow::Stop;
-        }
+        out.publish(|f| replay.write(index, sequence, now, f))?;
         stats.record(sequence, started.elapsed());
         index += 1;
-        Flow::Continue
-    })?;
-    match failure {
-        Some(e) => Err(e.into()),
-        None => Ok(()),
-    }
+        Ok::<(), svm_stage::StageError>(())
+    })??;
+    Ok(())
 }

@@ -7,7 +7,7 @@ use shm_types::{monotonic_ns, InpaintedFrame, RgbdFrame, RobotState, MAX_INPAINT
 use svm_inpainter::mask::{GripperMask, MaskConfig};
 use svm_inpainter::reproject::{KeptFrame, Reprojector};
 use svm_kinematics::StretchKinematics;
-use svm_stage::{Flow, Stage, StageArgs, Wake};
+use svm_stage::{Stage, StageArgs, Wake};
 use svm_state::StateHistory;
 
 #[derive(Parser)]
@@ -57,11 +57,12 @@ fn run(args: Args) -> Result<()> {
     let mut masks: Option<(u32, u32, GripperMask)> = None;
     let mask_config = MaskConfig::default();
     let mut gripper = 0.0;
-    let mut failure = None;
     // Woken by frames only: the robot states (100 Hz, buffered 16 deep, more than arrive
     // between two frames) are taken when a frame needs its capture pose.
-    stage.run(&[frames.listener()], &[], |wake, stats| {
-        let result = (|| -> Result<()> {
+    stage.run_fallible(
+        &[frames.listener()],
+        &[],
+        |wake: Wake, stats| -> Result<()> {
             match wake {
                 Wake::Input(_) => {
                     states.drain(|s| {
@@ -140,17 +141,7 @@ fn run(args: Args) -> Result<()> {
                 Wake::Tick(_) => {}
             }
             Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
-            }
-        }
-    })?;
-    match failure {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+        },
+    )??;
+    Ok(())
 }

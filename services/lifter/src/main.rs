@@ -9,7 +9,7 @@ use shm_types::{
 };
 use svm_kinematics::StretchKinematics;
 use svm_lifter::{DepthView, Lifter, LifterParams};
-use svm_stage::{Flow, Stage, StageArgs, Wake};
+use svm_stage::{Stage, StageArgs, Wake};
 use svm_state::StateHistory;
 
 #[derive(Parser)]
@@ -58,93 +58,80 @@ fn run(args: Args) -> Result<()> {
     let mut history = StateHistory::new(300);
     let mut kept: VecDeque<KeptFrame> = VecDeque::new();
     let mut goal_id = 0;
-    let mut failure = None;
     let inputs = [
         pixels.listener(),
         frames.listener(),
         states.listener(),
         goals.listener(),
     ];
-    stage.run(&inputs, &[], |wake, stats| {
-        let result = (|| -> Result<()> {
-            match wake {
-                Wake::Input(1) => {
-                    if let Some(f) = frames.latest()? {
-                        let n = f.header.pixels();
-                        if kept.len() == 6 {
-                            kept.pop_front();
-                        }
-                        kept.push_back(KeptFrame {
-                            header: f.header,
-                            depth: f.depth[..n].to_vec(),
-                            mask: f.mask[..n].to_vec(),
-                        });
+    stage.run_fallible(&inputs, &[], |wake: Wake, stats| -> Result<()> {
+        match wake {
+            Wake::Input(1) => {
+                if let Some(f) = frames.latest()? {
+                    let n = f.header.pixels();
+                    if kept.len() == 6 {
+                        kept.pop_front();
                     }
+                    kept.push_back(KeptFrame {
+                        header: f.header,
+                        depth: f.depth[..n].to_vec(),
+                        mask: f.mask[..n].to_vec(),
+                    });
                 }
-                Wake::Input(2) => {
-                    states.drain(|s| history.push(s))?;
-                }
-                Wake::Input(3) => {
-                    if let Some(g) = goals.latest()? {
-                        if g.goal_id != goal_id {
-                            goal_id = g.goal_id;
-                            lifter.reset();
-                        }
-                    }
-                }
-                Wake::Input(_) => {
-                    let mut all = Vec::new();
-                    pixels.drain(|p| all.push(*p))?;
-                    for pixel in all {
-                        let started = std::time::Instant::now();
-                        let Some(frame) = kept
-                            .iter()
-                            .find(|f| f.header.sequence == pixel.frame_sequence)
-                        else {
-                            stats.dropped += 1;
-                            continue;
-                        };
-                        let h = frame.header;
-                        let view = DepthView {
-                            depth: &frame.depth,
-                            mask: &frame.mask,
-                            width: h.width as usize,
-                            height: h.height as usize,
-                            depth_scale_m: h.depth_scale_m,
-                            intrinsics: h.intrinsics,
-                        };
-                        let pose = history
-                            .at(h.capture_ns)
-                            .ok()
-                            .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
-                        let mut point = lifter.lift(&pixel, &view, pose.as_ref());
-                        point.trace.lifted_ns = monotonic_ns();
-                        tracing::debug!(
-                            seq = pixel.frame_sequence,
-                            status = point.status,
-                            reason = point.reason,
-                            source = point.depth_source,
-                            z = point.point_camera[2],
-                            "lift"
-                        );
-                        points.publish(|p| *p = point)?;
-                        stats.record(pixel.frame_sequence, started.elapsed());
-                    }
-                }
-                Wake::Tick(_) => {}
             }
-            Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
+            Wake::Input(2) => {
+                states.drain(|s| history.push(s))?;
             }
+            Wake::Input(3) => {
+                if let Some(g) = goals.latest()? {
+                    if g.goal_id != goal_id {
+                        goal_id = g.goal_id;
+                        lifter.reset();
+                    }
+                }
+            }
+            Wake::Input(_) => {
+                let mut all = Vec::new();
+                pixels.drain(|p| all.push(*p))?;
+                for pixel in all {
+                    let started = std::time::Instant::now();
+                    let Some(frame) = kept
+                        .iter()
+                        .find(|f| f.header.sequence == pixel.frame_sequence)
+                    else {
+                        stats.dropped += 1;
+                        continue;
+                    };
+                    let h = frame.header;
+                    let view = DepthView {
+                        depth: &frame.depth,
+                        mask: &frame.mask,
+                        width: h.width as usize,
+                        height: h.height as usize,
+                        depth_scale_m: h.depth_scale_m,
+                        intrinsics: h.intrinsics,
+                    };
+                    let pose = history
+                        .at(h.capture_ns)
+                        .ok()
+                        .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
+                    let mut point = lifter.lift(&pixel, &view, pose.as_ref());
+                    point.trace.lifted_ns = monotonic_ns();
+                    tracing::debug!(
+                        seq = pixel.frame_sequence,
+                        status = point.status,
+                        reason = point.reason,
+                        source = point.depth_source,
+                        z = point.point_camera[2],
+                        "lift"
+                    );
+                    points.publish(|p| *p = point)?;
+                    stats.record(pixel.frame_sequence, started.elapsed());
+                }
+            }
+            Wake::Tick(_) => {}
         }
-    })?;
-    match failure {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+        Ok(())
+    })??;
+    Ok(())
 }

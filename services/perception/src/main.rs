@@ -14,7 +14,7 @@ use svm_perception::detector::{select_target, Detector, FrameSource};
 use svm_perception::ego::Pinhole;
 use svm_perception::klt::Gray;
 use svm_perception::tracker::{PointTracker, TrackerParams};
-use svm_stage::{Flow, Stage, StageArgs, Wake};
+use svm_stage::{Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-perception", about = "SVM perception stage")]
@@ -146,153 +146,135 @@ fn run(args: Args) -> Result<()> {
 
     let mut goal: Option<TaskGoal> = None;
     let mut tracker: Option<PointTracker> = None;
-    let mut failure = None;
-    stage.run(&listeners, &[], |wake, stats| {
-        let result = (|| -> Result<()> {
-            match wake {
-                Wake::Input(1) => {
-                    if let Some(g) = goals.latest()? {
-                        if goal.is_none_or(|old| old.goal_id != g.goal_id) {
-                            tracing::info!(
-                                goal = g.goal_id,
-                                u = g.click_u,
-                                v = g.click_v,
-                                "new goal"
+    stage.run_fallible(&listeners, &[], |wake: Wake, stats| -> Result<()> {
+        match wake {
+            Wake::Input(1) => {
+                if let Some(g) = goals.latest()? {
+                    if goal.is_none_or(|old| old.goal_id != g.goal_id) {
+                        tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
+                        let semantic = !g.label.as_str().is_empty();
+                        goal = (g.goal_id != 0).then_some(*g);
+                        if semantic && detector.is_none() {
+                            tracing::error!(
+                                label = g.label.as_str(),
+                                "a semantic goal needs backend detector:onnx; ignored"
                             );
-                            let semantic = !g.label.as_str().is_empty();
-                            goal = (g.goal_id != 0).then_some(*g);
-                            if semantic && detector.is_none() {
-                                tracing::error!(
-                                    label = g.label.as_str(),
-                                    "a semantic goal needs backend detector:onnx; ignored"
-                                );
-                                goal = None;
-                            }
-                            tracker = None;
+                            goal = None;
                         }
+                        tracker = None;
                     }
-                }
-                Wake::Tick(_) => {}
-                Wake::Input(source) => {
-                    let Some(g) = goal else { return Ok(()) };
-                    if let Some(d) = detector.as_mut().filter(|_| !g.label.as_str().is_empty()) {
-                        // Semantic target: detect on the configured frame only.
-                        let started = std::time::Instant::now();
-                        let (header, target, skipped) = match (&raw_frames, source) {
-                            (Some(raw), 2) => {
-                                let Some(f) = raw.latest()? else {
-                                    return Ok(());
-                                };
-                                let target = detect(d, &f.header, &f.rgb, None, g.label.as_str())?;
-                                (f.header, target, raw.skipped())
-                            }
-                            (None, 0) => {
-                                let Some(f) = frames.latest()? else {
-                                    return Ok(());
-                                };
-                                let target = detect(
-                                    d,
-                                    &f.header,
-                                    &f.rgb,
-                                    Some(&f.mask[..f.header.pixels()]),
-                                    g.label.as_str(),
-                                )?;
-                                (f.header, target, frames.skipped())
-                            }
-                            _ => return Ok(()),
-                        };
-                        publish_detection(&mut pixels, &header, &g, target)?;
-                        stats.dropped = skipped;
-                        stats.record(header.sequence, started.elapsed());
-                        return Ok(());
-                    }
-                    if source != 0 {
-                        return Ok(());
-                    }
-                    let Some(frame) = frames.latest()? else {
-                        return Ok(());
-                    };
-                    let started = std::time::Instant::now();
-                    let h = frame.header;
-                    let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
-                    let mask = &frame.mask[..h.pixels()];
-                    let depth = Some(svm_perception::tracker::Depth {
-                        depth: &frame.depth[..h.pixels()],
-                        scale_m: h.depth_scale_m,
-                        camera: Pinhole {
-                            fx: h.intrinsics.fx,
-                            fy: h.intrinsics.fy,
-                            cx: h.intrinsics.cx,
-                            cy: h.intrinsics.cy,
-                        },
-                    });
-                    let mut scene = (0, false);
-                    let (target, inliers, lost, occluded) = match tracker.as_mut() {
-                        None => {
-                            let click = [g.click_u as f32, g.click_v as f32];
-                            tracker = Some(PointTracker::new(
-                                gray,
-                                click,
-                                params,
-                                g.goal_id,
-                                Some(mask),
-                                depth,
-                            ));
-                            (click, params.points as u32 + 1, false, false)
-                        }
-                        Some(t) => {
-                            let u = t.update(gray, Some(mask), depth);
-                            scene = (u.scene_inliers, u.from_scene_motion);
-                            (u.target, u.inliers as u32, u.lost, u.occluded)
-                        }
-                    };
-                    tracing::debug!(
-                        seq = h.sequence,
-                        u = target[0],
-                        v = target[1],
-                        inliers,
-                        lost,
-                        occluded,
-                        scene_inliers = scene.0,
-                        from_scene_motion = scene.1,
-                        "track"
-                    );
-                    let now = monotonic_ns();
-                    pixels.publish(|p| {
-                        p.frame_sequence = h.sequence;
-                        p.capture_ns = h.capture_ns;
-                        p.goal_id = g.goal_id;
-                        p.u = target[0] as f64;
-                        p.v = target[1] as f64;
-                        p.score = 1.0;
-                        p.source = PixelSource::Tracker as u32;
-                        p.status = if lost {
-                            TargetStatus::Lost as u32
-                        } else if occluded {
-                            TargetStatus::Occluded as u32
-                        } else {
-                            TargetStatus::Valid as u32
-                        };
-                        p.inliers = inliers;
-                        p.trace = h.trace;
-                        p.trace.localized_ns = now;
-                    })?;
-                    stats.dropped = frames.skipped();
-                    stats.record(h.sequence, started.elapsed());
                 }
             }
-            Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
+            Wake::Tick(_) => {}
+            Wake::Input(source) => {
+                let Some(g) = goal else { return Ok(()) };
+                if let Some(d) = detector.as_mut().filter(|_| !g.label.as_str().is_empty()) {
+                    // Semantic target: detect on the configured frame only.
+                    let started = std::time::Instant::now();
+                    let (header, target, skipped) = match (&raw_frames, source) {
+                        (Some(raw), 2) => {
+                            let Some(f) = raw.latest()? else {
+                                return Ok(());
+                            };
+                            let target = detect(d, &f.header, &f.rgb, None, g.label.as_str())?;
+                            (f.header, target, raw.skipped())
+                        }
+                        (None, 0) => {
+                            let Some(f) = frames.latest()? else {
+                                return Ok(());
+                            };
+                            let target = detect(
+                                d,
+                                &f.header,
+                                &f.rgb,
+                                Some(&f.mask[..f.header.pixels()]),
+                                g.label.as_str(),
+                            )?;
+                            (f.header, target, frames.skipped())
+                        }
+                        _ => return Ok(()),
+                    };
+                    publish_detection(&mut pixels, &header, &g, target)?;
+                    stats.dropped = skipped;
+                    stats.record(header.sequence, started.elapsed());
+                    return Ok(());
+                }
+                if source != 0 {
+                    return Ok(());
+                }
+                let Some(frame) = frames.latest()? else {
+                    return Ok(());
+                };
+                let started = std::time::Instant::now();
+                let h = frame.header;
+                let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
+                let mask = &frame.mask[..h.pixels()];
+                let depth = Some(svm_perception::tracker::Depth {
+                    depth: &frame.depth[..h.pixels()],
+                    scale_m: h.depth_scale_m,
+                    camera: Pinhole {
+                        fx: h.intrinsics.fx,
+                        fy: h.intrinsics.fy,
+                        cx: h.intrinsics.cx,
+                        cy: h.intrinsics.cy,
+                    },
+                });
+                let mut scene = (0, false);
+                let (target, inliers, lost, occluded) = match tracker.as_mut() {
+                    None => {
+                        let click = [g.click_u as f32, g.click_v as f32];
+                        tracker = Some(PointTracker::new(
+                            gray,
+                            click,
+                            params,
+                            g.goal_id,
+                            Some(mask),
+                            depth,
+                        ));
+                        (click, params.points as u32 + 1, false, false)
+                    }
+                    Some(t) => {
+                        let u = t.update(gray, Some(mask), depth);
+                        scene = (u.scene_inliers, u.from_scene_motion);
+                        (u.target, u.inliers as u32, u.lost, u.occluded)
+                    }
+                };
+                tracing::debug!(
+                    seq = h.sequence,
+                    u = target[0],
+                    v = target[1],
+                    inliers,
+                    lost,
+                    occluded,
+                    scene_inliers = scene.0,
+                    from_scene_motion = scene.1,
+                    "track"
+                );
+                let now = monotonic_ns();
+                pixels.publish(|p| {
+                    p.frame_sequence = h.sequence;
+                    p.capture_ns = h.capture_ns;
+                    p.goal_id = g.goal_id;
+                    p.u = target[0] as f64;
+                    p.v = target[1] as f64;
+                    p.score = 1.0;
+                    p.source = PixelSource::Tracker as u32;
+                    p.status = if lost {
+                        TargetStatus::Lost as u32
+                    } else if occluded {
+                        TargetStatus::Occluded as u32
+                    } else {
+                        TargetStatus::Valid as u32
+                    };
+                    p.inliers = inliers;
+                    p.trace = h.trace;
+                    p.trace.localized_ns = now;
+                })?;
+                stats.dropped = frames.skipped();
+                stats.record(h.sequence, started.elapsed());
             }
         }
-    })?;
-    match failure {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+        Ok(())
+    })??;
+    Ok(())
 }

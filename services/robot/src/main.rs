@@ -10,7 +10,7 @@ use shm_types::{monotonic_ns, RobotCommand, RobotState, SimWorld};
 use svm_kinematics::StretchKinematics;
 use svm_robot::SimDriver;
 use svm_sim::{GripperModel, SceneSpec, TaskFamily, World};
-use svm_stage::{Flow, Stage, StageArgs, Wake};
+use svm_stage::{Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-robot", about = "SVM robot stage")]
@@ -68,9 +68,10 @@ fn run(args: Args) -> Result<()> {
 
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
     let dt = period.as_secs_f64();
-    let mut failure = None;
-    stage.run(&[commands.listener()], &[period], |wake, stats| {
-        let result = (|| -> Result<()> {
+    stage.run_fallible(
+        &[commands.listener()],
+        &[period],
+        |wake: Wake, stats| -> Result<()> {
             match wake {
                 Wake::Input(_) => {
                     commands.drain(|c| driver.on_command(c))?;
@@ -90,17 +91,7 @@ fn run(args: Args) -> Result<()> {
                 }
             }
             Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
-            }
-        }
-    })?;
-    match failure {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+        },
+    )??;
+    Ok(())
 }

@@ -11,7 +11,7 @@ use shm_types::{
 use svm_kinematics::StretchKinematics;
 use svm_servo::pbvs::PbvsParams;
 use svm_servo::task::{limit_command, Task, TaskParams};
-use svm_stage::{Flow, Stage, StageArgs, Wake};
+use svm_stage::{Stage, StageArgs, Wake};
 
 #[derive(Parser)]
 #[command(name = "svm-servo", about = "SVM servo stage")]
@@ -67,84 +67,71 @@ fn run(args: Args) -> Result<()> {
     let mut ticks: u64 = 0;
     // The trace of the newest target: each command carries the stamps of the frame it acts on.
     let mut target_trace = shm_types::LatencyTrace::default();
-    let mut failure = None;
-    stage.run(&[], &[period], |_wake: Wake, stats| {
-        let result = (|| -> Result<()> {
-            let started = std::time::Instant::now();
-            let now = monotonic_ns();
-            ticks += 1;
-            if let Some(s) = states.latest()? {
-                latest_state = Some(*s);
-            }
-            let Some(state) = latest_state else {
-                return Ok(());
-            };
-            let joints = svm_state::joints(&state.position);
-            if let Some(g) = goals.latest()? {
-                if g.goal_id != task.goal_id() {
-                    tracing::info!(goal = g.goal_id, "new goal");
-                    task.set_goal(&g, now, &kinematics, &joints);
-                    target_trace = shm_types::LatencyTrace::default();
-                }
-            }
-            points.drain(|p| {
-                if p.goal_id == task.goal_id() {
-                    target_trace = p.trace;
-                }
-                task.on_target(p)
-            })?;
-            if task.goal_id() == 0 {
-                return Ok(());
-            }
-            let contact = state.flags & ROBOT_FLAG_CONTACT != 0;
-            let mut out = task.step(now, &kinematics, &joints, contact, dt);
-            limit_command(&kinematics, &joints, &mut out.velocity, dt);
-            if out.holding != holding {
-                holding = out.holding;
-                if holding {
-                    tracing::warn!("target stale: holding the robot still");
-                } else {
-                    tracing::info!("fresh target: resuming");
-                }
-            }
-            let terminal = matches!(out.phase, TaskPhase::Done | TaskPhase::Failed);
-            if !terminal || last_phase != out.phase {
-                let validity = (params.command_validity_s * 1e9) as u64;
-                commands.publish(|c| {
-                    c.stamp_ns = now;
-                    c.valid_until_ns = now + validity;
-                    c.velocity = out.velocity;
-                    c.goal_id = task.goal_id();
-                    c.trace = target_trace;
-                    c.trace.commanded_ns = now;
-                })?;
-            }
-            if out.phase != last_phase || ticks.is_multiple_of(5) {
-                if out.phase != last_phase {
-                    tracing::info!(phase = ?out.phase, reason = %out.reason, "phase");
-                }
-                last_phase = out.phase;
-                status.publish(|s| {
-                    s.goal_id = task.goal_id();
-                    s.stamp_ns = now;
-                    s.phase = out.phase as u32;
-                    s.remaining_error_m = out.error_m;
-                    s.reason = Text64::new(&out.reason);
-                })?;
-            }
-            stats.record(ticks, started.elapsed());
-            Ok(())
-        })();
-        match result {
-            Ok(()) => Flow::Continue,
-            Err(e) => {
-                failure = Some(e);
-                Flow::Stop
+    stage.run_fallible(&[], &[period], |_wake: Wake, stats| -> Result<()> {
+        let started = std::time::Instant::now();
+        let now = monotonic_ns();
+        ticks += 1;
+        if let Some(s) = states.latest()? {
+            latest_state = Some(*s);
+        }
+        let Some(state) = latest_state else {
+            return Ok(());
+        };
+        let joints = svm_state::joints(&state.position);
+        if let Some(g) = goals.latest()? {
+            if g.goal_id != task.goal_id() {
+                tracing::info!(goal = g.goal_id, "new goal");
+                task.set_goal(&g, now, &kinematics, &joints);
+                target_trace = shm_types::LatencyTrace::default();
             }
         }
-    })?;
-    match failure {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+        points.drain(|p| {
+            if p.goal_id == task.goal_id() {
+                target_trace = p.trace;
+            }
+            task.on_target(p)
+        })?;
+        if task.goal_id() == 0 {
+            return Ok(());
+        }
+        let contact = state.flags & ROBOT_FLAG_CONTACT != 0;
+        let mut out = task.step(now, &kinematics, &joints, contact, dt);
+        limit_command(&kinematics, &joints, &mut out.velocity, dt);
+        if out.holding != holding {
+            holding = out.holding;
+            if holding {
+                tracing::warn!("target stale: holding the robot still");
+            } else {
+                tracing::info!("fresh target: resuming");
+            }
+        }
+        let terminal = matches!(out.phase, TaskPhase::Done | TaskPhase::Failed);
+        if !terminal || last_phase != out.phase {
+            let validity = (params.command_validity_s * 1e9) as u64;
+            commands.publish(|c| {
+                c.stamp_ns = now;
+                c.valid_until_ns = now + validity;
+                c.velocity = out.velocity;
+                c.goal_id = task.goal_id();
+                c.trace = target_trace;
+                c.trace.commanded_ns = now;
+            })?;
+        }
+        if out.phase != last_phase || ticks.is_multiple_of(5) {
+            if out.phase != last_phase {
+                tracing::info!(phase = ?out.phase, reason = %out.reason, "phase");
+            }
+            last_phase = out.phase;
+            status.publish(|s| {
+                s.goal_id = task.goal_id();
+                s.stamp_ns = now;
+                s.phase = out.phase as u32;
+                s.remaining_error_m = out.error_m;
+                s.reason = Text64::new(&out.reason);
+            })?;
+        }
+        stats.record(ticks, started.elapsed());
+        Ok(())
+    })??;
+    Ok(())
 }
