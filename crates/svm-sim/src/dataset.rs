@@ -87,7 +87,8 @@ pub fn visible_boxes(
     min_pixels: usize,
 ) -> Vec<LabelledBox> {
     // Per object: [x0, y0, x1, y1, pixels].
-    let mut extents: Vec<Option<[u32; 5]>> = vec![None; scene.solids.len().max(1)];
+    let objects = scene.solids.iter().map(|s| s.object + 1).max().unwrap_or(0);
+    let mut extents: Vec<Option<[u32; 5]>> = vec![None; objects];
     let w = frame.width as usize;
     for (i, &owner) in frame.owner.iter().enumerate() {
         if owner == NO_OWNER || owner >= ROBOT_OWNER_BASE {
@@ -97,9 +98,6 @@ pub fn visible_boxes(
             continue;
         };
         let object = solid.object;
-        if object >= extents.len() {
-            extents.resize(object + 1, None);
-        }
         let (x, y) = ((i % w) as u32, (i / w) as u32);
         let e = extents[object].get_or_insert([x, y, x + 1, y + 1, 0]);
         e[0] = e[0].min(x);

@@ -655,7 +655,8 @@ impl Detector {
         })
     }
 
-    /// Detections of `label` in an interleaved RGB8 frame, after NMS, best first.
+    /// Detections of `label` in an interleaved RGB8 frame, after NMS, best first. Resolves the
+    /// label on every call; a stage resolves it once per goal and calls [`Detector::detect_wanted`].
     pub fn detect(
         &mut self,
         rgb: &[u8],
@@ -664,8 +665,20 @@ impl Detector {
         label: &str,
     ) -> Result<Vec<Detection>, DetectError> {
         let wanted = self.file.wanted(&self.path, label)?;
-        let run_error = |path: &Path, e: svm_onnx::ort::Error| DetectError::Run {
-            path: path.to_path_buf(),
+        self.detect_wanted(rgb, width, height, &wanted)
+    }
+
+    /// Detections of the `wanted` classes in an interleaved RGB8 frame, after NMS, best first.
+    pub fn detect_wanted(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+        wanted: &Wanted,
+    ) -> Result<Vec<Detection>, DetectError> {
+        let model = self.model_path.as_path();
+        let run_error = |e: svm_onnx::ort::Error| DetectError::Run {
+            path: model.to_path_buf(),
             message: e.to_string(),
         };
         let channels = self.file.channels.unwrap_or(match self.file.layout {
@@ -677,84 +690,67 @@ impl Detector {
                 let side = self.input_hw.map_or(self.file.input_size, |[s, _]| s);
                 let transform = letterbox(rgb, width, height, side, channels, &mut self.buffer);
                 let input = TensorRef::from_array_view(([1usize, 3, side, side], &self.buffer[..]))
-                    .map_err(|e| run_error(&self.model_path, e))?;
+                    .map_err(run_error)?;
                 let outputs = self
                     .session
                     .run(svm_onnx::ort::inputs![self.input_name.as_str() => input])
-                    .map_err(|e| run_error(&self.model_path, e))?;
+                    .map_err(run_error)?;
                 let name = &self.file.tensors.output;
-                let output_error = |message: String| DetectError::Output {
-                    path: self.model_path.clone(),
+                let (shape, data) = output_tensor::<f32>(&outputs, model, name)?;
+                let wrong = |message: String| DetectError::Output {
+                    path: model.to_path_buf(),
                     tensor: name.clone(),
                     message,
                 };
-                let value = outputs
-                    .get(name.as_str())
-                    .ok_or_else(|| output_error("missing from the outputs".into()))?;
-                let (shape, data) = value
-                    .try_extract_tensor::<f32>()
-                    .map_err(|e| output_error(e.to_string()))?;
                 if shape.len() != 3 || shape[0] != 1 {
-                    return Err(output_error(format!(
-                        "shape {shape:?}, expected [1, 4 + nc, N]"
-                    )));
+                    return Err(wrong(format!("shape {shape:?}, expected [1, 4 + nc, N]")));
                 }
                 let (c, n) = (shape[1] as usize, shape[2] as usize);
                 if self.yolo_channels.is_some_and(|expected| expected != c) || c < 5 {
-                    return Err(output_error(format!("{c} channels per box")));
+                    return Err(wrong(format!("{c} channels per box")));
                 }
-                decode_yolo(data, c, n, &transform, &wanted)
+                decode_yolo(data, c, n, &transform, wanted)
             }
             Layout::Detic => {
                 let [h, w] = self.input_hw.unwrap_or([height, width]);
                 let transform = planar_resize(rgb, width, height, w, h, channels, &mut self.buffer);
                 let input = TensorRef::from_array_view(([3usize, h, w], &self.buffer[..]))
-                    .map_err(|e| run_error(&self.model_path, e))?;
+                    .map_err(run_error)?;
                 let outputs = self
                     .session
                     .run(svm_onnx::ort::inputs![self.input_name.as_str() => input])
-                    .map_err(|e| run_error(&self.model_path, e))?;
+                    .map_err(run_error)?;
                 let t = &self.file.tensors;
-                let get_f32 = |name: &str| -> Result<(Vec<i64>, Vec<f32>), DetectError> {
-                    let v = outputs.get(name).ok_or_else(|| DetectError::Output {
-                        path: self.model_path.clone(),
-                        tensor: name.into(),
-                        message: "missing from the outputs".into(),
-                    })?;
-                    let (s, d) =
-                        v.try_extract_tensor::<f32>()
-                            .map_err(|e| DetectError::Output {
-                                path: self.model_path.clone(),
-                                tensor: name.into(),
-                                message: e.to_string(),
-                            })?;
-                    Ok((s.to_vec(), d.to_vec()))
-                };
-                let (_, boxes) = get_f32(&t.boxes)?;
-                let (_, scores) = get_f32(&t.scores)?;
-                let (mask_shape, masks) = get_f32(&t.masks)?;
-                let classes_value =
-                    outputs
-                        .get(t.classes.as_str())
-                        .ok_or_else(|| DetectError::Output {
-                            path: self.model_path.clone(),
-                            tensor: t.classes.clone(),
-                            message: "missing from the outputs".into(),
-                        })?;
-                let (_, classes) =
-                    classes_value
-                        .try_extract_tensor::<i64>()
-                        .map_err(|e| DetectError::Output {
-                            path: self.model_path.clone(),
-                            tensor: t.classes.clone(),
-                            message: e.to_string(),
-                        })?;
+                let (_, boxes) = output_tensor::<f32>(&outputs, model, &t.boxes)?;
+                let (_, scores) = output_tensor::<f32>(&outputs, model, &t.scores)?;
+                let (_, classes) = output_tensor::<i64>(&outputs, model, &t.classes)?;
+                let (mask_shape, masks) = output_tensor::<f32>(&outputs, model, &t.masks)?;
                 let side = mask_shape.last().copied().unwrap_or(0).max(0) as usize;
-                decode_detic(&boxes, &scores, classes, &masks, side, &transform, &wanted)
+                decode_detic(boxes, scores, classes, masks, side, &transform, wanted)
             }
         };
         Ok(nms(detections, self.file.nms_iou))
     }
+}
+
+/// The output `name` of a run as a typed slice, borrowed from the outputs.
+fn output_tensor<'o, T: svm_onnx::ort::value::PrimitiveTensorElementType>(
+    outputs: &'o svm_onnx::ort::session::SessionOutputs<'_>,
+    model: &Path,
+    name: &str,
+) -> Result<(&'o [i64], &'o [T]), DetectError> {
+    let error = |message: String| DetectError::Output {
+        path: model.to_path_buf(),
+        tensor: name.to_string(),
+        message,
+    };
+    let value = outputs
+        .get(name)
+        .ok_or_else(|| error("missing from the outputs".into()))?;
+    let (shape, data) = value
+        .try_extract_tensor::<T>()
+        .map_err(|e| error(e.to_string()))?;
+    Ok((&shape[..], data))
 }
 
 /// Resizes interleaved RGB8 to a planar `[3, h, w]` float buffer in 0–255 (nearest pixel; a

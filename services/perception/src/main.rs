@@ -10,7 +10,7 @@ use shm_types::{
     monotonic_ns, FrameHeader, InpaintedFrame, PixelSource, PixelTarget, RgbdFrame, TargetStatus,
     TaskGoal,
 };
-use svm_perception::detector::{select_target, Detector, FrameSource};
+use svm_perception::detector::{select_target, Detector, FrameSource, Wanted};
 use svm_perception::ego::Pinhole;
 use svm_perception::klt::Gray;
 use svm_perception::tracker::{PointTracker, TrackerParams};
@@ -41,17 +41,17 @@ struct Args {
     scene_points: usize,
 }
 
-/// The target among the detections of `label`: boxes mostly on the gripper mask dropped, then
+/// The target among the detections of the wanted classes: boxes mostly on the gripper mask dropped, then
 /// the one nearest the image centre (the paper's rule); with the number of detections.
 fn detect(
     detector: &mut Detector,
     header: &FrameHeader,
     rgb: &[u8],
     mask: Option<&[u8]>,
-    label: &str,
+    wanted: &Wanted,
 ) -> Result<(Option<svm_perception::detector::Detection>, usize)> {
     let (w, h) = (header.width as usize, header.height as usize);
-    let detections = detector.detect(&rgb[..3 * w * h], w, h, label)?;
+    let detections = detector.detect_wanted(&rgb[..3 * w * h], w, h, wanted)?;
     let target = select_target(&detections, mask, w, h, detector.file.max_box_on_mask);
     tracing::debug!(
         seq = header.sequence,
@@ -146,29 +146,42 @@ fn run(args: Args) -> Result<()> {
 
     let mut goal: Option<TaskGoal> = None;
     let mut tracker: Option<PointTracker> = None;
+    let mut wanted: Option<Wanted> = None;
     stage.run_fallible(&listeners, &[], |wake: Wake, stats| -> Result<()> {
         match wake {
             Wake::Input(1) => {
                 if let Some(g) = goals.latest()? {
                     if goal.is_none_or(|old| old.goal_id != g.goal_id) {
                         tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
-                        let semantic = !g.label.as_str().is_empty();
                         goal = (g.goal_id != 0).then_some(*g);
-                        if semantic && detector.is_none() {
-                            tracing::error!(
-                                label = g.label.as_str(),
-                                "a semantic goal needs backend detector:onnx; ignored"
-                            );
-                            goal = None;
-                        }
                         tracker = None;
+                        // A label goal: its classes once, here, not on every frame. A goal the
+                        // detector cannot serve is refused; the stage keeps running.
+                        wanted = None;
+                        let label = g.label.as_str();
+                        if goal.is_some() && !label.is_empty() {
+                            match detector.as_ref().map(|d| d.file.wanted(&d.path, label)) {
+                                Some(Ok(w)) => wanted = Some(w),
+                                Some(Err(e)) => {
+                                    tracing::error!("{e}; goal {} ignored", g.goal_id);
+                                    goal = None;
+                                }
+                                None => {
+                                    tracing::error!(
+                                        label,
+                                        "a semantic goal needs backend detector:onnx; ignored"
+                                    );
+                                    goal = None;
+                                }
+                            }
+                        }
                     }
                 }
             }
             Wake::Tick(_) => {}
             Wake::Input(source) => {
                 let Some(g) = goal else { return Ok(()) };
-                if let Some(d) = detector.as_mut().filter(|_| !g.label.as_str().is_empty()) {
+                if let (Some(d), Some(wanted)) = (detector.as_mut(), wanted.as_ref()) {
                     // Semantic target: detect on the configured frame only.
                     let started = std::time::Instant::now();
                     let (header, target, skipped) = match (&raw_frames, source) {
@@ -176,7 +189,7 @@ fn run(args: Args) -> Result<()> {
                             let Some(f) = raw.latest()? else {
                                 return Ok(());
                             };
-                            let target = detect(d, &f.header, &f.rgb, None, g.label.as_str())?;
+                            let target = detect(d, &f.header, &f.rgb, None, wanted)?;
                             (f.header, target, raw.skipped())
                         }
                         (None, 0) => {
@@ -188,7 +201,7 @@ fn run(args: Args) -> Result<()> {
                                 &f.header,
                                 &f.rgb,
                                 Some(&f.mask[..f.header.pixels()]),
-                                g.label.as_str(),
+                                wanted,
                             )?;
                             (f.header, target, frames.skipped())
                         }

@@ -204,7 +204,7 @@ pub fn run(opts: &DetectorBenchOptions<'_>) -> Result<DetectorBench> {
     let mut inference_ms = Vec::new();
     let mut rows = Vec::new();
     for &task in &opts.tasks {
-        let label = task.label();
+        let wanted = detector.file.wanted(&detector.path, task.label())?;
         let mut row = TaskRow {
             task,
             raw: Tally::default(),
@@ -263,7 +263,7 @@ pub fn run(opts: &DetectorBenchOptions<'_>) -> Result<DetectorBench> {
                     (&clean.rgb, &mut row.gripper_free),
                 ] {
                     let started = Instant::now();
-                    let detections = detector.detect(rgb, w, h, label)?;
+                    let detections = detector.detect_wanted(rgb, w, h, &wanted)?;
                     inference_ms.push(started.elapsed().as_secs_f64() * 1e3);
                     // The pipeline's rule: boxes on the (hand-drawn) mask dropped, then the one
                     // nearest the centre; the mask is what the stage gets with every frame.
