@@ -228,40 +228,51 @@ pub struct RobotCommand {
     pub trace: LatencyTrace,
 }
 
-/// Fixed-capacity UTF-8 text in a message (NUL-padded).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("svm::v1::Text64")]
-pub struct Text64 {
-    pub bytes: [u8; 64],
-}
-
-impl Default for Text64 {
-    fn default() -> Self {
-        Self { bytes: [0; 64] }
-    }
-}
-
-impl Text64 {
-    /// `text`, truncated at a character boundary to fit 64 bytes.
-    pub fn new(text: &str) -> Self {
-        let mut bytes = [0u8; 64];
-        let mut end = text.len().min(64);
-        while !text.is_char_boundary(end) {
-            end -= 1;
+/// Fixed-capacity UTF-8 text types (NUL-padded): `Text64` for names and reasons, `Text256`
+/// for the supervisor's reports.
+macro_rules! text_type {
+    ($name:ident, $n:literal, $type_name:literal) => {
+        /// Fixed-capacity UTF-8 text in a message (NUL-padded).
+        #[repr(C)]
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
+        #[type_name($type_name)]
+        pub struct $name {
+            pub bytes: [u8; $n],
         }
-        bytes[..end].copy_from_slice(&text.as_bytes()[..end]);
-        Self { bytes }
-    }
 
-    pub fn as_str(&self) -> &str {
-        let end = self.bytes.iter().position(|&b| b == 0).unwrap_or(64);
-        match std::str::from_utf8(&self.bytes[..end]) {
-            Ok(s) => s,
-            Err(e) => std::str::from_utf8(&self.bytes[..e.valid_up_to()]).unwrap_or_default(),
+        impl Default for $name {
+            fn default() -> Self {
+                Self { bytes: [0; $n] }
+            }
         }
-    }
+
+        impl $name {
+            /// `text`, truncated at a character boundary to fit.
+            pub fn new(text: &str) -> Self {
+                let mut bytes = [0u8; $n];
+                let mut end = text.len().min($n);
+                while !text.is_char_boundary(end) {
+                    end -= 1;
+                }
+                bytes[..end].copy_from_slice(&text.as_bytes()[..end]);
+                Self { bytes }
+            }
+
+            pub fn as_str(&self) -> &str {
+                let end = self.bytes.iter().position(|&b| b == 0).unwrap_or($n);
+                match std::str::from_utf8(&self.bytes[..end]) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        std::str::from_utf8(&self.bytes[..e.valid_up_to()]).unwrap_or_default()
+                    }
+                }
+            }
+        }
+    };
 }
+
+text_type!(Text64, 64, "svm::v1::Text64");
+text_type!(Text256, 256, "svm::v1::Text256");
 
 /// What to reach and how.
 #[repr(C)]
@@ -317,19 +328,137 @@ pub struct TaskStatus {
 /// A stage's heartbeat.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("svm::v1::StageHealth")]
+#[type_name("svm::v2::StageHealth")]
 pub struct StageHealth {
     pub stamp_ns: u64,
     pub stage: Text64,
     pub backend: Text64,
     pub pid: u32,
-    /// 1 = starting, 2 = running, 3 = warming up (not publishing), 4 = stopping.
+    /// [`STAGE_STATE_RUNNING`], [`STAGE_STATE_STANDBY`], …
     pub state: u32,
     pub last_sequence: u64,
     pub processed: u64,
     pub dropped: u64,
     pub processing_p50_us: f32,
     pub processing_p99_us: f32,
+    /// Input and tick events the stage has handled (a standby instance warms up on them).
+    pub wakes: u64,
+}
+
+/// [`StageHealth::state`]: starting.
+pub const STAGE_STATE_STARTING: u32 = 1;
+/// Running and publishing.
+pub const STAGE_STATE_RUNNING: u32 = 2;
+/// Loading or warming up before its first output.
+pub const STAGE_STATE_WARMING_UP: u32 = 3;
+/// Stopping on a signal.
+pub const STAGE_STATE_STOPPING: u32 = 4;
+/// Processing its inputs but publishing nothing: a hot swap's new instance before hand-over,
+/// or the old one after it.
+pub const STAGE_STATE_STANDBY: u32 = 5;
+
+/// The name of a [`StageHealth::state`].
+pub fn stage_state_name(state: u32) -> &'static str {
+    match state {
+        STAGE_STATE_STARTING => "starting",
+        STAGE_STATE_RUNNING => "running",
+        STAGE_STATE_WARMING_UP => "warming-up",
+        STAGE_STATE_STOPPING => "stopping",
+        STAGE_STATE_STANDBY => "standby",
+        _ => "unknown",
+    }
+}
+
+/// The supervisor to one stage instance (addressed by pid): start or stop publishing.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::StageControl")]
+pub struct StageControl {
+    pub stamp_ns: u64,
+    /// The instance this is for; every other instance of the stage ignores it.
+    pub pid: u32,
+    /// [`STAGE_CONTROL_ACTIVATE`] or [`STAGE_CONTROL_STANDBY`].
+    pub command: u32,
+}
+
+pub const STAGE_CONTROL_ACTIVATE: u32 = 1;
+pub const STAGE_CONTROL_STANDBY: u32 = 2;
+
+/// Room for `key=value` settings in one [`ControlRequest`].
+pub const MAX_CONTROL_SETTINGS: usize = 8;
+/// Room for stages in one [`ControlResponse`].
+pub const MAX_SUPERVISED_STAGES: usize = 8;
+
+/// A request to the running supervisor (`svm status`, `svm swap`, `svm down`), over iceoryx2
+/// request-response.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::ControlRequest")]
+pub struct ControlRequest {
+    /// [`CONTROL_STATUS`], [`CONTROL_SWAP`] or [`CONTROL_STOP`].
+    pub kind: u32,
+    pub setting_count: u32,
+    pub stage: Text64,
+    pub backend: Text64,
+    /// `key=value`: the stage flag `--key value` (replaced or added).
+    pub settings: [Text64; MAX_CONTROL_SETTINGS],
+}
+
+pub const CONTROL_STATUS: u32 = 1;
+pub const CONTROL_SWAP: u32 = 2;
+pub const CONTROL_STOP: u32 = 3;
+
+/// What the supervisor knows of one stage.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::SupervisedStage")]
+pub struct SupervisedStage {
+    pub name: Text64,
+    pub backend: Text64,
+    /// The publishing instance (0 while none runs).
+    pub pid: u32,
+    /// [`SUPERVISED_RUNNING`], [`SUPERVISED_RESTARTING`], [`SUPERVISED_FAILED`],
+    /// [`SUPERVISED_STOPPED`].
+    pub state: u32,
+    /// Restarts since the pipeline came up.
+    pub restarts: u32,
+    /// Restarts inside the current window (the policy's limit applies to these).
+    pub restarts_in_window: u32,
+    /// The stage's newest supervision event.
+    pub last_event: Text256,
+}
+
+pub const SUPERVISED_RUNNING: u32 = 1;
+pub const SUPERVISED_RESTARTING: u32 = 2;
+pub const SUPERVISED_FAILED: u32 = 3;
+pub const SUPERVISED_STOPPED: u32 = 4;
+pub const SUPERVISED_STARTING: u32 = 5;
+
+/// The names of [`SupervisedStage::state`], index = value − 1.
+pub const SUPERVISED_STATE_NAMES: [&str; 5] =
+    ["running", "restarting", "failed", "stopped", "starting"];
+
+/// The name of a [`SupervisedStage::state`].
+pub fn supervised_state_name(state: u32) -> &'static str {
+    (state as usize)
+        .checked_sub(1)
+        .and_then(|i| SUPERVISED_STATE_NAMES.get(i))
+        .copied()
+        .unwrap_or("unknown")
+}
+
+/// The supervisor's answer.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::ControlResponse")]
+pub struct ControlResponse {
+    /// 1: done; 0: refused or failed, `message` says why.
+    pub ok: u32,
+    pub stage_count: u32,
+    pub supervisor_pid: u32,
+    pub _pad: u32,
+    pub message: Text256,
+    pub stages: [SupervisedStage; MAX_SUPERVISED_STAGES],
 }
 
 /// Simulator truth for the sim camera (never for pipeline stages): the episode's scene and the
@@ -367,7 +496,11 @@ const _: () = assert!(size_of::<RobotState>() == 168);
 const _: () = assert!(size_of::<RobotCommand>() == 128);
 const _: () = assert!(size_of::<TaskGoal>() == 112);
 const _: () = assert!(size_of::<TaskStatus>() == 96);
-const _: () = assert!(size_of::<StageHealth>() == 176);
+const _: () = assert!(size_of::<StageHealth>() == 184);
+const _: () = assert!(size_of::<StageControl>() == 16);
+const _: () = assert!(size_of::<ControlRequest>() == 648);
+const _: () = assert!(size_of::<SupervisedStage>() == 400);
+const _: () = assert!(size_of::<ControlResponse>() == 16 + 256 + 8 * 400);
 const _: () = assert!(size_of::<SimWorld>() == 144);
 
 /// Service names, all under one configurable prefix (default `svm`).
@@ -423,6 +556,14 @@ impl ServiceNames {
     /// Heartbeats of one stage.
     pub fn health(&self, stage: &str) -> String {
         self.name(&format!("{stage}/health"))
+    }
+    /// The supervisor's commands to the instances of one stage.
+    pub fn stage_control(&self, stage: &str) -> String {
+        self.name(&format!("{stage}/control"))
+    }
+    /// The running supervisor's request-response service (`svm status/swap/down`).
+    pub fn supervisor_control(&self) -> String {
+        self.name("supervisor/control")
     }
     /// The event service that wakes the subscribers of `topic_service`.
     pub fn event_for(topic_service: &str) -> String {

@@ -1,11 +1,16 @@
 //! The stage runtime every SVM process uses: the iceoryx2 node and ports from config,
 //! event-driven waiting on a WaitSet (never a busy loop), samples written in place, the
 //! `StageHealth` heartbeat, tracing setup, clean shutdown on SIGTERM/SIGINT and dead-node
-//! cleanup at start. Stages hold only their own logic; no stage copies this boilerplate.
+//! cleanup at start, and the supervisor's hand-over protocol: an instance started with
+//! `--start standby` runs its handlers on live inputs but sends nothing until the supervisor
+//! tells it (by pid, on `<stage>/control`) to activate. Stages hold only their own logic; no
+//! stage copies this boilerplate.
 
+use std::cell::Cell;
 use std::collections::VecDeque;
 use std::fmt::Debug;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::time::Duration;
 
 use bytemuck::Pod;
@@ -13,10 +18,23 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::waitset::WaitSetRunResult;
-use shm_types::{monotonic_ns, zeroed_in_place, ServiceNames, StageHealth, Text64};
+use shm_types::{
+    monotonic_ns, zeroed_in_place, ServiceNames, StageControl, StageHealth, Text64,
+    STAGE_CONTROL_ACTIVATE, STAGE_CONTROL_STANDBY, STAGE_STATE_STANDBY,
+};
+
+/// How an instance starts: publishing at once, or in standby until the supervisor activates
+/// it (the new instance of a make-before-break hot swap).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StartMode {
+    #[default]
+    Active,
+    Standby,
+}
 
 /// Where and as whom a stage runs.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -35,6 +53,7 @@ pub struct StageConfig {
     /// domain, when set, overrides the file's `global.prefix`.
     pub iceoryx2_config: Option<PathBuf>,
     pub heartbeat_period: Duration,
+    pub start: StartMode,
 }
 
 impl StageConfig {
@@ -46,6 +65,7 @@ impl StageConfig {
             domain: String::new(),
             iceoryx2_config: None,
             heartbeat_period: Duration::from_millis(200),
+            start: StartMode::Active,
         }
     }
 }
@@ -63,6 +83,10 @@ pub struct StageArgs {
     /// iceoryx2 config file (TOML, as `config/iceoryx2.toml`).
     #[arg(long)]
     pub iceoryx2_config: Option<PathBuf>,
+    /// `standby`: process inputs but publish nothing until the supervisor activates this
+    /// instance (hot swap).
+    #[arg(long, value_enum, default_value_t = StartMode::Active)]
+    pub start: StartMode,
 }
 
 impl StageArgs {
@@ -72,6 +96,7 @@ impl StageArgs {
             prefix: self.prefix.clone(),
             domain: self.domain.clone(),
             iceoryx2_config: self.iceoryx2_config.clone(),
+            start: self.start,
             ..StageConfig::new(stage, backend)
         }
     }
@@ -212,15 +237,29 @@ fn open_topic<T: Debug + ZeroCopySend + Pod>(
 
 /// A publisher that writes samples in place and wakes the topic's subscribers.
 pub struct Output<T: Debug + ZeroCopySend + Pod + 'static> {
-    publisher: Publisher<ipc::Service, T, ()>,
+    /// Shared with the stage, which updates its connections on every heartbeat.
+    publisher: Rc<Publisher<ipc::Service, T, ()>>,
     notifier: Notifier<ipc::Service>,
     service: String,
     sent: u64,
+    /// Shared with the stage: false while the instance is in standby.
+    active: Rc<Cell<bool>>,
+    /// Where `fill` writes in standby, so that the stage does its real work without sending.
+    scratch: Option<Box<T>>,
+    withheld: u64,
 }
 
 impl<T: Debug + ZeroCopySend + Pod + 'static> Output<T> {
-    /// Loans a sample, zeroes it in place, lets `fill` write it, sends it and notifies.
+    /// Loans a sample, zeroes it in place, lets `fill` write it, sends it and notifies. In
+    /// standby `fill` writes a private buffer and nothing is sent.
     pub fn publish(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), StageError> {
+        if !self.active.get() {
+            let scratch = self.scratch.get_or_insert_with(bytemuck::zeroed_box::<T>);
+            bytemuck::bytes_of_mut(&mut **scratch).fill(0);
+            fill(scratch);
+            self.withheld += 1;
+            return Ok(());
+        }
         let send_error = |message: String| StageError::Send {
             service: self.service.clone(),
             message,
@@ -247,6 +286,23 @@ impl<T: Debug + ZeroCopySend + Pod + 'static> Output<T> {
 
     pub fn sent(&self) -> u64 {
         self.sent
+    }
+
+    /// Delivers the topic's history to subscribers that joined since the last send. The
+    /// stage runtime does this for every output on each heartbeat; a publisher used outside
+    /// [`Stage::run`] calls it itself.
+    pub fn update_connections(&self) -> Result<(), StageError> {
+        self.publisher
+            .update_connections()
+            .map_err(|e| StageError::Send {
+                service: self.service.clone(),
+                message: format!("update connections: {e:?}"),
+            })
+    }
+
+    /// Samples written but not sent because the instance was in standby.
+    pub fn withheld(&self) -> u64 {
+        self.withheld
     }
 }
 
@@ -343,6 +399,8 @@ pub enum StopReason {
 /// Processing statistics reported in the heartbeat.
 #[derive(Debug, Default)]
 pub struct HealthStats {
+    /// Input and tick events handled (counted by the runtime).
+    pub wakes: u64,
     pub processed: u64,
     pub dropped: u64,
     pub last_sequence: u64,
@@ -377,8 +435,10 @@ fn publish_heartbeat(
     stats: &HealthStats,
     config: &StageConfig,
     state: u32,
+    active: bool,
 ) -> Result<(), StageError> {
     let (p50, p99) = stats.percentiles();
+    let state = if active { state } else { STAGE_STATE_STANDBY };
     health.publish(|h| {
         h.stamp_ns = monotonic_ns();
         h.stage = Text64::new(&config.stage);
@@ -390,22 +450,61 @@ fn publish_heartbeat(
         h.dropped = stats.dropped;
         h.processing_p50_us = p50;
         h.processing_p99_us = p99;
+        h.wakes = stats.wakes;
     })
 }
 
 /// Heartbeat states.
-pub const STATE_RUNNING: u32 = 2;
-pub const STATE_WARMING_UP: u32 = 3;
+pub use shm_types::{
+    STAGE_STATE_RUNNING as STATE_RUNNING, STAGE_STATE_WARMING_UP as STATE_WARMING_UP,
+};
 
-/// A running stage: node, names, heartbeat.
+/// A running stage: node, names, heartbeat, the supervisor's control input.
 pub struct Stage {
     config: StageConfig,
     iceoryx: Config,
     node: Node<ipc::Service>,
     names: ServiceNames,
     health: Output<StageHealth>,
+    control: Input<StageControl>,
+    /// False in standby; every output of this stage reads it.
+    active: Rc<Cell<bool>>,
+    /// Every publisher of the stage. iceoryx2 delivers a topic's history to a new subscriber
+    /// only when the publisher next sends or updates its connections; a restarted stage must
+    /// get the last goal or target even when nothing new is sent, so each heartbeat updates
+    /// them all.
+    publishers: std::cell::RefCell<Vec<Rc<dyn UpdateConnections>>>,
     pub stats: HealthStats,
     pub state: u32,
+}
+
+/// Applies the supervisor's commands for this instance; true when the mode changed.
+fn apply_control(
+    control: &Input<StageControl>,
+    active: &Cell<bool>,
+    stage: &str,
+) -> Result<bool, StageError> {
+    let pid = std::process::id();
+    let before = active.get();
+    control.drain(|c| {
+        if c.pid != pid {
+            return;
+        }
+        match c.command {
+            STAGE_CONTROL_ACTIVATE => active.set(true),
+            STAGE_CONTROL_STANDBY => active.set(false),
+            other => tracing::warn!(stage, command = other, "unknown control command ignored"),
+        }
+    })?;
+    let changed = active.get() != before;
+    if changed {
+        if active.get() {
+            tracing::info!(stage, "activated: publishing");
+        } else {
+            tracing::info!(stage, "standby: publishing nothing");
+        }
+    }
+    Ok(changed)
 }
 
 impl Stage {
@@ -433,31 +532,49 @@ impl Stage {
                 message: format!("{e:?}"),
             })?;
         let names = ServiceNames::new(&config.prefix);
-        let health = Self::make_output(&node, &names.health(&config.stage))?;
+        // The heartbeat is always sent: the supervisor watches standby instances too.
+        let health = Self::make_output(&node, &names.health(&config.stage), Rc::default())?;
+        health.active.set(true);
+        let control = Self::make_input(&node, &names.stage_control(&config.stage))?;
+        let active = Rc::new(Cell::new(config.start == StartMode::Active));
+        if !active.get() {
+            tracing::info!(stage = %config.stage, "starting in standby: publishing nothing until activated");
+        }
         Ok(Self {
             config,
             iceoryx,
             node,
             names,
             health,
+            control,
+            active,
+            publishers: std::cell::RefCell::default(),
             stats: HealthStats::default(),
             state: STATE_RUNNING,
         })
     }
 
+    /// False while this instance is in standby.
+    pub fn is_active(&self) -> bool {
+        self.active.get()
+    }
+
     fn make_output<T: Debug + ZeroCopySend + Pod + 'static>(
         node: &Node<ipc::Service>,
         service: &str,
+        active: Rc<Cell<bool>>,
     ) -> Result<Output<T>, StageError> {
         let (topic, event) = open_topic::<T>(node, service)?;
         let port_error = |message: String| StageError::Port {
             service: service.to_string(),
             message,
         };
-        let publisher = topic
-            .publisher_builder()
-            .create()
-            .map_err(|e| port_error(format!("{e:?}")))?;
+        let publisher = Rc::new(
+            topic
+                .publisher_builder()
+                .create()
+                .map_err(|e| port_error(format!("{e:?}")))?,
+        );
         let notifier = event
             .notifier_builder()
             .create()
@@ -467,6 +584,9 @@ impl Stage {
             notifier,
             service: service.to_string(),
             sent: 0,
+            active,
+            scratch: None,
+            withheld: 0,
         })
     }
 
@@ -482,12 +602,22 @@ impl Stage {
         &self.iceoryx
     }
 
+    /// The iceoryx2 node, for services the runtime does not wrap (the supervisor's
+    /// request-response control service).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
     /// A publisher on `service`.
     pub fn output<T: Debug + ZeroCopySend + Pod + 'static>(
         &self,
         service: &str,
     ) -> Result<Output<T>, StageError> {
-        Self::make_output(&self.node, service)
+        let output = Self::make_output(&self.node, service, self.active.clone())?;
+        self.publishers
+            .borrow_mut()
+            .push(output.publisher.clone() as Rc<dyn UpdateConnections>);
+        Ok(output)
     }
 
     /// A subscriber on `service`.
@@ -495,7 +625,14 @@ impl Stage {
         &self,
         service: &str,
     ) -> Result<Input<T>, StageError> {
-        let (topic, event) = open_topic::<T>(&self.node, service)?;
+        Self::make_input(&self.node, service)
+    }
+
+    fn make_input<T: Debug + ZeroCopySend + Pod + 'static>(
+        node: &Node<ipc::Service>,
+        service: &str,
+    ) -> Result<Input<T>, StageError> {
+        let (topic, event) = open_topic::<T>(node, service)?;
         let port_error = |message: String| StageError::Port {
             service: service.to_string(),
             message,
@@ -518,7 +655,13 @@ impl Stage {
 
     /// Publishes one heartbeat now.
     pub fn heartbeat(&mut self) -> Result<(), StageError> {
-        publish_heartbeat(&mut self.health, &self.stats, &self.config, self.state)
+        publish_heartbeat(
+            &mut self.health,
+            &self.stats,
+            &self.config,
+            self.state,
+            self.active.get(),
+        )
     }
 
     /// [`Stage::run`] for a handler that fails rather than stops: the loop runs until
@@ -571,22 +714,47 @@ impl Stage {
         let heartbeat_guard = waitset
             .attach_interval(self.config.heartbeat_period)
             .map_err(attach_error)?;
+        // A command sent before the WaitSet existed (history 1) is applied now.
+        apply_control(&self.control, &self.active, &self.config.stage)?;
         self.heartbeat()?;
 
         let Stage {
             config,
             health,
+            control,
+            active,
+            publishers,
             stats,
             state,
             ..
         } = self;
+        let control: &Input<StageControl> = control;
+        let control_guard = waitset
+            .attach_notification(control.listener())
+            .map_err(attach_error)?;
         let mut stopped = false;
         let mut failure: Option<StageError> = None;
         let result = waitset.wait_and_process(|id| {
+            if id.has_event_from(&control_guard) {
+                control.listener().try_wait(|_| {}).ok();
+                // The supervisor waits for the heartbeat that shows the new mode: send it now.
+                let sent = apply_control(control, active, &config.stage).and_then(|changed| {
+                    if changed {
+                        publish_heartbeat(health, stats, config, *state, active.get())
+                    } else {
+                        Ok(())
+                    }
+                });
+                if let Err(e) = sent {
+                    failure = Some(e);
+                    return CallbackProgression::Stop;
+                }
+            }
             for (i, guard) in input_guards.iter().enumerate() {
                 if id.has_event_from(guard) {
                     // Consume the notifications; the handler then reads the samples.
                     inputs[i].try_wait(|_| {}).ok();
+                    stats.wakes += 1;
                     if on_wake(Wake::Input(i), stats) == Flow::Stop {
                         stopped = true;
                         return CallbackProgression::Stop;
@@ -594,13 +762,20 @@ impl Stage {
                 }
             }
             for (i, guard) in tick_guards.iter().enumerate() {
-                if id.has_event_from(guard) && on_wake(Wake::Tick(i), stats) == Flow::Stop {
-                    stopped = true;
-                    return CallbackProgression::Stop;
+                if id.has_event_from(guard) {
+                    stats.wakes += 1;
+                    if on_wake(Wake::Tick(i), stats) == Flow::Stop {
+                        stopped = true;
+                        return CallbackProgression::Stop;
+                    }
                 }
             }
             if id.has_event_from(&heartbeat_guard) {
-                if let Err(e) = publish_heartbeat(health, stats, config, *state) {
+                for publisher in publishers.borrow().iter() {
+                    // A failed update is retried on the next heartbeat; sending reports it.
+                    let _ = publisher.update_connections();
+                }
+                if let Err(e) = publish_heartbeat(health, stats, config, *state, active.get()) {
                     failure = Some(e);
                     return CallbackProgression::Stop;
                 }

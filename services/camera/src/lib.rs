@@ -84,6 +84,12 @@ impl SimCamera {
         Ok(())
     }
 
+    /// Numbers the next frame `last + 1` (or later): a restarted camera must not reuse its
+    /// predecessor's numbers.
+    pub fn continue_after(&mut self, last: u64) {
+        self.sequence = self.sequence.max(last);
+    }
+
     pub fn sequence(&self) -> u64 {
         self.sequence
     }

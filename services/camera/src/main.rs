@@ -66,7 +66,16 @@ fn run(args: Args) -> Result<()> {
     let names = stage.names().clone();
     let truth = stage.input::<SimWorld>(&names.sim_world())?;
     let mut frames = stage.output::<RgbdFrame>(&names.camera_rgbd())?;
-    tracing::info!(fps, pid = std::process::id(), "camera sim running");
+    // Frame sequence numbers identify frames downstream (the lifter pairs a target with its
+    // frame by number), so a restarted or swapped-in camera must never reuse one: numbering
+    // starts at the monotonic clock in milliseconds, which runs ahead of any camera's count.
+    camera.continue_after(shm_types::monotonic_ns() / 1_000_000);
+    tracing::info!(
+        fps,
+        pid = std::process::id(),
+        first = camera.sequence() + 1,
+        "camera sim running"
+    );
 
     let mut latest: Option<SimWorld> = None;
     let period = Duration::from_secs_f64(1.0 / fps);
@@ -122,7 +131,8 @@ fn replay(args: Args) -> Result<()> {
     let mut out = stage.output::<RgbdFrame>(&names.camera_rgbd())?;
     tracing::info!(frames, recording = %dir.display(), period_ms = period.as_secs_f64() * 1e3, "camera replay running");
     let mut index = 0usize;
-    let mut sequence = 0u64;
+    // As for the sim camera: never reuse a predecessor's sequence numbers.
+    let mut sequence = shm_types::monotonic_ns() / 1_000_000;
     stage.run_fallible(&[], &[period], |_wake: Wake, stats| {
         if index >= frames {
             if !args.repeat {

@@ -55,6 +55,8 @@ pub struct DepthView<'a> {
     pub height: usize,
     pub depth_scale_m: f64,
     pub intrinsics: Intrinsics,
+    /// The masked pixels' depth was painted from earlier frames (not the gripper's own).
+    pub inpainted: bool,
 }
 
 /// Lifts targets, remembering the last point that had its own depth.
@@ -79,6 +81,17 @@ impl Lifter {
 
     /// Median depth (m) of valid, unmasked pixels in the window, if any.
     pub fn window_depth(&self, view: &DepthView<'_>, u: usize, v: usize) -> Option<f64> {
+        self.window_depth_where(view, u, v, |i| view.mask[i] == 0)
+    }
+
+    /// Median depth (m) of the valid pixels in the window for which `use_pixel` holds.
+    fn window_depth_where(
+        &self,
+        view: &DepthView<'_>,
+        u: usize,
+        v: usize,
+        use_pixel: impl Fn(usize) -> bool,
+    ) -> Option<f64> {
         let hw = self.params.half_window as isize;
         let mut values = Vec::with_capacity(((2 * hw + 1) * (2 * hw + 1)) as usize);
         for dy in -hw..=hw {
@@ -88,7 +101,7 @@ impl Lifter {
                     continue;
                 }
                 let i = y as usize * view.width + x as usize;
-                if view.mask[i] > 0 || view.depth[i] == 0 {
+                if !use_pixel(i) || view.depth[i] == 0 {
                     continue;
                 }
                 let z = view.depth[i] as f64 * view.depth_scale_m;
@@ -170,10 +183,17 @@ impl Lifter {
                     Some(q) if q.z >= self.params.depth_min_m && q.z <= self.params.depth_max_m => {
                         (ray(q.z), DepthSource::PriorFrame)
                     }
-                    _ => {
-                        out.reason = REASON_NO_DEPTH;
-                        return out;
-                    }
+                    _ => match self.window_depth_where(view, ui, vi, |_| view.inpainted) {
+                        Some(z) if masked => {
+                            let p = ray(z);
+                            self.last_seen = Some(odom_from_camera * p);
+                            (p, DepthSource::Inpainted)
+                        }
+                        _ => {
+                            out.reason = REASON_NO_DEPTH;
+                            return out;
+                        }
+                    },
                 }
             }
         };
@@ -233,6 +253,7 @@ mod tests {
             height: H,
             depth_scale_m: 1e-4,
             intrinsics: intrinsics(),
+            inpainted: false,
         };
         let pose =
             Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::identity());
@@ -259,6 +280,7 @@ mod tests {
             height: H,
             depth_scale_m: 1e-4,
             intrinsics: intrinsics(),
+            inpainted: false,
         };
         let pose0 = Isometry3::identity();
         let seen = lifter.lift(&pixel(32.0, 24.0), &first, Some(&pose0));
@@ -273,6 +295,7 @@ mod tests {
             height: H,
             depth_scale_m: 1e-4,
             intrinsics: intrinsics(),
+            inpainted: false,
         };
         let pose1 =
             Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
@@ -288,6 +311,35 @@ mod tests {
     }
 
     #[test]
+    fn a_fresh_lifter_takes_the_inpainted_depth_behind_the_gripper() {
+        // A restarted lifter has no prior point; the target is behind the gripper.
+        let painted = vec![4200u16; W * H]; // 0.42 m, painted from earlier frames
+        let masked = vec![255u8; W * H];
+        let mut view = DepthView {
+            depth: &painted,
+            mask: &masked,
+            width: W,
+            height: H,
+            depth_scale_m: 1e-4,
+            intrinsics: intrinsics(),
+            inpainted: true,
+        };
+        let pose = Isometry3::identity();
+        let occluded = PixelTarget {
+            status: TargetStatus::Occluded as u32,
+            inliers: 5,
+            ..pixel(32.0, 24.0)
+        };
+        let t = Lifter::default().lift(&occluded, &view, Some(&pose));
+        assert_eq!(t.depth_source, DepthSource::Inpainted as u32, "{t:?}");
+        assert!((t.point_camera[2] - 0.42).abs() < 1e-9);
+        // Passed through, the masked depth is the gripper's own: no point.
+        view.inpainted = false;
+        let t = Lifter::default().lift(&occluded, &view, Some(&pose));
+        assert_eq!(t.reason, REASON_NO_DEPTH, "{t:?}");
+    }
+
+    #[test]
     fn invalid_inputs_are_marked_with_a_reason() {
         let mut lifter = Lifter::default();
         let depth = vec![0u16; W * H];
@@ -299,6 +351,7 @@ mod tests {
             height: H,
             depth_scale_m: 1e-4,
             intrinsics: intrinsics(),
+            inpainted: false,
         };
         let pose = Isometry3::identity();
         let t = lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose));

@@ -24,6 +24,7 @@ struct Args {
 /// A frame's depth and mask kept until its 2D target arrives.
 struct KeptFrame {
     header: FrameHeader,
+    inpainted: bool,
     depth: Vec<u16>,
     mask: Vec<u8>,
 }
@@ -74,6 +75,7 @@ fn run(args: Args) -> Result<()> {
                     }
                     kept.push_back(KeptFrame {
                         header: f.header,
+                        inpainted: f.inpainted != 0,
                         depth: f.depth[..n].to_vec(),
                         mask: f.mask[..n].to_vec(),
                     });
@@ -110,6 +112,7 @@ fn run(args: Args) -> Result<()> {
                         height: h.height as usize,
                         depth_scale_m: h.depth_scale_m,
                         intrinsics: h.intrinsics,
+                        inpainted: frame.inpainted,
                     };
                     let pose = history
                         .at(h.capture_ns)

@@ -3,4 +3,5 @@
 pub mod detector;
 pub mod ego;
 pub mod klt;
+pub mod reacquire;
 pub mod tracker;

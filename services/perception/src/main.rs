@@ -7,12 +7,14 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use shm_types::{
-    monotonic_ns, FrameHeader, InpaintedFrame, PixelSource, PixelTarget, RgbdFrame, TargetStatus,
-    TaskGoal,
+    monotonic_ns, FrameHeader, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame,
+    RobotState, TargetStatus, TaskGoal,
 };
+use svm_kinematics::StretchKinematics;
 use svm_perception::detector::{select_target, Detector, FrameSource, Wanted};
 use svm_perception::ego::Pinhole;
 use svm_perception::klt::Gray;
+use svm_perception::reacquire;
 use svm_perception::tracker::{PointTracker, TrackerParams};
 use svm_stage::{Stage, StageArgs, Wake};
 
@@ -132,6 +134,14 @@ fn run(args: Args) -> Result<()> {
     let frames = stage.input::<InpaintedFrame>(&names.inpainter_frame())?;
     let goals = stage.input::<TaskGoal>(&names.task_goal())?;
     let mut pixels = stage.output::<PixelTarget>(&names.perception_pixel())?;
+    // A restarted or swapped-in tracker picks its target up from the lifter's last 3D point,
+    // through the camera pose at the frame's capture time.
+    let lifted = stage.input::<PointTarget>(&names.lifter_point())?;
+    let states = stage.input::<RobotState>(&names.robot_state())?;
+    let kinematics = StretchKinematics::load_default()?;
+    let mut state_history = svm_state::StateHistory::new(100);
+    let mut last_estimate: Option<PointTarget> = None;
+    let mut waiting_logged = false;
     // The detector's input is the camera's frame where its file says `source = "raw"`.
     let raw_frames = match &detector {
         Some(d) if d.file.source == FrameSource::Raw => {
@@ -148,36 +158,38 @@ fn run(args: Args) -> Result<()> {
     let mut tracker: Option<PointTracker> = None;
     let mut wanted: Option<Wanted> = None;
     stage.run_fallible(&listeners, &[], |wake: Wake, stats| -> Result<()> {
-        match wake {
-            Wake::Input(1) => {
-                if let Some(g) = goals.latest()? {
-                    if goal.is_none_or(|old| old.goal_id != g.goal_id) {
-                        tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
-                        goal = (g.goal_id != 0).then_some(*g);
-                        tracker = None;
-                        // A label goal: its classes once, here, not on every frame. A goal the
-                        // detector cannot serve is refused; the stage keeps running.
-                        wanted = None;
-                        let label = g.label.as_str();
-                        if goal.is_some() && !label.is_empty() {
-                            match detector.as_ref().map(|d| d.file.wanted(&d.path, label)) {
-                                Some(Ok(w)) => wanted = Some(w),
-                                Some(Err(e)) => {
-                                    tracing::error!("{e}; goal {} ignored", g.goal_id);
-                                    goal = None;
-                                }
-                                None => {
-                                    tracing::error!(
-                                        label,
-                                        "a semantic goal needs backend detector:onnx; ignored"
-                                    );
-                                    goal = None;
-                                }
-                            }
+        // Goals are read on every wake, not only on their own notification: a restarted or
+        // swapped-in instance gets the current goal from the topic's history, which iceoryx2
+        // delivers without a notification.
+        if let Some(g) = goals.latest()? {
+            if goal.is_none_or(|old| old.goal_id != g.goal_id) {
+                tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
+                goal = (g.goal_id != 0).then_some(*g);
+                tracker = None;
+                // A label goal: its classes once, here, not on every frame. A goal the
+                // detector cannot serve is refused; the stage keeps running.
+                wanted = None;
+                let label = g.label.as_str();
+                if goal.is_some() && !label.is_empty() {
+                    match detector.as_ref().map(|d| d.file.wanted(&d.path, label)) {
+                        Some(Ok(w)) => wanted = Some(w),
+                        Some(Err(e)) => {
+                            tracing::error!("{e}; goal {} ignored", g.goal_id);
+                            goal = None;
+                        }
+                        None => {
+                            tracing::error!(
+                                label,
+                                "a semantic goal needs backend detector:onnx; ignored"
+                            );
+                            goal = None;
                         }
                     }
                 }
             }
+        }
+        match wake {
+            Wake::Input(1) => {}
             Wake::Tick(_) => {}
             Wake::Input(source) => {
                 let Some(g) = goal else { return Ok(()) };
@@ -218,6 +230,12 @@ fn run(args: Args) -> Result<()> {
                 let Some(frame) = frames.latest()? else {
                     return Ok(());
                 };
+                states.drain(|s| state_history.push(s))?;
+                lifted.drain(|p| {
+                    if reacquire::odom_estimate(p, &g).is_some() {
+                        last_estimate = Some(*p);
+                    }
+                })?;
                 let started = std::time::Instant::now();
                 let h = frame.header;
                 let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
@@ -235,7 +253,46 @@ fn run(args: Args) -> Result<()> {
                 let mut scene = (0, false);
                 let (target, inliers, lost, occluded) = match tracker.as_mut() {
                     None => {
-                        let click = [g.click_u as f32, g.click_v as f32];
+                        let start = if reacquire::click_is_fresh(&g, h.capture_ns) {
+                            Some([g.click_u as f32, g.click_v as f32])
+                        } else {
+                            // This instance joined after the goal: the click is stale.
+                            let estimate = last_estimate.and_then(|p| reacquire::odom_estimate(&p, &g));
+                            let pose = state_history
+                                .at(h.capture_ns)
+                                .ok()
+                                .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
+                            let camera = Pinhole {
+                                fx: h.intrinsics.fx,
+                                fy: h.intrinsics.fy,
+                                cx: h.intrinsics.cx,
+                                cy: h.intrinsics.cy,
+                            };
+                            let pixel = estimate.zip(pose).and_then(|(p, pose)| {
+                                reacquire::project_into_frame(&p, &pose, &camera, h.width as usize, h.height as usize)
+                            });
+                            match pixel {
+                                Some(px) => tracing::info!(
+                                    goal = g.goal_id,
+                                    u = px[0],
+                                    v = px[1],
+                                    "re-acquired the target from the lifter's last 3D point"
+                                ),
+                                None if !waiting_logged => {
+                                    waiting_logged = true;
+                                    tracing::warn!(
+                                        goal = g.goal_id,
+                                        "the goal is older than this instance: waiting for the lifter's last 3D point to re-acquire the target"
+                                    );
+                                }
+                                None => {}
+                            }
+                            pixel
+                        };
+                        // Nothing to track from yet: publish nothing, the servo holds.
+                        let Some(click) = start else {
+                            return Ok(());
+                        };
                         tracker = Some(PointTracker::new(
                             gray,
                             click,

@@ -67,6 +67,11 @@ fn run(args: Args) -> Result<()> {
     let mut ticks: u64 = 0;
     // The trace of the newest target: each command carries the stamps of the frame it acts on.
     let mut target_trace = shm_types::LatencyTrace::default();
+    // A goal sent before this process started belongs to a servo that died mid-task: moving
+    // the robot again on it, from a fresh look-around and without anyone asking, is not safe,
+    // so it is reported failed and the robot stays still until a new goal comes.
+    let started_ns = monotonic_ns();
+    let mut abandoned_goal = 0;
     stage.run_fallible(&[], &[period], |_wake: Wake, stats| -> Result<()> {
         let started = std::time::Instant::now();
         let now = monotonic_ns();
@@ -79,7 +84,31 @@ fn run(args: Args) -> Result<()> {
         };
         let joints = svm_state::joints(&state.position);
         if let Some(g) = goals.latest()? {
-            if g.goal_id != task.goal_id() {
+            if g.goal_id != 0
+                && g.goal_id != task.goal_id()
+                && g.goal_id != abandoned_goal
+                && g.stamp_ns < started_ns
+            {
+                abandoned_goal = g.goal_id;
+                tracing::warn!(
+                    goal = g.goal_id,
+                    "the goal predates this servo (restarted): abandoned, holding the robot still"
+                );
+                commands.publish(|c| {
+                    c.stamp_ns = now;
+                    c.valid_until_ns = now + (params.command_validity_s * 1e9) as u64;
+                    c.goal_id = g.goal_id;
+                })?;
+                status.publish(|s| {
+                    s.goal_id = g.goal_id;
+                    s.stamp_ns = now;
+                    s.phase = TaskPhase::Failed as u32;
+                    s.remaining_error_m = f64::NAN;
+                    s.reason = Text64::new("servo restarted: goal abandoned, send it again");
+                })?;
+                return Ok(());
+            }
+            if g.goal_id != task.goal_id() && g.goal_id != abandoned_goal {
                 tracing::info!(goal = g.goal_id, "new goal");
                 task.set_goal(&g, now, &kinematics, &joints);
                 target_trace = shm_types::LatencyTrace::default();

@@ -16,8 +16,12 @@ use crate::pbvs::{clamp_to_joint_limits, servo_step, PbvsParams, ToolPoint};
 pub struct TaskParams {
     /// Zero velocity while the target is older than this (s).
     pub max_target_age_s: f64,
-    /// Fail when no valid target came for this long (s).
+    /// Fail when targets keep arriving but none was valid for this long (s): the track is lost.
     pub lost_timeout_s: f64,
+    /// Fail when no target at all arrived for this long (s). Shorter gaps are a perception
+    /// stage being restarted or swapped by the supervisor: the servo holds the robot still
+    /// (stale target) and resumes when targets return.
+    pub stall_timeout_s: f64,
     /// Look-around: amplitude (m) of the vertical and lateral tool motion.
     pub look_around_m: f64,
     /// Standoff in front of the target where the servo phase ends (m).
@@ -46,6 +50,7 @@ impl Default for TaskParams {
         Self {
             max_target_age_s: 0.5,
             lost_timeout_s: 3.0,
+            stall_timeout_s: 12.0,
             look_around_m: 0.015,
             push_standoff_m: 0.04,
             grasp_standoff_m: 0.05,
@@ -104,6 +109,8 @@ pub struct Task {
     started_ns: u64,
     target: Option<(Point3<f64>, u64)>,
     last_valid_ns: u64,
+    /// Capture stamp of the newest target of this goal, valid or not.
+    last_any_ns: u64,
     approach: Vector3<f64>,
     settled_since: Option<u64>,
     reason: String,
@@ -125,6 +132,7 @@ impl Task {
             started_ns: 0,
             target: None,
             last_valid_ns: 0,
+            last_any_ns: 0,
             approach: Vector3::zeros(),
             settled_since: None,
             reason: String::new(),
@@ -167,6 +175,7 @@ impl Task {
         self.started_ns = now_ns;
         self.target = None;
         self.last_valid_ns = now_ns;
+        self.last_any_ns = now_ns;
         self.settled_since = None;
         self.reason.clear();
         self.committed = false;
@@ -178,6 +187,7 @@ impl Task {
         if self.goal.is_none() || t.goal_id != self.goal_id() {
             return;
         }
+        self.last_any_ns = self.last_any_ns.max(t.capture_ns);
         // The target went behind the gripper and could not be followed there: that is expected
         // at the end of an approach, so commit to the last estimate (the object is static in
         // odom) instead of holding; a lost or invalid target still holds the robot.
@@ -273,11 +283,13 @@ impl Task {
         let fresh_target = target
             .filter(|(_, stamp)| self.open_loop() || age(*stamp) <= self.params.max_target_age_s);
         // Open loop acts on its first estimate only, so it never waits for the tracker.
-        if !self.open_loop()
-            && matches!(self.step, Step::Servo | Step::LookAround { .. })
-            && age(self.last_valid_ns) > self.params.lost_timeout_s
-        {
-            self.fail("track lost: no valid target");
+        if !self.open_loop() && matches!(self.step, Step::Servo | Step::LookAround { .. }) {
+            let flowing = age(self.last_any_ns) <= self.params.max_target_age_s;
+            if flowing && age(self.last_valid_ns) > self.params.lost_timeout_s {
+                self.fail("track lost: no valid target");
+            } else if age(self.last_any_ns) > self.params.stall_timeout_s {
+                self.fail("perception stalled: no target arrived");
+            }
         }
 
         match self.step {
@@ -537,6 +549,62 @@ mod tests {
         });
         let out = task.step(700_000_000, &k, &j, false, 0.01);
         assert!(!out.holding && out.velocity.iter().any(|v| v.abs() > 1e-4));
+    }
+
+    #[test]
+    fn a_silent_perception_holds_longer_than_a_lost_track() {
+        let k = kin();
+        let params = TaskParams {
+            look_around_m: 0.0,
+            ..TaskParams::default()
+        };
+        let j = StretchJoints {
+            lift: 0.6,
+            arm: 0.2,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 1,
+            interaction: INTERACTION_GRASP,
+            ..TaskGoal::default()
+        };
+        let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
+        let valid = PointTarget {
+            goal_id: 1,
+            capture_ns: 1_000_000,
+            status: TargetStatus::Valid as u32,
+            point_odom: p.coords.into(),
+            ..PointTarget::default()
+        };
+        let s = 1_000_000_000u64;
+        // No target at all for 5 s (a stage being restarted): holding, not failed.
+        // Through the (zero-amplitude) look-around into the servo phase.
+        let into_servo = |task: &mut Task| {
+            task.set_goal(&goal, 0, &k, &j);
+            task.on_target(&valid);
+            for i in 0..8 {
+                task.step(10_000_000 + i * 10_000_000, &k, &j, false, 0.01);
+            }
+        };
+        let mut silent = Task::new(params, PbvsParams::default());
+        into_servo(&mut silent);
+        let out = silent.step(5 * s, &k, &j, false, 0.01);
+        assert!(out.holding && out.phase == TaskPhase::Servo, "{out:?}");
+        // ... until the stall timeout.
+        let out = silent.step(13 * s, &k, &j, false, 0.01);
+        assert_eq!(out.phase, TaskPhase::Failed, "{out:?}");
+        assert!(out.reason.contains("stalled"), "{out:?}");
+        // Targets arriving, but lost, for over 3 s: the track is lost.
+        let mut lost = Task::new(params, PbvsParams::default());
+        into_servo(&mut lost);
+        lost.on_target(&PointTarget {
+            capture_ns: 4 * s,
+            status: TargetStatus::Lost as u32,
+            ..valid
+        });
+        let out = lost.step(4 * s + 1000, &k, &j, false, 0.01);
+        assert_eq!(out.phase, TaskPhase::Failed, "{out:?}");
+        assert!(out.reason.contains("track lost"), "{out:?}");
     }
 
     #[test]

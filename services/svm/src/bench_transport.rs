@@ -372,6 +372,7 @@ impl IceoryxDomain {
             prefix: tag.to_string(),
             domain: format!("{tag}_"),
             iceoryx2_config: None,
+            start: svm_stage::StartMode::Active,
         };
         let config = svm_stage::iceoryx_config(&endpoint.domain, None)?;
         let node = NodeBuilder::new()

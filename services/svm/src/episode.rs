@@ -20,8 +20,11 @@ use svm_sim::{Contact, GripperModel, Interaction, SceneSpec, TaskFamily, World};
 use svm_stage::{Flow, Stage, Wake};
 
 use crate::bench_pipeline::{cpu_seconds, Telemetry};
+use crate::faults::{Fault, FaultAction, FaultRecord, SafetyReport, SeenCommand};
 use crate::picture::{contact_sheet, Snapshot};
-use crate::pipeline::{Endpoint, ExtraArgs, Pipeline, PipelineConfig, PrivateDomain};
+use crate::pipeline::{
+    Endpoint, ExtraArgs, Pipeline, PipelineConfig, PrivateDomain, StageLogs, SupervisorEvent,
+};
 
 /// The methods of the paper's Table I.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -55,7 +58,9 @@ pub struct EpisodeOptions {
     pub method: Method,
     pub out: PathBuf,
     pub timeout_s: f64,
-    pub log_stages: bool,
+    pub log_stages: StageLogs,
+    /// Faults to inject during the servo phase.
+    pub faults: Vec<Fault>,
     /// Record every camera frame and robot state into this folder (`svm record`).
     pub record: Option<PathBuf>,
     /// Collect the servo's commands, the stages' heartbeats and their CPU time
@@ -104,6 +109,12 @@ pub struct EpisodeResult {
     /// Semantic tasks: the detector's outputs during the episode.
     pub detector: Option<DetectorHits>,
     pub stage_pids: Vec<(String, u32)>,
+    /// The injected faults and what followed each.
+    pub faults: Vec<FaultRecord>,
+    /// Stale-target commands, command and pixel gaps, missed control periods.
+    pub safety: SafetyReport,
+    /// What the supervisor did (restarts, hangs, swaps).
+    pub supervision: Vec<SupervisorEvent>,
     #[serde(skip)]
     pub telemetry: Option<Telemetry>,
 }
@@ -167,6 +178,7 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
         prefix: tag.clone(),
         domain: format!("{tag}_"),
         iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
+        start: svm_stage::StartMode::Active,
     };
     let mut extra = ExtraArgs::new();
     extra.insert(
@@ -196,19 +208,53 @@ pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
     // Declared before the pipeline, so that it is removed after every process of it stopped,
     // on the error paths too.
     let _domain_guard = PrivateDomain(endpoint.clone());
-    let result = {
+    let servo = ServoLimits::of(&config);
+    // The block's pipeline stops before the domain guard removes the domain.
+    {
         let mut pipeline = Pipeline::start(&config, &endpoint, &extra, opts.log_stages)?;
         pipeline.wait_ready(Duration::from_secs_f64(config.pipeline.startup_timeout_s))?;
         let pids: Vec<(String, u32)> = pipeline
-            .stages
-            .iter()
-            .map(|s| (s.name.clone(), s.pid))
+            .report()
+            .into_iter()
+            .map(|s| (s.name, s.pid))
             .collect();
-        let outcome = drive(opts, &endpoint, &truth_world, pids);
+        let outcome = drive(opts, &endpoint, &truth_world, pids, &pipeline, servo);
+        let events = pipeline.drain_events();
         pipeline.stop();
-        outcome
-    };
-    result
+        outcome.map(|mut r| {
+            r.supervision = events;
+            r
+        })
+    }
+}
+
+/// The servo's rate and target-age limit, from its arguments in the config.
+#[derive(Clone, Copy, Debug)]
+struct ServoLimits {
+    period_ns: u64,
+    max_target_age_s: f64,
+}
+
+impl ServoLimits {
+    fn of(config: &PipelineConfig) -> Self {
+        let arg = |flag: &str| {
+            let servo = config.stages.iter().find(|s| s.name == "servo")?;
+            let i = servo.args.iter().position(|a| a == flag)?;
+            servo.args.get(i + 1)?.parse::<f64>().ok()
+        };
+        let rate = arg("--rate-hz").unwrap_or(100.0);
+        Self {
+            period_ns: (1e9 / rate) as u64,
+            max_target_age_s: arg("--max-target-age-s").unwrap_or(0.5),
+        }
+    }
+}
+
+/// A fault waiting for its time, or injected and waiting for its outcome.
+struct PendingFault {
+    fault: Fault,
+    record: Option<FaultRecord>,
+    swap_answer: Option<crossbeam_channel::Receiver<Result<String, String>>>,
 }
 
 fn drive(
@@ -216,6 +262,8 @@ fn drive(
     endpoint: &Endpoint,
     world: &World,
     pids: Vec<(String, u32)>,
+    pipeline: &Pipeline,
+    servo: ServoLimits,
 ) -> anyhow::Result<EpisodeResult> {
     let mut stage = Stage::start(endpoint.config("evaluator", "sim"))?;
     let names = stage.names().clone();
@@ -275,6 +323,28 @@ fn drive(
     let started = Instant::now();
     let mut done_at: Option<Instant> = None;
     let mut failure: Option<anyhow::Error> = None;
+    // Faults, and the streams their effects are read from.
+    let mut pending: Vec<PendingFault> = opts
+        .faults
+        .iter()
+        .map(|f| PendingFault {
+            fault: f.clone(),
+            record: None,
+            swap_answer: None,
+        })
+        .collect();
+    let mut servo_since: Option<Instant> = None;
+    let mut seen_commands: Vec<SeenCommand> = Vec::new();
+    let mut pixel_stamps: Vec<u64> = Vec::new();
+    let mut pixel_frames = std::collections::HashSet::new();
+    let mut duplicate_pixels = 0u64;
+    // (stamp, phase) at every phase change the servo reported.
+    let mut phase_marks: Vec<(u64, TaskPhase)> = Vec::new();
+    let mut goal_stamp_ns = 0u64;
+    let mut end_stamp_ns = 0u64;
+    // A killed servo: when, and when the robot then reported its deadline stop.
+    let mut servo_killed_at: Option<u64> = None;
+    let mut robot_stopped_at: Option<u64> = None;
 
     let inputs = [
         frames.listener(),
@@ -285,15 +355,34 @@ fn drive(
     ];
     stage.run(&inputs, &[Duration::from_millis(100)], |wake, _| {
         let step = (|| -> anyhow::Result<Flow> {
-            if let Some(t) = telemetry.as_mut() {
-                // From the goal to the end only: the stages' start-up is not the pipeline's
-                // steady state.
-                if goal_sent.is_some() && terminal.is_none() {
-                    commands.drain(|c| t.commands.push(*c))?;
-                } else {
-                    commands.drain(|_| {})?;
+            // From the goal to the end only: the stages' start-up is not the pipeline's
+            // steady state.
+            let measuring = goal_sent.is_some() && terminal.is_none();
+            commands.drain(|c| {
+                if !measuring {
+                    return;
                 }
+                seen_commands.push(SeenCommand {
+                    stamp_ns: c.stamp_ns,
+                    target_capture_ns: c.trace.capture_ns,
+                    moving: c.velocity.iter().any(|v| v.abs() > 1e-9),
+                });
+                if let Some(t) = telemetry.as_mut() {
+                    t.commands.push(*c);
+                }
+            })?;
+            if recorder.is_none() {
+                states.drain(|s| {
+                    if servo_killed_at.is_some()
+                        && robot_stopped_at.is_none()
+                        && s.flags & shm_types::ROBOT_FLAG_DEADLINE_STOP != 0
+                        && s.velocity.iter().all(|v| v.abs() < 1e-9)
+                    {
+                        robot_stopped_at = Some(s.stamp_ns);
+                    }
+                })?;
             }
+            inject_faults(&mut pending, servo_since, pipeline, &mut servo_killed_at)?;
             match wake {
                 Wake::Input(2) => {
                     if let Some(t) = truths.latest()? {
@@ -302,6 +391,12 @@ fn drive(
                 }
                 Wake::Input(3) => {
                     pixels.drain(|p| {
+                        if goal_sent.is_some() && terminal.is_none() {
+                            pixel_stamps.push(p.trace.localized_ns);
+                            if !pixel_frames.insert(p.frame_sequence) {
+                                duplicate_pixels += 1;
+                            }
+                        }
                         latest_pixel = Some(*p);
                         if p.source == PixelSource::Detector as u32 {
                             fresh_pixel = Some(*p);
@@ -378,6 +473,7 @@ fn drive(
                         };
                         goals.publish(|g| *g = goal)?;
                         goal_sent = Some((goal, Instant::now()));
+                        goal_stamp_ns = goal.stamp_ns;
                         if telemetry.is_some() {
                             cpu_at_goal = pids
                                 .iter()
@@ -419,7 +515,11 @@ fn drive(
                     if let (Some(s), Some((goal, sent))) = (newest, goal_sent) {
                         if s.goal_id == goal.goal_id {
                             let phase = phase_of(s.phase);
+                            if phase == TaskPhase::Servo && servo_since.is_none() {
+                                servo_since = Some(Instant::now());
+                            }
                             if phase != last_phase {
+                                phase_marks.push((s.stamp_ns, phase));
                                 phases.push(PhaseMark {
                                     phase: phase_name(phase).into(),
                                     t_s: sent.elapsed().as_secs_f64(),
@@ -435,6 +535,7 @@ fn drive(
                                     sent.elapsed().as_secs_f64(),
                                 ));
                                 done_at = Some(Instant::now());
+                                end_stamp_ns = s.stamp_ns;
                             }
                         }
                     }
@@ -462,6 +563,49 @@ fn drive(
     if let Some(e) = failure {
         return Err(e);
     }
+    if end_stamp_ns == 0 {
+        end_stamp_ns = monotonic_ns();
+    }
+    let safety = SafetyReport {
+        duplicate_pixels,
+        ..safety_report(
+            &seen_commands,
+            &pixel_stamps,
+            &phase_marks,
+            (goal_stamp_ns, end_stamp_ns),
+            servo,
+        )
+    };
+    let faults: Vec<FaultRecord> = pending
+        .into_iter()
+        .map(|p| {
+            let mut record = p.record.unwrap_or_else(|| FaultRecord {
+                fault: describe_fault(&p.fault),
+                outcome: "not injected: the servo phase did not last long enough".into(),
+                ..FaultRecord::default()
+            });
+            if record.at_ns > 0 {
+                // The window after the fault: 3 s, or up to the end of the episode.
+                let to = (record.at_ns + 3_000_000_000).min(end_stamp_ns.max(record.at_ns));
+                let command_stamps: Vec<u64> = seen_commands.iter().map(|c| c.stamp_ns).collect();
+                record.pixel_gap_ms =
+                    crate::faults::longest_gap_ms(&pixel_stamps, record.at_ns, to);
+                record.command_gap_ms =
+                    crate::faults::longest_gap_ms(&command_stamps, record.at_ns, to);
+                record.missed_periods = crate::faults::missed_periods(
+                    &command_stamps,
+                    record.at_ns,
+                    to,
+                    servo.period_ns,
+                );
+                if p.fault.stage == "servo" && p.fault.action == FaultAction::Kill {
+                    record.robot_stopped_after_ms =
+                        robot_stopped_at.map(|t| t.saturating_sub(record.at_ns) as f64 * 1e-6);
+                }
+            }
+            record
+        })
+        .collect();
     if let Some(t) = telemetry.as_mut() {
         t.window_s = goal_sent.map_or(0.0, |(_, sent)| {
             done_at
@@ -552,8 +696,126 @@ fn drive(
         frames_seen,
         detector: detector_hits,
         stage_pids: pids,
+        faults,
+        safety,
+        supervision: Vec::new(),
         telemetry,
     })
+}
+
+fn describe_fault(f: &Fault) -> String {
+    match &f.action {
+        FaultAction::Kill => format!("kill:{}@{}", f.stage, f.after_servo_s),
+        FaultAction::Hang => format!("hang:{}@{}", f.stage, f.after_servo_s),
+        FaultAction::Mark => format!("mark:{}@{}", f.stage, f.after_servo_s),
+        FaultAction::Swap { backend, settings } => {
+            let mut target = backend.clone();
+            for (k, v) in settings {
+                target.push_str(&format!(",{k}={v}"));
+            }
+            format!("swap:{}={target}@{}", f.stage, f.after_servo_s)
+        }
+    }
+}
+
+/// Injects the faults whose time has come and collects swap answers.
+fn inject_faults(
+    pending: &mut [PendingFault],
+    servo_since: Option<Instant>,
+    pipeline: &Pipeline,
+    servo_killed_at: &mut Option<u64>,
+) -> anyhow::Result<()> {
+    let Some(since) = servo_since else {
+        return Ok(());
+    };
+    for p in pending.iter_mut() {
+        if let (Some(answer), Some(record)) = (&p.swap_answer, p.record.as_mut()) {
+            if let Ok(result) = answer.try_recv() {
+                record.outcome = match result {
+                    Ok(m) => m,
+                    Err(e) => format!("swap failed: {e}"),
+                };
+                p.swap_answer = None;
+            }
+        }
+        if p.record.is_some() || since.elapsed().as_secs_f64() < p.fault.after_servo_s {
+            continue;
+        }
+        let at_ns = monotonic_ns();
+        let mut record = FaultRecord {
+            fault: describe_fault(&p.fault),
+            at_ns,
+            ..FaultRecord::default()
+        };
+        match &p.fault.action {
+            FaultAction::Kill | FaultAction::Hang => match pipeline.pid_of(&p.fault.stage) {
+                Some(pid) => {
+                    let signal = if p.fault.action == FaultAction::Kill {
+                        libc::SIGKILL
+                    } else {
+                        libc::SIGSTOP
+                    };
+                    // SAFETY: a signal to the stage process this episode's supervisor
+                    // started (its PID from the supervisor's own report).
+                    unsafe { libc::kill(pid as i32, signal) };
+                    record.pid = pid;
+                    record.outcome = "injected".into();
+                    if p.fault.stage == "servo" && signal == libc::SIGKILL {
+                        *servo_killed_at = Some(at_ns);
+                    }
+                }
+                None => record.outcome = format!("no running instance of `{}`", p.fault.stage),
+            },
+            FaultAction::Swap { backend, settings } => {
+                p.swap_answer = Some(pipeline.swap_async(&p.fault.stage, backend, settings));
+                record.outcome = "swap requested".into();
+            }
+            FaultAction::Mark => record.outcome = "reference window, nothing injected".into(),
+        }
+        p.record = Some(record);
+    }
+    Ok(())
+}
+
+/// The episode's safety figures from what the evaluator saw.
+fn safety_report(
+    commands: &[SeenCommand],
+    pixel_stamps: &[u64],
+    phase_marks: &[(u64, TaskPhase)],
+    (from, to): (u64, u64),
+    servo: ServoLimits,
+) -> SafetyReport {
+    let phase_at = |t: u64| {
+        phase_marks
+            .iter()
+            .take_while(|(stamp, _)| *stamp <= t)
+            .last()
+            .map(|(_, p)| *p)
+            .unwrap_or(TaskPhase::Idle)
+    };
+    let (servo_commands, moving_on_stale_target, max_target_age_moving_s) =
+        crate::faults::stale_commands(
+            commands,
+            |t| phase_at(t) == TaskPhase::Servo,
+            servo.max_target_age_s,
+            servo.period_ns,
+        );
+    let command_stamps: Vec<u64> = commands.iter().map(|c| c.stamp_ns).collect();
+    // The first command comes a period after the goal at the earliest.
+    let first = command_stamps.first().copied().unwrap_or(from);
+    SafetyReport {
+        servo_commands,
+        moving_on_stale_target,
+        max_target_age_moving_s,
+        longest_command_gap_ms: crate::faults::longest_gap_ms(&command_stamps, first, to),
+        longest_pixel_gap_ms: crate::faults::longest_gap_ms(
+            pixel_stamps,
+            pixel_stamps.first().copied().unwrap_or(from),
+            to,
+        ),
+        missed_periods: crate::faults::missed_periods(&command_stamps, first, to, servo.period_ns),
+        duplicate_pixels: 0,
+    }
 }
 
 pub fn method_name(m: Method) -> &'static str {

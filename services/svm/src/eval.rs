@@ -197,7 +197,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
                     method,
                     out: pictures.clone(),
                     timeout_s: opts.timeout_s,
-                    log_stages: false,
+                    log_stages: crate::pipeline::StageLogs::Quiet,
+                    faults: Vec::new(),
                     record: None,
                     telemetry: false,
                 })

@@ -11,7 +11,8 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use svm::episode::{run_episode, EpisodeOptions, Method};
-use svm::pipeline::{ExtraArgs, Pipeline, PipelineConfig};
+use svm::pipeline::{ExtraArgs, Pipeline, PipelineConfig, StageLogs};
+use svm::supervisor::{pidfile, request, response_rows, swap_request};
 use svm_kinematics::StretchKinematics;
 use svm_sim::export;
 use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World};
@@ -40,17 +41,32 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Stop a pipeline started by `svm up`.
+    /// Stop a pipeline started by `svm up` (asks its supervisor over iceoryx2).
     Down {
         #[arg(long)]
         config: Option<PathBuf>,
     },
-    /// Per stage: name, backend, pid, state, message rate and processing time.
+    /// Per stage: name, backend, pid, state, restarts, the supervisor's last event, message
+    /// rate and processing time.
     Status {
         #[arg(long)]
         config: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+    },
+    /// Hot-swap a stage of a running pipeline, make-before-break: the new instance warms up
+    /// on live inputs without publishing, then takes over; if it fails, the old one keeps
+    /// running.
+    Swap {
+        /// camera, inpainter, perception or lifter.
+        stage: String,
+        /// The new backend, e.g. `passthrough` or `tracker:klt`.
+        backend: String,
+        /// `key=value`: the stage's `--key value` (replaced or added), or one of its `files`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        settings: Vec<String>,
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Record an episode: every camera frame (PNG, 16-bit PNG depth) and robot state with
     /// its stamps and intrinsics, for the camera's `replay` backend.
@@ -96,9 +112,14 @@ struct EpisodeArgs {
     scenes: Option<PathBuf>,
     #[arg(long, default_value_t = 90.0)]
     timeout_s: f64,
-    /// Forward the stages' logs to stderr.
+    /// Forward the stages' and the supervisor's logs to stderr.
     #[arg(long)]
     verbose: bool,
+    /// Inject a fault during the servo phase (repeatable): kill:STAGE@SECONDS (SIGKILL),
+    /// hang:STAGE@SECONDS (SIGSTOP) or swap:STAGE=BACKEND[,key=value…]@SECONDS, seconds after
+    /// the servo phase began. The result's `faults` and `safety` say what followed.
+    #[arg(long = "fault", value_name = "FAULT")]
+    faults: Vec<svm::faults::Fault>,
 }
 
 #[derive(Subcommand)]
@@ -216,6 +237,20 @@ enum BenchCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// What a hot swap and a restart cost the running pipeline: per event (none, inpainter
+    /// and perception swaps, inpainter and perception restarts), the longest gap in
+    /// perception/pixel and robot/command and the servo's missed control periods.
+    Swap {
+        #[arg(long, default_value = "book-push")]
+        task: String,
+        #[arg(long, default_value_t = 2)]
+        seed: u64,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write swap.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// The receiving side of `svm bench transport` (started by it).
     #[command(hide = true)]
     TransportPeer {
@@ -238,6 +273,12 @@ fn main() {
         Command::Up { config, task, seed } => up(config, &task, seed),
         Command::Down { config } => down(config),
         Command::Status { config, json } => status(config, json),
+        Command::Swap {
+            stage,
+            backend,
+            settings,
+            config,
+        } => swap(config, &stage, &backend, &settings),
         Command::Run { episode, out } => run(episode, out, None),
         Command::Record { episode, out } => run(episode, out.clone(), Some(out)),
         Command::Eval(args) => eval(args),
@@ -289,6 +330,12 @@ fn main() {
             config,
             out,
         }) => bench_pipeline(seconds, &task, seed, config, out.as_deref()),
+        Command::Bench(BenchCommand::Swap {
+            task,
+            seed,
+            config,
+            out,
+        }) => bench_swap(&task, seed, config, out.as_deref()),
         Command::Bench(BenchCommand::TransportPeer {
             transport,
             size,
@@ -307,10 +354,6 @@ fn pipeline_config(path: Option<PathBuf>) -> Result<(PathBuf, PipelineConfig)> {
     let path = path.unwrap_or_else(svm::episode::default_config);
     let config = PipelineConfig::load(&path)?;
     Ok((path, config))
-}
-
-fn pidfile(prefix: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("svm-{prefix}.pid"))
 }
 
 fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
@@ -342,7 +385,7 @@ fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
             seed.to_string(),
         ],
     );
-    let mut pipeline = Pipeline::start(&config, &config.endpoint(), &extra, true)?;
+    let mut pipeline = Pipeline::start(&config, &config.endpoint(), &extra, StageLogs::Forward)?;
     pipeline.wait_ready(std::time::Duration::from_secs_f64(
         config.pipeline.startup_timeout_s,
     ))?;
@@ -351,94 +394,136 @@ fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
     eprintln!(
         "svm: pipeline `{prefix}` up from {} ({} stages); Ctrl-C or `svm down` stops it",
         path.display(),
-        pipeline.stages.len()
+        config.stages.len()
     );
-    for s in &pipeline.stages {
-        eprintln!("svm:   {:<10} {:<12} pid {}", s.name, s.backend, s.pid);
+    for s in pipeline.report() {
+        eprintln!("svm:   {:<10} {:<14} pid {}", s.name, s.backend, s.pid);
     }
-    let mut exited = None;
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-        if let Some(svm::pipeline::ChildEvent::Exited { stage, pid, status }) =
-            pipeline.next_event(std::time::Duration::from_millis(200))
-        {
-            exited = Some(format!("stage `{stage}` (pid {pid}) exited: {status}"));
-            break;
-        }
+    // The supervisor thread restarts, swaps and logs; this one waits for a stop.
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) && pipeline.is_running() {
+        let _ = pipeline.next_event(std::time::Duration::from_millis(200));
     }
     eprintln!("svm: stopping the pipeline");
     pipeline.stop();
     let _ = std::fs::remove_file(&pid_path);
-    match exited {
-        Some(e) => bail!(
-            "{e}; the pipeline was stopped (restart policies come with the supervision issue)"
-        ),
-        None => Ok(()),
-    }
+    Ok(())
 }
 
 fn down(config: Option<PathBuf>) -> Result<()> {
     let (_, config) = pipeline_config(config)?;
-    let pid_path = pidfile(&config.pipeline.prefix);
-    let text = std::fs::read_to_string(&pid_path).with_context(|| {
-        format!(
-            "no pipeline `{}` is up ({} is missing)",
-            config.pipeline.prefix,
-            pid_path.display()
-        )
-    })?;
-    let pid: i32 = text
-        .trim()
-        .parse()
-        .with_context(|| format!("{} holds no pid", pid_path.display()))?;
-    // SAFETY: SIGTERM to the supervisor recorded in our own pidfile.
-    if unsafe { libc::kill(pid, libc::SIGTERM) } != 0 {
-        let _ = std::fs::remove_file(&pid_path);
-        bail!(
-            "the supervisor (pid {pid}) is not running; removed the stale {}",
-            pid_path.display()
-        );
-    }
-    for _ in 0..100 {
-        // SAFETY: signal 0 only checks that the process exists.
-        if unsafe { libc::kill(pid, 0) } != 0 {
-            println!("pipeline `{}` is down", config.pipeline.prefix);
+    let prefix = config.pipeline.prefix.clone();
+    let stop = shm_types::ControlRequest {
+        kind: shm_types::CONTROL_STOP,
+        ..Default::default()
+    };
+    let response = request(&config.endpoint(), &stop, std::time::Duration::from_secs(5))?;
+    let pid = response.supervisor_pid;
+    let pid_path = pidfile(&prefix);
+    // The supervisor stops every stage (up to 5 s each for SIGTERM), removes its pidfile and
+    // exits (or is a zombie until its parent reaps it).
+    for _ in 0..150 {
+        if !pid_path.exists() || !process_running(pid) {
+            println!("pipeline `{prefix}` is down");
             return Ok(());
         }
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
-    bail!("the supervisor (pid {pid}) did not stop within 10 s")
+    bail!("the supervisor (pid {pid}) did not stop within 15 s")
+}
+
+/// Whether `pid` runs (a zombie has ended).
+fn process_running(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => stat
+            .rfind(')')
+            .and_then(|i| stat[i + 1..].split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X"),
+        Err(_) => false,
+    }
+}
+
+fn swap(config: Option<PathBuf>, stage: &str, backend: &str, settings: &[String]) -> Result<()> {
+    let (_, config) = pipeline_config(config)?;
+    let index = config.stages.iter().position(|s| s.name == stage);
+    let warmup = config
+        .supervision(index.unwrap_or(usize::MAX))
+        .warmup_timeout_s;
+    let swap = swap_request(stage, backend, settings).map_err(|e| anyhow::anyhow!(e))?;
+    let response = request(
+        &config.endpoint(),
+        &swap,
+        std::time::Duration::from_secs_f64(warmup + 15.0),
+    )?;
+    if response.ok != 1 {
+        bail!(
+            "swap of `{stage}` refused or failed: {}",
+            response.message.as_str()
+        );
+    }
+    println!("{}", response.message.as_str());
+    Ok(())
 }
 
 fn status(config: Option<PathBuf>, json: bool) -> Result<()> {
     let (_, config) = pipeline_config(config)?;
-    let stages = svm::status::observe(&config.endpoint(), std::time::Duration::from_millis(1200))?;
+    let mut stages =
+        svm::status::observe(&config.endpoint(), std::time::Duration::from_millis(1200))?;
+    let ask = shm_types::ControlRequest {
+        kind: shm_types::CONTROL_STATUS,
+        ..Default::default()
+    };
+    let supervised = request(&config.endpoint(), &ask, std::time::Duration::from_secs(2));
+    let supervisor_note = match &supervised {
+        Ok(r) => {
+            svm::status::merge(&mut stages, &response_rows(r));
+            format!("supervisor pid {}", r.supervisor_pid)
+        }
+        Err(e) => format!("{e:#}"),
+    };
     if json {
         println!("{}", serde_json::to_string_pretty(&stages)?);
         return Ok(());
     }
     if stages.is_empty() {
         println!(
-            "no stage of pipeline `{}` is sending heartbeats",
+            "no stage of pipeline `{}` is sending heartbeats; {supervisor_note}",
             config.pipeline.prefix
         );
         return Ok(());
     }
+    println!("pipeline `{}`: {supervisor_note}", config.pipeline.prefix);
     println!(
-        "{:<11} {:<12} {:>8} {:<9} {:>8} {:>9} {:>9} {:>8}",
-        "stage", "backend", "pid", "state", "rate Hz", "p50 µs", "p99 µs", "dropped"
+        "{:<11} {:<14} {:>8} {:<11} {:>8} {:>8} {:>9} {:>9} {:>8}",
+        "stage", "backend", "pid", "state", "restarts", "rate Hz", "p50 µs", "p99 µs", "dropped"
     );
-    for s in stages {
+    for s in &stages {
+        let state = match &s.supervision {
+            Some(sup) if sup != "running" => sup.clone(),
+            _ => s.state.clone(),
+        };
         println!(
-            "{:<11} {:<12} {:>8} {:<9} {:>8.1} {:>9.0} {:>9.0} {:>8}",
+            "{:<11} {:<14} {:>8} {:<11} {:>8} {:>8.1} {:>9.0} {:>9.0} {:>8}",
             s.name,
             s.backend,
             s.pid,
-            s.state,
+            state,
+            s.restarts,
             s.rate_hz,
             s.processing_p50_us,
             s.processing_p99_us,
             s.dropped
         );
+    }
+    let events: Vec<String> = stages
+        .iter()
+        .filter_map(|s| s.last_event.clone())
+        .filter(|e| !e.is_empty() && !e.contains(": started `"))
+        .collect();
+    if !events.is_empty() {
+        println!("last supervision events:");
+        for e in events {
+            println!("  {e}");
+        }
     }
     Ok(())
 }
@@ -452,6 +537,7 @@ fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()
         scenes,
         timeout_s,
         verbose,
+        faults,
     } = episode;
     let family: TaskFamily = task.parse()?;
     let method: Method = method.parse().map_err(|e: String| anyhow::anyhow!(e))?;
@@ -464,7 +550,12 @@ fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()
         method,
         out,
         timeout_s,
-        log_stages: verbose,
+        log_stages: if verbose {
+            StageLogs::Forward
+        } else {
+            StageLogs::Quiet
+        },
+        faults,
         record,
         telemetry: false,
     };
@@ -765,7 +856,8 @@ fn bench_pipeline(
             method: Method::Svm,
             out: pictures.clone(),
             timeout_s: 90.0,
-            log_stages: false,
+            log_stages: StageLogs::Quiet,
+            faults: Vec::new(),
             record: None,
             telemetry: true,
         };
@@ -796,6 +888,21 @@ fn bench_pipeline(
                 .collect::<Vec<_>>()
                 .join(", ")
         );
+    }
+    Ok(())
+}
+
+fn bench_swap(task: &str, seed: u64, config: Option<PathBuf>, out: Option<&Path>) -> Result<()> {
+    let family: TaskFamily = task.parse()?;
+    if family.semantic() {
+        bail!("svm bench swap needs a clicked-target task (the perception swap goes to tracker:klt); `{task}` is semantic");
+    }
+    let (config, _) = pipeline_config(config)?;
+    let rows = svm::bench_swap::run(&config, family, seed)?;
+    println!("{}", svm::bench_swap::markdown(&rows, family.name(), seed));
+    if let Some(dir) = out {
+        let path = svm::bench_swap::write_json(dir, &rows)?;
+        println!("wrote {}", path.display());
     }
     Ok(())
 }

@@ -1,18 +1,141 @@
-//! Starting and stopping a pipeline: every stage of a pipeline config as a child process,
-//! its log lines forwarded with the stage name, exits watched by one thread per child.
+//! Pipeline configs: the stages, their backends and arguments, and how the supervisor
+//! restarts them (`[supervision]` and each stage's `supervision = { … }`). The processes
+//! themselves are run by [`crate::supervisor`].
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, Sender};
-use serde::Deserialize;
-use shm_types::StageHealth;
-use svm_stage::Stage;
+use serde::{Deserialize, Serialize};
 pub use svm_stage::StageArgs as Endpoint;
+
+/// When the supervisor restarts a stage whose process ended.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Never: the stage stays down and the supervisor reports it.
+    Never,
+    /// After a crash (non-zero exit, a signal, or killed for a missed heartbeat).
+    OnFailure,
+    /// After any exit, a clean one too.
+    Always,
+}
+
+/// Supervision settings as written in a config: every key optional, so that a stage's
+/// table overrides only what it names.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisionSection {
+    pub restart: Option<RestartPolicy>,
+    /// First restart delay; it doubles with every restart inside the window.
+    pub backoff_initial_s: Option<f64>,
+    pub backoff_max_s: Option<f64>,
+    /// More restarts than this inside `restart_window_s` and the supervisor gives up.
+    pub max_restarts: Option<u32>,
+    pub restart_window_s: Option<f64>,
+    /// An instance that sent no heartbeat for this long is hung: SIGKILL, then the policy.
+    pub heartbeat_timeout_s: Option<f64>,
+    /// A hot swap's new instance must warm up within this long.
+    pub warmup_timeout_s: Option<f64>,
+    /// Input or tick events a new instance handles in standby before it takes over.
+    pub warmup_wakes: Option<u64>,
+}
+
+/// The supervision of one stage, defaults filled in.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Supervision {
+    pub restart: RestartPolicy,
+    pub backoff_initial_s: f64,
+    pub backoff_max_s: f64,
+    pub max_restarts: u32,
+    pub restart_window_s: f64,
+    pub heartbeat_timeout_s: f64,
+    pub warmup_timeout_s: f64,
+    pub warmup_wakes: u64,
+}
+
+impl Default for Supervision {
+    fn default() -> Self {
+        Self {
+            restart: RestartPolicy::OnFailure,
+            backoff_initial_s: 0.2,
+            backoff_max_s: 5.0,
+            max_restarts: 5,
+            restart_window_s: 60.0,
+            // Heartbeats come every 0.2 s; ten missed ones is a hang, not a slow frame.
+            heartbeat_timeout_s: 2.0,
+            warmup_timeout_s: 30.0,
+            warmup_wakes: 10,
+        }
+    }
+}
+
+impl Supervision {
+    /// `self` with the keys `section` sets.
+    pub fn with(mut self, section: &SupervisionSection) -> Self {
+        let SupervisionSection {
+            restart,
+            backoff_initial_s,
+            backoff_max_s,
+            max_restarts,
+            restart_window_s,
+            heartbeat_timeout_s,
+            warmup_timeout_s,
+            warmup_wakes,
+        } = section;
+        self.restart = restart.unwrap_or(self.restart);
+        self.backoff_initial_s = backoff_initial_s.unwrap_or(self.backoff_initial_s);
+        self.backoff_max_s = backoff_max_s.unwrap_or(self.backoff_max_s);
+        self.max_restarts = max_restarts.unwrap_or(self.max_restarts);
+        self.restart_window_s = restart_window_s.unwrap_or(self.restart_window_s);
+        self.heartbeat_timeout_s = heartbeat_timeout_s.unwrap_or(self.heartbeat_timeout_s);
+        self.warmup_timeout_s = warmup_timeout_s.unwrap_or(self.warmup_timeout_s);
+        self.warmup_wakes = warmup_wakes.unwrap_or(self.warmup_wakes);
+        self
+    }
+
+    /// The first key whose value is out of range, with the problem.
+    fn check(&self) -> Result<(), (&'static str, String)> {
+        let positive = [
+            ("backoff_initial_s", self.backoff_initial_s),
+            ("backoff_max_s", self.backoff_max_s),
+            ("restart_window_s", self.restart_window_s),
+            ("heartbeat_timeout_s", self.heartbeat_timeout_s),
+            ("warmup_timeout_s", self.warmup_timeout_s),
+        ];
+        for (key, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err((key, format!("{value} must be a positive number of seconds")));
+            }
+        }
+        if self.backoff_max_s < self.backoff_initial_s {
+            return Err((
+                "backoff_max_s",
+                format!(
+                    "{} is below backoff_initial_s {}",
+                    self.backoff_max_s, self.backoff_initial_s
+                ),
+            ));
+        }
+        if self.heartbeat_timeout_s < 0.5 {
+            return Err((
+                "heartbeat_timeout_s",
+                format!(
+                    "{} s is shorter than a few heartbeat periods (0.2 s each)",
+                    self.heartbeat_timeout_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The delay before restart number `n` (1-based) inside the window.
+    pub fn backoff(&self, n: u32) -> std::time::Duration {
+        let factor = 2f64.powi(n.saturating_sub(1).min(30) as i32);
+        std::time::Duration::from_secs_f64(
+            (self.backoff_initial_s * factor).min(self.backoff_max_s),
+        )
+    }
+}
 
 /// `[pipeline]` of a pipeline config.
 #[derive(Clone, Debug, Deserialize)]
@@ -28,6 +151,10 @@ pub struct PipelineSection {
     #[serde(default = "default_startup_timeout")]
     pub startup_timeout_s: f64,
 }
+
+/// Stages the supervisor can hot-swap. The servo and the robot hold the episode's state
+/// (task phase, odometry), so a second instance of them would not be interchangeable.
+pub const SWAPPABLE: [&str; 4] = ["camera", "inpainter", "perception", "lifter"];
 
 fn default_startup_timeout() -> f64 {
     20.0
@@ -46,6 +173,38 @@ pub struct StageSection {
     /// "detectors/sim.toml" }` passes `--detector <config dir>/detectors/sim.toml`.
     #[serde(default)]
     pub files: BTreeMap<String, PathBuf>,
+    /// Overrides of `[supervision]` for this stage.
+    #[serde(default)]
+    pub supervision: SupervisionSection,
+}
+
+impl StageSection {
+    /// Applies `key=value` settings of `svm swap --set`: a key of `files` replaces that file;
+    /// otherwise `--key value` in `args` is replaced, or appended when absent.
+    pub fn apply_settings(&mut self, settings: &[(String, String)]) {
+        for (key, value) in settings {
+            if let Some(file) = self.files.get_mut(key) {
+                *file = PathBuf::from(value);
+                continue;
+            }
+            let flag = format!("--{key}");
+            match self.args.iter().position(|a| *a == flag) {
+                Some(i)
+                    if self
+                        .args
+                        .get(i + 1)
+                        .is_some_and(|next| !next.starts_with("--")) =>
+                {
+                    self.args[i + 1] = value.clone();
+                }
+                Some(i) => self.args.insert(i + 1, value.clone()),
+                None => {
+                    self.args.push(flag);
+                    self.args.push(value.clone());
+                }
+            }
+        }
+    }
 }
 
 /// A pipeline config file.
@@ -53,6 +212,9 @@ pub struct StageSection {
 #[serde(deny_unknown_fields)]
 pub struct PipelineConfig {
     pub pipeline: PipelineSection,
+    /// Supervision defaults of every stage.
+    #[serde(default)]
+    pub supervision: SupervisionSection,
     pub stages: Vec<StageSection>,
 }
 
@@ -98,6 +260,10 @@ pub enum PipelineError {
     },
     #[error("stage `{stage}` sent no heartbeat within {timeout_s} s")]
     NoHeartbeat { stage: String, timeout_s: f64 },
+    #[error("stage `{stage}` is down: {report}")]
+    GaveUp { stage: String, report: String },
+    #[error("the supervisor thread ended unexpectedly")]
+    SupervisorGone,
     #[error(transparent)]
     Stage(#[from] svm_stage::StageError),
 }
@@ -109,6 +275,16 @@ impl PipelineConfig {
             prefix: self.pipeline.prefix.clone(),
             domain: self.pipeline.domain.clone(),
             iceoryx2_config: self.pipeline.iceoryx2_config.clone(),
+            start: svm_stage::StartMode::Active,
+        }
+    }
+
+    /// The supervision of stage `index`: defaults, then `[supervision]`, then the stage's own.
+    pub fn supervision(&self, index: usize) -> Supervision {
+        let base = Supervision::default().with(&self.supervision);
+        match self.stages.get(index) {
+            Some(stage) => base.with(&stage.supervision),
+            None => base,
         }
     }
 
@@ -141,6 +317,9 @@ impl PipelineConfig {
             svm_stage::iceoryx_config(&config.pipeline.domain, Some(file))
                 .map_err(|e| invalid("pipeline.iceoryx2_config".into(), e.to_string()))?;
         }
+        if let Err((key, problem)) = Supervision::default().with(&config.supervision).check() {
+            return Err(invalid(format!("supervision.{key}"), problem));
+        }
         let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         for stage in &mut config.stages {
             for file in stage.files.values_mut() {
@@ -169,6 +348,9 @@ impl PipelineConfig {
                     ));
                 }
             }
+            if let Err((key, problem)) = Supervision::default().with(&stage.supervision).check() {
+                return Err(invalid(format!("stages[{i}].supervision.{key}"), problem));
+            }
             if seen.insert(stage.name.clone(), i).is_some() {
                 return Err(invalid(
                     format!("stages[{i}].name"),
@@ -196,272 +378,10 @@ pub fn resolve_binary(name: &str) -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(name))
 }
 
-/// Something that happened to a child.
-#[derive(Clone, Debug)]
-pub enum ChildEvent {
-    Exited {
-        stage: String,
-        pid: u32,
-        status: String,
-    },
-}
-
-/// A running stage process.
-#[derive(Clone, Debug)]
-pub struct StageProcess {
-    pub name: String,
-    pub backend: String,
-    pub pid: u32,
-}
-
-/// A running pipeline.
-pub struct Pipeline {
-    pub endpoint: Endpoint,
-    pub stages: Vec<StageProcess>,
-    events: Receiver<ChildEvent>,
-    exited: Vec<u32>,
-    last_lines: std::sync::Arc<std::sync::Mutex<BTreeMap<String, String>>>,
-}
+pub use crate::supervisor::{Pipeline, StageLogs, SupervisorEvent};
 
 /// Extra arguments per stage for one run (e.g. the robot's scene).
 pub type ExtraArgs = BTreeMap<String, Vec<String>>;
-
-impl Pipeline {
-    /// Starts every stage of `config` (in order) at `endpoint` (prefix, domain, iceoryx2
-    /// config), each with its `extra` arguments.
-    pub fn start(
-        config: &PipelineConfig,
-        endpoint: &Endpoint,
-        extra: &ExtraArgs,
-        log_to_stderr: bool,
-    ) -> Result<Self, PipelineError> {
-        let (tx, rx): (Sender<ChildEvent>, Receiver<ChildEvent>) = crossbeam_channel::unbounded();
-        let last_lines = std::sync::Arc::new(std::sync::Mutex::new(BTreeMap::new()));
-        let mut pipeline = Pipeline {
-            endpoint: endpoint.clone(),
-            stages: Vec::new(),
-            events: rx,
-            exited: Vec::new(),
-            last_lines: last_lines.clone(),
-        };
-        for stage in &config.stages {
-            let binary = resolve_binary(&stage.binary);
-            let mut command = Command::new(&binary);
-            command
-                .args([
-                    "--prefix",
-                    &endpoint.prefix,
-                    "--domain",
-                    &endpoint.domain,
-                    "--backend",
-                    &stage.backend,
-                ])
-                .args(
-                    endpoint
-                        .iceoryx2_config
-                        .iter()
-                        .flat_map(|f| [std::ffi::OsStr::new("--iceoryx2-config"), f.as_os_str()]),
-                )
-                .args(&stage.args)
-                .args(stage.files.iter().flat_map(|(flag, file)| {
-                    [
-                        std::ffi::OsString::from(format!("--{flag}")),
-                        file.clone().into_os_string(),
-                    ]
-                }))
-                .args(extra.get(&stage.name).into_iter().flatten())
-                .stdin(Stdio::null())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped());
-            // A stage must not outlive its supervisor: if `svm` is killed (even with SIGKILL),
-            // the kernel sends the stage SIGTERM and it stops the robot-facing loop cleanly.
-            // SAFETY: the closure runs in the child between fork and exec and only calls
-            // prctl, which is async-signal-safe.
-            unsafe {
-                command.pre_exec(|| {
-                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                        return Err(std::io::Error::last_os_error());
-                    }
-                    Ok(())
-                });
-            }
-            let mut child = match command.spawn() {
-                Ok(c) => c,
-                Err(source) => {
-                    pipeline.stop();
-                    return Err(PipelineError::Spawn {
-                        stage: stage.name.clone(),
-                        binary,
-                        source,
-                    });
-                }
-            };
-            let pid = child.id();
-            for pipe in [
-                child
-                    .stdout
-                    .take()
-                    .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
-                child
-                    .stderr
-                    .take()
-                    .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
-            ]
-            .into_iter()
-            .flatten()
-            {
-                let name = stage.name.clone();
-                let last = last_lines.clone();
-                std::thread::spawn(move || {
-                    for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-                        if log_to_stderr {
-                            eprintln!("[{name}] {line}");
-                        }
-                        if let Ok(mut map) = last.lock() {
-                            map.insert(name.clone(), line);
-                        }
-                    }
-                });
-            }
-            let name = stage.name.clone();
-            let tx = tx.clone();
-            std::thread::spawn(move || {
-                let status = match child.wait() {
-                    Ok(s) => s.to_string(),
-                    Err(e) => format!("wait failed: {e}"),
-                };
-                let _ = tx.send(ChildEvent::Exited {
-                    stage: name,
-                    pid,
-                    status,
-                });
-            });
-            pipeline.stages.push(StageProcess {
-                name: stage.name.clone(),
-                backend: stage.backend.clone(),
-                pid,
-            });
-        }
-        Ok(pipeline)
-    }
-
-    /// Waits until every stage has sent a heartbeat; fails if one exits first.
-    pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), PipelineError> {
-        let config = self.endpoint.config("supervisor", "svm");
-        let observer = Stage::start(config)?;
-        let names = observer.names().clone();
-        let mut inputs = Vec::new();
-        for s in &self.stages {
-            inputs.push((
-                s.name.clone(),
-                observer.input::<StageHealth>(&names.health(&s.name))?,
-            ));
-        }
-        let start = Instant::now();
-        let mut ready: Vec<String> = Vec::new();
-        loop {
-            for (name, input) in &inputs {
-                if !ready.contains(name) && input.latest()?.is_some() {
-                    ready.push(name.clone());
-                }
-            }
-            if ready.len() == inputs.len() {
-                return Ok(());
-            }
-            if let Ok(ChildEvent::Exited { stage, pid, status }) =
-                self.events.recv_timeout(Duration::from_millis(50))
-            {
-                self.exited.push(pid);
-                // Give the log threads a moment to take the last line.
-                std::thread::sleep(Duration::from_millis(100));
-                let last_line = self
-                    .last_lines
-                    .lock()
-                    .ok()
-                    .and_then(|m| m.get(&stage).cloned())
-                    .map(|l| format!(": {l}"))
-                    .unwrap_or_default();
-                self.stop();
-                return Err(PipelineError::EarlyExit {
-                    stage,
-                    status,
-                    last_line,
-                });
-            }
-            if start.elapsed() > timeout {
-                let missing = inputs
-                    .iter()
-                    .map(|(n, _)| n.clone())
-                    .find(|n| !ready.contains(n))
-                    .unwrap_or_default();
-                self.stop();
-                return Err(PipelineError::NoHeartbeat {
-                    stage: missing,
-                    timeout_s: timeout.as_secs_f64(),
-                });
-            }
-        }
-    }
-
-    /// The next child event, if one comes within `timeout`.
-    pub fn next_event(&mut self, timeout: Duration) -> Option<ChildEvent> {
-        let event = self.events.recv_timeout(timeout).ok();
-        if let Some(ChildEvent::Exited { pid, .. }) = &event {
-            self.exited.push(*pid);
-        }
-        event
-    }
-
-    /// SIGTERMs every stage still running (only the PIDs this pipeline started), waits up to
-    /// five seconds, SIGKILLs the rest, then removes dead nodes' resources of the domain.
-    pub fn stop(&mut self) {
-        let running: Vec<u32> = self
-            .stages
-            .iter()
-            .map(|s| s.pid)
-            .filter(|p| !self.exited.contains(p))
-            .collect();
-        for pid in &running {
-            // SAFETY: `kill` on a PID this pipeline spawned and whose exit was not yet reaped.
-            unsafe { libc::kill(*pid as i32, libc::SIGTERM) };
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while self.stages.iter().any(|s| !self.exited.contains(&s.pid)) {
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
-            }
-            match self.events.recv_timeout(left) {
-                Ok(ChildEvent::Exited { pid, .. }) => self.exited.push(pid),
-                Err(_) => break,
-            }
-        }
-        for s in &self.stages {
-            if !self.exited.contains(&s.pid) {
-                // SAFETY: as above; the stage ignored SIGTERM for five seconds.
-                unsafe { libc::kill(s.pid as i32, libc::SIGKILL) };
-            }
-        }
-        while self.stages.iter().any(|s| !self.exited.contains(&s.pid)) {
-            match self.events.recv_timeout(Duration::from_secs(2)) {
-                Ok(ChildEvent::Exited { pid, .. }) => self.exited.push(pid),
-                Err(_) => break,
-            }
-        }
-        if let Ok(config) = svm_stage::iceoryx_config(
-            &self.endpoint.domain,
-            self.endpoint.iceoryx2_config.as_deref(),
-        ) {
-            svm_stage::clean_dead_nodes(&config);
-        }
-    }
-}
-
-impl Drop for Pipeline {
-    fn drop(&mut self) {
-        self.stop();
-    }
-}
 
 /// Removes a private iceoryx2 domain when dropped: declare it before the processes and
 /// nodes of the domain, so that it is dropped after them, on error paths too.
@@ -488,5 +408,115 @@ pub fn remove_private_domain(endpoint: &Endpoint) {
                 &config,
             )
         };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn section(args: &[&str]) -> StageSection {
+        StageSection {
+            name: "perception".into(),
+            binary: "svm-perception".into(),
+            backend: "tracker:klt".into(),
+            args: args.iter().map(|a| a.to_string()).collect(),
+            files: BTreeMap::from([("detector".to_string(), PathBuf::from("a.toml"))]),
+            supervision: SupervisionSection::default(),
+        }
+    }
+
+    #[test]
+    fn settings_replace_flags_and_files_or_append() {
+        let mut s = section(&["--points", "40", "--verbose", "--radius-px", "20"]);
+        s.apply_settings(&[
+            ("points".into(), "30".into()),
+            ("verbose".into(), "2".into()),
+            ("scene-points".into(), "0".into()),
+            ("detector".into(), "b.toml".into()),
+        ]);
+        assert_eq!(
+            s.args,
+            [
+                "--points",
+                "30",
+                "--verbose",
+                "2",
+                "--radius-px",
+                "20",
+                "--scene-points",
+                "0"
+            ]
+        );
+        assert_eq!(s.files["detector"], PathBuf::from("b.toml"));
+    }
+
+    #[test]
+    fn backoff_doubles_up_to_its_maximum() {
+        let p = Supervision {
+            backoff_initial_s: 0.2,
+            backoff_max_s: 1.0,
+            ..Supervision::default()
+        };
+        let delays: Vec<f64> = (1..=5).map(|n| p.backoff(n).as_secs_f64()).collect();
+        assert_eq!(delays, [0.2, 0.4, 0.8, 1.0, 1.0]);
+    }
+
+    #[test]
+    fn a_stage_overrides_only_the_keys_it_names() {
+        let text = r#"
+            [pipeline]
+            prefix = "t"
+            [supervision]
+            restart = "always"
+            max_restarts = 2
+            [[stages]]
+            name = "lifter"
+            binary = "svm-lifter"
+            backend = "default"
+            supervision = { restart = "never" }
+            [[stages]]
+            name = "servo"
+            binary = "svm-servo"
+            backend = "pbvs"
+        "#;
+        let config: PipelineConfig = toml::from_str(text).expect("parses");
+        assert_eq!(config.supervision(0).restart, RestartPolicy::Never);
+        assert_eq!(config.supervision(0).max_restarts, 2);
+        assert_eq!(config.supervision(1).restart, RestartPolicy::Always);
+        assert_eq!(
+            config.supervision(1).heartbeat_timeout_s,
+            Supervision::default().heartbeat_timeout_s
+        );
+    }
+
+    #[test]
+    fn a_bad_supervision_value_is_refused_naming_its_key() {
+        let dir = std::env::temp_dir().join(format!("svm-sup-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("bad.toml");
+        std::fs::write(
+            &path,
+            "[pipeline]\nprefix = \"t\"\n[[stages]]\nname = \"lifter\"\nbinary = \"svm-lifter\"\nbackend = \"default\"\nsupervision = { heartbeat_timeout_s = 0.1 }\n",
+        )
+        .expect("write");
+        let message = PipelineConfig::load(&path)
+            .expect_err("refused")
+            .to_string();
+        assert!(message.contains("bad.toml"), "{message}");
+        assert!(
+            message.contains("stages[0].supervision.heartbeat_timeout_s"),
+            "{message}"
+        );
+        std::fs::write(
+            &path,
+            "stages = []\n[pipeline]\nprefix = \"t\"\n[supervision]\nrestart = \"sometimes\"\n",
+        )
+        .expect("write");
+        let message = PipelineConfig::load(&path)
+            .expect_err("refused")
+            .to_string();
+        assert!(message.contains("sometimes"), "{message}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

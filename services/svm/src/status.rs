@@ -15,8 +15,13 @@ pub struct StageStatus {
     pub backend: String,
     pub pid: u32,
     pub state: String,
-    /// Restarts by the supervisor (restart policies are not implemented yet: always 0).
+    /// Restarts by the supervisor since the pipeline came up (from the supervisor's answer;
+    /// 0 when no supervisor answered).
     pub restarts: u32,
+    /// The supervisor's view: running, restarting, failed or stopped (`None`: no answer).
+    pub supervision: Option<String>,
+    /// The stage's newest supervision event.
+    pub last_event: Option<String>,
     /// Items processed per second over the observation window.
     pub rate_hz: f64,
     pub processing_p50_us: f32,
@@ -24,17 +29,35 @@ pub struct StageStatus {
     pub dropped: u64,
 }
 
-fn state_name(s: u32) -> &'static str {
-    match s {
-        1 => "starting",
-        2 => "running",
-        3 => "warming-up",
-        4 => "stopping",
-        _ => "unknown",
+/// Fills in what the supervisor says of each stage, and adds the stages it knows that sent
+/// no heartbeat (down, restarting).
+pub fn merge(stages: &mut Vec<StageStatus>, supervised: &[crate::supervisor::StageReport]) {
+    for r in supervised {
+        match stages.iter_mut().find(|s| s.name == r.name) {
+            Some(s) => {
+                s.restarts = r.restarts;
+                s.supervision = Some(r.state_name().to_string());
+                s.last_event = Some(r.last_event.clone());
+            }
+            None => stages.push(StageStatus {
+                name: r.name.clone(),
+                backend: r.backend.clone(),
+                pid: r.pid,
+                state: "no heartbeat".into(),
+                restarts: r.restarts,
+                supervision: Some(r.state_name().to_string()),
+                last_event: Some(r.last_event.clone()),
+                rate_hz: 0.0,
+                processing_p50_us: 0.0,
+                processing_p99_us: 0.0,
+                dropped: 0,
+            }),
+        }
     }
 }
 
-/// Listens to the heartbeats of a pipeline for `window` and summarises them.
+/// Listens to the heartbeats of a pipeline for `window` and summarises them (the newest
+/// instance of each stage: during a hot swap, the one that publishes).
 pub fn observe(
     endpoint: &svm_stage::StageArgs,
     window: Duration,
@@ -55,7 +78,11 @@ pub fn observe(
     while start.elapsed() < window {
         for (i, (_, input)) in inputs.iter().enumerate() {
             input.drain(|h| {
-                if first[i].is_none() {
+                // Two instances heartbeat during a swap: follow the publishing one.
+                if h.state == shm_types::STAGE_STATE_STANDBY && last[i].is_some() {
+                    return;
+                }
+                if first[i].is_none_or(|f| f.pid != h.pid) {
                     first[i] = Some(*h);
                 }
                 last[i] = Some(*h);
@@ -79,8 +106,10 @@ pub fn observe(
                 name: name.clone(),
                 backend: l.backend.as_str().to_string(),
                 pid: l.pid,
-                state: state_name(l.state).to_string(),
+                state: shm_types::stage_state_name(l.state).to_string(),
                 restarts: 0,
+                supervision: None,
+                last_event: None,
                 rate_hz: rate,
                 processing_p50_us: l.processing_p50_us,
                 processing_p99_us: l.processing_p99_us,

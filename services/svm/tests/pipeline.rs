@@ -2,6 +2,9 @@
 //! episode judged from simulator truth, and a killed servo whose robot stops by itself.
 //! Each test uses its own service prefix and iceoryx2 domain and removes them afterwards.
 
+mod common;
+use common::{config_path, shm_files};
+
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -10,26 +13,8 @@ use shm_types::{
     monotonic_ns, RobotState, StageHealth, TaskGoal, TaskStatus, INTERACTION_PUSH,
     ROBOT_FLAG_DEADLINE_STOP,
 };
-use svm::pipeline::{Endpoint, ExtraArgs, Pipeline, PipelineConfig, PrivateDomain};
+use svm::pipeline::{Endpoint, ExtraArgs, Pipeline, PipelineConfig, PrivateDomain, StageLogs};
 use svm_stage::Stage;
-
-fn config_path() -> PathBuf {
-    PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../config/sim.toml"
-    ))
-}
-
-fn shm_files(prefix: &str) -> Vec<String> {
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(prefix))
-                .collect()
-        })
-        .unwrap_or_default()
-}
 
 #[test]
 fn a_light_button_episode_succeeds_through_separate_processes() {
@@ -162,6 +147,7 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
         prefix: format!("svmkill{}", std::process::id()),
         domain: format!("svmkill{}_", std::process::id()),
         iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
+        start: svm_stage::StartMode::Active,
     };
     // Removes the private domain even when an assertion below panics.
     let guard = PrivateDomain(endpoint.clone());
@@ -173,7 +159,7 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
             .to_vec(),
     );
     {
-        let mut pipeline = Pipeline::start(&config, &endpoint, &extra, false)?;
+        let mut pipeline = Pipeline::start(&config, &endpoint, &extra, StageLogs::Quiet)?;
         pipeline.wait_ready(Duration::from_secs(30))?;
         let observer = Stage::start(endpoint.config("test", "test"))?;
         let names = observer.names().clone();
@@ -207,12 +193,7 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
             servo_pid = servo_health.latest()?.map(|h| h.pid).unwrap_or(0);
             std::thread::sleep(Duration::from_millis(10));
         }
-        let expected = pipeline
-            .stages
-            .iter()
-            .find(|s| s.name == "servo")
-            .map(|s| s.pid)
-            .unwrap_or(1);
+        let expected = pipeline.pid_of("servo").unwrap_or(1);
         assert_eq!(
             servo_pid, expected,
             "the servo's heartbeat names the process we started"
@@ -240,6 +221,35 @@ fn killing_the_servo_stops_the_robot_within_the_command_deadline(
             after < Duration::from_millis(250 + 200 + 100),
             "stopped {after:?} after the kill"
         );
+        // The supervisor restarts the servo; the new one does not take up the old goal on
+        // its own: it reports it abandoned and the robot stays still.
+        let restarted = Instant::now();
+        let mut abandoned = false;
+        let mut moved = false;
+        while restarted.elapsed() < Duration::from_secs(4) && !abandoned {
+            // This goal publisher runs no stage loop: hand the goal to the new servo here.
+            goals.update_connections()?;
+            statuses.drain(|s| {
+                abandoned |= s.goal_id == 7 && s.reason.as_str().contains("servo restarted");
+            })?;
+            if let Some(s) = states.latest()? {
+                moved |= s.velocity[..7].iter().any(|v| v.abs() > 0.005);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(
+            abandoned,
+            "the restarted servo did not report the goal abandoned"
+        );
+        assert_ne!(pipeline.pid_of("servo"), Some(servo_pid), "not restarted");
+        let still = Instant::now();
+        while still.elapsed() < Duration::from_millis(700) {
+            if let Some(s) = states.latest()? {
+                moved |= s.velocity[..7].iter().any(|v| v.abs() > 0.005);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(!moved, "the robot moved again after the servo's restart");
         pipeline.stop();
     }
     drop(guard);

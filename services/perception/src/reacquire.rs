@@ -1,0 +1,108 @@
+//! Picking up a clicked target after the tracker's process was restarted or swapped: the
+//! tracker's state (its points, the frames before) died with the old process, and the click
+//! was made on a frame long gone. The target is static in `odom`, and the lifter publishes
+//! its last 3D estimate there; projected through the camera pose at the new frame's capture
+//! time, it gives the pixel to start tracking from.
+
+use nalgebra::{Isometry3, Point3};
+use shm_types::{PointTarget, TargetStatus, TaskGoal};
+
+use crate::ego::Pinhole;
+
+/// A goal sent this long before the frame that first sees it was sent before this instance
+/// started: the click is stale, the robot has moved since.
+pub const FRESH_GOAL_S: f64 = 0.5;
+
+/// Whether `goal` is still fresh at a frame captured at `capture_ns`: its click can be used.
+pub fn click_is_fresh(goal: &TaskGoal, capture_ns: u64) -> bool {
+    capture_ns.saturating_sub(goal.stamp_ns) as f64 * 1e-9 <= FRESH_GOAL_S
+}
+
+/// The lifter's estimate of the target of `goal`, if it has one in odom.
+pub fn odom_estimate(point: &PointTarget, goal: &TaskGoal) -> Option<Point3<f64>> {
+    let usable = matches!(
+        TargetStatus::from_u32(point.status),
+        Some(TargetStatus::Valid | TargetStatus::Occluded)
+    );
+    (point.goal_id == goal.goal_id && usable && point.point_odom != [0.0; 3])
+        .then(|| Point3::from(point.point_odom))
+}
+
+/// The pixel of `point_odom` in a `width`×`height` frame taken from `odom_from_camera`;
+/// `None` when it lies behind the camera or off the image.
+pub fn project_into_frame(
+    point_odom: &Point3<f64>,
+    odom_from_camera: &Isometry3<f64>,
+    camera: &Pinhole,
+    width: usize,
+    height: usize,
+) -> Option<[f32; 2]> {
+    let [u, v] = camera.project(&(odom_from_camera.inverse() * point_odom))?;
+    (u >= 0.0 && v >= 0.0 && u < width as f64 && v < height as f64).then_some([u as f32, v as f32])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    const CAMERA: Pinhole = Pinhole {
+        fx: 383.0,
+        fy: 383.0,
+        cx: 320.0,
+        cy: 240.0,
+    };
+
+    #[test]
+    fn a_point_ahead_projects_through_the_camera_pose() {
+        // Camera 1 m up the odom z axis, looking along odom x (optical z → odom x).
+        let rotation = UnitQuaternion::from_basis_unchecked(&[
+            Vector3::new(0.0, -1.0, 0.0),
+            Vector3::new(0.0, 0.0, -1.0),
+            Vector3::new(1.0, 0.0, 0.0),
+        ]);
+        let odom_from_camera = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), rotation);
+        let ahead = Point3::new(0.4, 0.0, 1.0);
+        let [u, v] =
+            project_into_frame(&ahead, &odom_from_camera, &CAMERA, 640, 480).expect("in view");
+        assert!(
+            (u - 320.0).abs() < 1e-3 && (v - 240.0).abs() < 1e-3,
+            "{u} {v}"
+        );
+        // 4 cm to the left in odom (+y) is 38.3 px left in the image at 0.4 m.
+        let left = Point3::new(0.4, 0.04, 1.0);
+        let [u, _] =
+            project_into_frame(&left, &odom_from_camera, &CAMERA, 640, 480).expect("in view");
+        assert!((u - (320.0 - 38.3)).abs() < 0.01, "{u}");
+        let behind = Point3::new(-0.4, 0.0, 1.0);
+        assert!(project_into_frame(&behind, &odom_from_camera, &CAMERA, 640, 480).is_none());
+    }
+
+    #[test]
+    fn only_a_recent_goal_keeps_its_click() {
+        let goal = TaskGoal {
+            goal_id: 4,
+            stamp_ns: 1_000_000_000,
+            ..TaskGoal::default()
+        };
+        assert!(click_is_fresh(&goal, 1_200_000_000));
+        assert!(!click_is_fresh(&goal, 3_000_000_000));
+        let point = PointTarget {
+            goal_id: 4,
+            status: TargetStatus::Valid as u32,
+            point_odom: [0.5, 0.1, 0.9],
+            ..PointTarget::default()
+        };
+        assert!(odom_estimate(&point, &goal).is_some());
+        let other_goal = PointTarget {
+            goal_id: 3,
+            ..point
+        };
+        assert!(odom_estimate(&other_goal, &goal).is_none());
+        let invalid = PointTarget {
+            status: TargetStatus::Invalid as u32,
+            ..point
+        };
+        assert!(odom_estimate(&invalid, &goal).is_none());
+    }
+}

@@ -1,0 +1,218 @@
+//! Operating a running pipeline the way a user does, through the CLI: `svm up` in the
+//! background, `svm status`, `svm swap` (accepted, refused, and failing while the old
+//! instance keeps running), a crashed stage restarted, and `svm down`. The pipeline runs
+//! under a prefix and iceoryx2 domain of its own.
+
+mod common;
+use common::{process_exists, shm_files};
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn repo() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+}
+
+fn svm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args(args)
+        .output()
+        .expect("run svm")
+}
+
+fn status(config: &str) -> Vec<serde_json::Value> {
+    let out = svm(&["status", "--config", config, "--json"]);
+    serde_json::from_slice::<serde_json::Value>(&out.stdout)
+        .ok()
+        .and_then(|v| v.as_array().cloned())
+        .unwrap_or_default()
+}
+
+fn stage<'a>(rows: &'a [serde_json::Value], name: &str) -> Option<&'a serde_json::Value> {
+    rows.iter().find(|r| r["name"] == name)
+}
+
+/// Kills the `svm up` child if the test fails before `svm down`.
+struct UpGuard(Child);
+
+impl Drop for UpGuard {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            // SAFETY: SIGTERM to the `svm up` process this test started.
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let _ = self.0.wait();
+        }
+    }
+}
+
+fn private_config(dir: &Path, tag: &str) -> PathBuf {
+    let shipped = std::fs::read_to_string(repo().join("config/sim.toml")).expect("sim.toml");
+    let config_dir = repo().join("config");
+    let text = shipped
+        .replace("prefix = \"svm\"", &format!("prefix = \"{tag}\""))
+        .replace("domain = \"\"", &format!("domain = \"{tag}_\""))
+        .replace(
+            "iceoryx2_config = \"iceoryx2.toml\"",
+            &format!(
+                "iceoryx2_config = \"{}\"",
+                config_dir.join("iceoryx2.toml").display()
+            ),
+        )
+        .replace(
+            "detectors/sim.toml",
+            &config_dir.join("detectors/sim.toml").display().to_string(),
+        );
+    let path = dir.join("pipeline.toml");
+    std::fs::write(&path, text).expect("write config");
+    path
+}
+
+#[test]
+fn up_status_swap_restart_and_down_through_the_cli() {
+    let tag = format!("svmop{}", std::process::id());
+    let dir = std::env::temp_dir().join(&tag);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let config = private_config(&dir, &tag);
+    let config = config.to_string_lossy().into_owned();
+    let log = std::fs::File::create(dir.join("up.log")).expect("log");
+    let child = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args([
+            "up",
+            "--config",
+            &config,
+            "--task",
+            "light-button",
+            "--seed",
+            "1",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .expect("svm up");
+    let mut up = UpGuard(child);
+    let log_text = || std::fs::read_to_string(dir.join("up.log")).unwrap_or_default();
+
+    // Up: six stages heartbeating, the supervisor answering.
+    let start = Instant::now();
+    let mut rows = Vec::new();
+    while start.elapsed() < Duration::from_secs(60) {
+        rows = status(&config);
+        if rows.len() == 6 && rows.iter().all(|r| r["supervision"] == "running") {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    assert_eq!(rows.len(), 6, "{rows:?}\n{}", log_text());
+    assert!(rows.iter().all(|r| r["restarts"] == 0), "{rows:?}");
+
+    // A swap the supervisor refuses, with the reason.
+    let refused = svm(&["swap", "servo", "pbvs", "--config", &config]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("cannot be hot-swapped"), "{err}");
+
+    // A swap whose new instance cannot start: the old one keeps publishing.
+    let before = status(&config);
+    let old_perception = stage(&before, "perception").map(|r| r["pid"].clone());
+    let failing = svm(&[
+        "swap",
+        "perception",
+        "tracker:klt",
+        "--set",
+        "points=many",
+        "--config",
+        &config,
+    ]);
+    assert!(!failing.status.success());
+    let err = String::from_utf8_lossy(&failing.stderr);
+    assert!(err.contains("the new instance exited"), "{err}");
+    let after = status(&config);
+    let perception = stage(&after, "perception").expect("perception row");
+    assert_eq!(Some(perception["pid"].clone()), old_perception, "{after:?}");
+    assert_eq!(perception["backend"], "detector:onnx", "{after:?}");
+    assert_eq!(perception["state"], "running", "{after:?}");
+
+    // A swap that works.
+    let swapped = svm(&["swap", "inpainter", "passthrough", "--config", &config]);
+    let out = String::from_utf8_lossy(&swapped.stdout);
+    assert!(
+        swapped.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&swapped.stderr)
+    );
+    assert!(out.contains("swapped `reproject`"), "{out}");
+    let rows = status(&config);
+    let inpainter = stage(&rows, "inpainter").expect("inpainter row");
+    assert_eq!(inpainter["backend"], "passthrough", "{rows:?}");
+
+    // A crash: the supervisor restarts the stage and `svm status` counts it.
+    let lifter_pid = stage(&rows, "lifter")
+        .and_then(|r| r["pid"].as_u64())
+        .expect("lifter pid");
+    // SAFETY: SIGKILL to the lifter of the pipeline this test started.
+    unsafe { libc::kill(lifter_pid as i32, libc::SIGKILL) };
+    let start = Instant::now();
+    let mut restarted = None;
+    while start.elapsed() < Duration::from_secs(20) && restarted.is_none() {
+        std::thread::sleep(Duration::from_millis(300));
+        let rows = status(&config);
+        restarted = stage(&rows, "lifter")
+            .filter(|r| r["restarts"] == 1 && r["pid"].as_u64() != Some(lifter_pid))
+            .cloned();
+    }
+    let restarted = restarted.unwrap_or_else(|| panic!("no restart: {}", log_text()));
+    assert!(
+        restarted["last_event"]
+            .as_str()
+            .is_some_and(|e| e.contains("lifter")),
+        "{restarted}"
+    );
+    let table = String::from_utf8_lossy(&svm(&["status", "--config", &config]).stdout).into_owned();
+    assert!(table.contains("restarts"), "{table}");
+
+    // Down: the supervisor stops every stage and exits.
+    let pids: Vec<u64> = status(&config)
+        .iter()
+        .filter_map(|r| r["pid"].as_u64())
+        .collect();
+    let down = svm(&["down", "--config", &config]);
+    assert!(
+        down.status.success(),
+        "{}",
+        String::from_utf8_lossy(&down.stderr)
+    );
+    let code = up.0.wait().expect("svm up exits");
+    assert!(code.success(), "{}", log_text());
+    let log = log_text();
+    for line in [
+        "svm: inpainter: swapped `reproject`",
+        "svm: lifter: pid",
+        "crashed (signal 9 (SIGKILL))",
+        "svm: lifter: restart 1 in",
+        "svm: perception: swap failed, the old instance keeps running",
+    ] {
+        assert!(log.contains(line), "`{line}` not in the log:\n{log}");
+    }
+    for pid in pids {
+        assert!(!process_exists(pid), "pid {pid} outlived the pipeline");
+    }
+    let leftovers = shm_files(&tag);
+    // The management segment of the domain stays until nothing uses it; remove it as the
+    // episode runner does.
+    let endpoint = svm::pipeline::Endpoint {
+        prefix: tag.clone(),
+        domain: format!("{tag}_"),
+        iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
+        start: svm_stage::StartMode::Active,
+    };
+    svm::pipeline::remove_private_domain(&endpoint);
+    let remaining = shm_files(&tag);
+    assert_eq!(
+        remaining,
+        Vec::<String>::new(),
+        "before removal: {leftovers:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
