@@ -75,6 +75,15 @@ fn up_status_swap_restart_and_down_through_the_cli() {
     std::fs::create_dir_all(&dir).expect("dir");
     let config = private_config(&dir, &tag);
     let config = config.to_string_lossy().into_owned();
+    // Removes the domain's last segment when the test ends, after `svm up` (declared below,
+    // so dropped first) is gone — on a failed assertion too.
+    let endpoint = svm::pipeline::Endpoint {
+        prefix: tag.clone(),
+        domain: format!("{tag}_"),
+        iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
+        start: svm_stage::StartMode::Active,
+    };
+    let domain = svm::pipeline::PrivateDomain(endpoint);
     let log = std::fs::File::create(dir.join("up.log")).expect("log");
     let child = Command::new(env!("CARGO_BIN_EXE_svm"))
         .args([
@@ -201,13 +210,7 @@ fn up_status_swap_restart_and_down_through_the_cli() {
     let leftovers = shm_files(&tag);
     // The management segment of the domain stays until nothing uses it; remove it as the
     // episode runner does.
-    let endpoint = svm::pipeline::Endpoint {
-        prefix: tag.clone(),
-        domain: format!("{tag}_"),
-        iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
-        start: svm_stage::StartMode::Active,
-    };
-    svm::pipeline::remove_private_domain(&endpoint);
+    drop(domain);
     let remaining = shm_files(&tag);
     assert_eq!(
         remaining,
