@@ -737,6 +737,8 @@ impl Supervisor {
         if self.logs == StageLogs::Forward {
             eprintln!("svm: {event}");
         }
+        // Whoever reacts to the event reads a report that already shows it.
+        self.publish_reports();
         let _ = self.events.send(event);
     }
 
@@ -1402,8 +1404,14 @@ impl Supervisor {
             self.slots[i].retiring.push(retired);
         }
         if !matches!(swap.phase, SwapPhase::Warming) {
-            if let Some(old_pid) = self.slots[i].active.as_ref().map(|a| a.pid) {
-                self.send_control(i, old_pid, STAGE_CONTROL_ACTIVATE);
+            match self.slots[i].active.as_ref().map(|a| a.pid) {
+                Some(old_pid) => self.send_control(i, old_pid, STAGE_CONTROL_ACTIVATE),
+                // The old instance was killed as hung during the hand-over: start the old
+                // configuration again at once.
+                None if self.slots[i].state == SlotState::Running => {
+                    self.slots[i].state = SlotState::Restarting { at: Instant::now() };
+                }
+                None => {}
             }
         }
         let stage = self.slots[i].section.name.clone();
