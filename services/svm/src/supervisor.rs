@@ -462,6 +462,25 @@ struct Slot {
     control: Output<StageControl>,
 }
 
+/// What an instance said last: its newest line, and its newest error line (a stage's `error:`
+/// line says more than clap's closing `For more information, try '--help'.`).
+#[derive(Default)]
+struct LastLines {
+    line: String,
+    error: String,
+    open_pipes: u8,
+}
+
+impl LastLines {
+    fn take(self) -> String {
+        if self.error.is_empty() {
+            self.line
+        } else {
+            self.error
+        }
+    }
+}
+
 /// A child's exit, from its waiting thread.
 struct Exit {
     pid: u32,
@@ -478,8 +497,8 @@ struct Supervisor {
     exits: Receiver<Exit>,
     events: Sender<SupervisorEvent>,
     reports: Arc<Mutex<Vec<StageReport>>>,
-    /// Per pid: the newest log line and how many of its two pipes are still open.
-    last_lines: Arc<Mutex<BTreeMap<u32, (String, u8)>>>,
+    /// Per pid: its newest log lines and how many of its two pipes are still open.
+    last_lines: Arc<Mutex<BTreeMap<u32, LastLines>>>,
     iceoryx: iceoryx2::config::Config,
     ready_sent: bool,
 }
@@ -749,7 +768,7 @@ impl Supervisor {
                 .last_lines
                 .lock()
                 .ok()
-                .is_none_or(|m| m.get(&pid).is_none_or(|(_, open)| *open == 0));
+                .is_none_or(|m| m.get(&pid).is_none_or(|l| l.open_pipes == 0));
             if drained {
                 break;
             }
@@ -759,7 +778,7 @@ impl Supervisor {
             .lock()
             .ok()
             .and_then(|mut m| m.remove(&pid))
-            .map(|(line, _)| line)
+            .map(LastLines::take)
             .unwrap_or_default()
     }
 
@@ -829,7 +848,13 @@ impl Supervisor {
         })?;
         let pid = child.id();
         if let Ok(mut map) = self.last_lines.lock() {
-            map.insert(pid, (String::new(), 2));
+            map.insert(
+                pid,
+                LastLines {
+                    open_pipes: 2,
+                    ..LastLines::default()
+                },
+            );
         }
         for pipe in [
             child
@@ -854,13 +879,16 @@ impl Supervisor {
                     }
                     if let Ok(mut map) = last.lock() {
                         if let Some(entry) = map.get_mut(&pid) {
-                            entry.0 = line;
+                            if line.contains("error") || line.contains("ERROR") {
+                                entry.error.clone_from(&line);
+                            }
+                            entry.line = line;
                         }
                     }
                 }
                 if let Ok(mut map) = last.lock() {
                     if let Some(entry) = map.get_mut(&pid) {
-                        entry.1 = entry.1.saturating_sub(1);
+                        entry.open_pipes = entry.open_pipes.saturating_sub(1);
                     }
                 }
             });

@@ -137,6 +137,10 @@ fn up_status_swap_restart_and_down_through_the_cli() {
     assert!(!failing.status.success());
     let err = String::from_utf8_lossy(&failing.stderr);
     assert!(err.contains("the new instance exited"), "{err}");
+    assert!(
+        err.contains("invalid value 'many'"),
+        "the stage's own error line: {err}"
+    );
     let after = status(&config);
     let perception = stage(&after, "perception").expect("perception row");
     assert_eq!(Some(perception["pid"].clone()), old_perception, "{after:?}");
