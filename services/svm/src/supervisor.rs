@@ -1154,19 +1154,11 @@ impl Supervisor {
                 if instance.killed_for_hang {
                     continue;
                 }
-                let silent = match instance.heartbeat {
-                    Some((at, _)) => now.duration_since(at),
+                let (silent, limit) = match instance.heartbeat {
+                    Some((at, _)) => (now.duration_since(at), timeout),
                     // Before the first heartbeat the stage loads its models: the start-up
                     // timeout applies.
-                    None if now.duration_since(instance.started) > self.startup_timeout => {
-                        now.duration_since(instance.started)
-                    }
-                    None => continue,
-                };
-                let limit = if instance.heartbeat.is_some() {
-                    timeout
-                } else {
-                    self.startup_timeout
+                    None => (now.duration_since(instance.started), self.startup_timeout),
                 };
                 if silent >= limit {
                     hung.push((i, instance.pid, silent));
