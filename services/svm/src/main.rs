@@ -405,6 +405,7 @@ fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
     }
     eprintln!("svm: stopping the pipeline");
     pipeline.stop();
+    svm::pipeline::remove_domain_if_unused(&config.endpoint());
     let _ = std::fs::remove_file(&pid_path);
     Ok(())
 }

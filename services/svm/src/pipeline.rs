@@ -401,13 +401,36 @@ pub fn remove_private_domain(endpoint: &Endpoint) {
     if let Ok(config) =
         svm_stage::iceoryx_config(&endpoint.domain, endpoint.iceoryx2_config.as_deref())
     {
-        // SAFETY: callers pass a domain private to them (named after their PID) after every
-        // process of it has exited.
+        // SAFETY: no process uses the domain any more: callers pass a domain private to them
+        // (named after their PID) after every process of it has exited, or one that
+        // `remove_domain_if_unused` found without nodes.
         let _ = unsafe {
             iceoryx2::testing::remove_global_mgmt_segment::<iceoryx2::prelude::ipc::Service>(
                 &config,
             )
         };
+    }
+}
+
+/// `svm up`'s clean-up of the configured domain: its management segment is removed once no
+/// iceoryx2 node of the domain remains (another pipeline may share it and still run).
+pub fn remove_domain_if_unused(endpoint: &Endpoint) {
+    use iceoryx2::prelude::*;
+    if endpoint.domain.is_empty() {
+        return;
+    }
+    let Ok(config) =
+        svm_stage::iceoryx_config(&endpoint.domain, endpoint.iceoryx2_config.as_deref())
+    else {
+        return;
+    };
+    let mut nodes = 0;
+    let listed = Node::<ipc::Service>::list(&config, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    });
+    if listed.is_ok() && nodes == 0 {
+        remove_private_domain(endpoint);
     }
 }
 

@@ -211,15 +211,8 @@ fn up_status_swap_restart_and_down_through_the_cli() {
     for pid in pids {
         assert!(!process_exists(pid), "pid {pid} outlived the pipeline");
     }
-    let leftovers = shm_files(&tag);
-    // The management segment of the domain stays until nothing uses it; remove it as the
-    // episode runner does.
+    // `svm up` removed its domain's last segment once no node of it remained.
+    assert_eq!(shm_files(&tag), Vec::<String>::new());
     drop(domain);
-    let remaining = shm_files(&tag);
-    assert_eq!(
-        remaining,
-        Vec::<String>::new(),
-        "before removal: {leftovers:?}"
-    );
     let _ = std::fs::remove_dir_all(&dir);
 }
