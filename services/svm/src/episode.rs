@@ -371,17 +371,18 @@ fn drive(
                     t.commands.push(*c);
                 }
             })?;
-            if recorder.is_none() {
-                states.drain(|s| {
-                    if servo_killed_at.is_some()
-                        && robot_stopped_at.is_none()
-                        && s.flags & shm_types::ROBOT_FLAG_DEADLINE_STOP != 0
-                        && s.velocity.iter().all(|v| v.abs() < 1e-9)
-                    {
-                        robot_stopped_at = Some(s.stamp_ns);
-                    }
-                })?;
-            }
+            states.drain(|s| {
+                if let Some(r) = recorder.as_mut() {
+                    r.add_state(s);
+                }
+                if servo_killed_at.is_some()
+                    && robot_stopped_at.is_none()
+                    && s.flags & shm_types::ROBOT_FLAG_DEADLINE_STOP != 0
+                    && s.velocity.iter().all(|v| v.abs() < 1e-9)
+                {
+                    robot_stopped_at = Some(s.stamp_ns);
+                }
+            })?;
             inject_faults(&mut pending, servo_since, pipeline, &mut servo_killed_at)?;
             match wake {
                 Wake::Input(2) => {
@@ -419,7 +420,6 @@ fn drive(
                     };
                     frames_seen += 1;
                     if let Some(r) = recorder.as_mut() {
-                        states.drain(|s| r.add_state(s))?;
                         r.add_frame(&frame)?;
                     }
                     let h = frame.header;
@@ -566,10 +566,12 @@ fn drive(
     if end_stamp_ns == 0 {
         end_stamp_ns = monotonic_ns();
     }
+    let command_stamps: Vec<u64> = seen_commands.iter().map(|c| c.stamp_ns).collect();
     let safety = SafetyReport {
         duplicate_pixels,
         ..safety_report(
             &seen_commands,
+            &command_stamps,
             &pixel_stamps,
             &phase_marks,
             (goal_stamp_ns, end_stamp_ns),
@@ -587,7 +589,6 @@ fn drive(
             if record.at_ns > 0 {
                 // The window after the fault: 3 s, or up to the end of the episode.
                 let to = (record.at_ns + 3_000_000_000).min(end_stamp_ns.max(record.at_ns));
-                let command_stamps: Vec<u64> = seen_commands.iter().map(|c| c.stamp_ns).collect();
                 record.pixel_gap_ms =
                     crate::faults::longest_gap_ms(&pixel_stamps, record.at_ns, to);
                 record.command_gap_ms =
@@ -780,6 +781,7 @@ fn inject_faults(
 /// The episode's safety figures from what the evaluator saw.
 fn safety_report(
     commands: &[SeenCommand],
+    command_stamps: &[u64],
     pixel_stamps: &[u64],
     phase_marks: &[(u64, TaskPhase)],
     (from, to): (u64, u64),
@@ -800,20 +802,19 @@ fn safety_report(
             servo.max_target_age_s,
             servo.period_ns,
         );
-    let command_stamps: Vec<u64> = commands.iter().map(|c| c.stamp_ns).collect();
     // The first command comes a period after the goal at the earliest.
     let first = command_stamps.first().copied().unwrap_or(from);
     SafetyReport {
         servo_commands,
         moving_on_stale_target,
         max_target_age_moving_s,
-        longest_command_gap_ms: crate::faults::longest_gap_ms(&command_stamps, first, to),
+        longest_command_gap_ms: crate::faults::longest_gap_ms(command_stamps, first, to),
         longest_pixel_gap_ms: crate::faults::longest_gap_ms(
             pixel_stamps,
             pixel_stamps.first().copied().unwrap_or(from),
             to,
         ),
-        missed_periods: crate::faults::missed_periods(&command_stamps, first, to, servo.period_ns),
+        missed_periods: crate::faults::missed_periods(command_stamps, first, to, servo.period_ns),
         duplicate_pixels: 0,
     }
 }

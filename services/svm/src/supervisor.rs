@@ -589,25 +589,40 @@ fn supervise(setup: Setup, started: Sender<Result<(), PipelineError>>) {
     let _ = started.send(Ok(()));
 
     loop {
-        // A hand-over in progress is watched closely: its gap is the pipeline's gap.
-        let tick = if supervisor.handing_over() {
-            Duration::from_millis(2)
-        } else {
-            Duration::from_millis(50)
-        };
-        crossbeam_channel::select! {
-            recv(supervisor.exits) -> exit => {
-                if let Ok(exit) = exit {
+        match supervisor.handover_slot() {
+            // A hand-over in progress: its gap is the pipeline's gap, so wake on the
+            // heartbeat that confirms the step (stages send it at once on a mode change).
+            Some(i) => {
+                let _ = supervisor.slots[i]
+                    .health
+                    .listener()
+                    .timed_wait(|_| {}, Duration::from_millis(50));
+                while let Ok(exit) = supervisor.exits.try_recv() {
                     supervisor.on_exit(exit);
                 }
-            }
-            recv(requests) -> request => match request {
-                Ok(Request::Swap { stage, backend, settings, reply }) => {
-                    supervisor.begin_swap(&stage, &backend, &settings, Reply::Channel(reply));
+                if let Ok(request) = requests.try_recv() {
+                    if supervisor.on_request(request) == Flow::Stop {
+                        break;
+                    }
                 }
-                Ok(Request::Stop) | Err(_) => break,
+            }
+            None => crossbeam_channel::select! {
+                recv(supervisor.exits) -> exit => {
+                    if let Ok(exit) = exit {
+                        supervisor.on_exit(exit);
+                    }
+                }
+                recv(requests) -> request => {
+                    let flow = match request {
+                        Ok(request) => supervisor.on_request(request),
+                        Err(_) => Flow::Stop,
+                    };
+                    if flow == Flow::Stop {
+                        break;
+                    }
+                }
+                default(Duration::from_millis(50)) => {}
             },
-            default(tick) => {}
         }
         supervisor.read_heartbeats();
         supervisor.check_hangs();
@@ -782,12 +797,29 @@ impl Supervisor {
             .unwrap_or_default()
     }
 
-    fn handing_over(&self) -> bool {
-        self.slots.iter().any(|s| {
+    /// The slot whose swap is past warming up (telling instances to switch), if any.
+    fn handover_slot(&self) -> Option<usize> {
+        self.slots.iter().position(|s| {
             s.swap
                 .as_ref()
                 .is_some_and(|w| !matches!(w.phase, SwapPhase::Warming))
         })
+    }
+
+    /// A request from the [`Pipeline`] handle.
+    fn on_request(&mut self, request: Request) -> Flow {
+        match request {
+            Request::Swap {
+                stage,
+                backend,
+                settings,
+                reply,
+            } => {
+                self.begin_swap(&stage, &backend, &settings, Reply::Channel(reply));
+                Flow::Continue
+            }
+            Request::Stop => Flow::Stop,
+        }
     }
 
     /// Starts one instance of `section`.
@@ -933,53 +965,25 @@ impl Supervisor {
         let cleaned_nodes = svm_stage::clean_dead_nodes(&self.iceoryx);
         let status = describe(&exit.status);
         let name = self.slots[i].section.name.clone();
-        // A retired instance (swapped out or stopped): expected.
-        if let Some(k) = self.slots[i]
-            .retiring
-            .iter()
-            .position(|r| r.pid == exit.pid)
-        {
-            self.slots[i].retiring.remove(k);
-            self.emit(
-                Some(i),
-                SupervisorEvent::Exited {
-                    stage: name,
-                    pid: exit.pid,
-                    status,
-                    failure: false,
-                    cleaned_nodes,
-                },
-            );
-            return;
-        }
-        // A swap's new instance: the swap fails, the old instance publishes again.
-        if self.slots[i]
-            .swap
-            .as_ref()
-            .is_some_and(|w| w.new.pid == exit.pid)
-        {
-            let last = self.last_line(exit.pid);
-            self.emit(
-                Some(i),
-                SupervisorEvent::Exited {
-                    stage: name,
-                    pid: exit.pid,
-                    status: status.clone(),
-                    failure: true,
-                    cleaned_nodes,
-                },
-            );
-            self.fail_swap(
-                i,
-                format!("the new instance exited ({status}): {last}"),
-                false,
-            );
-            return;
-        }
-        let Some(instance) = self.slots[i].active.take() else {
-            return;
+        let slot = &mut self.slots[i];
+        let retired = slot.retiring.iter().position(|r| r.pid == exit.pid);
+        let swap_new = slot.swap.as_ref().is_some_and(|w| w.new.pid == exit.pid);
+        // A retired instance (swapped out or stopped) was expected to go; a swap's new one
+        // or the publishing one going is a crash unless it exited cleanly.
+        let active = match (retired, swap_new) {
+            (Some(k), _) => {
+                slot.retiring.remove(k);
+                None
+            }
+            (None, true) => None,
+            (None, false) => slot.active.take(),
         };
-        let failure = instance.killed_for_hang || !exit.status.success();
+        let failure = match (&active, retired) {
+            (_, Some(_)) => false,
+            (None, None) => true,
+            (Some(a), None) => a.killed_for_hang || !exit.status.success(),
+        };
+        let last = self.last_line(exit.pid);
         self.emit(
             Some(i),
             SupervisorEvent::Exited {
@@ -990,6 +994,21 @@ impl Supervisor {
                 cleaned_nodes,
             },
         );
+        if retired.is_some() {
+            return;
+        }
+        if swap_new {
+            // The swap fails; the old instance publishes again.
+            self.fail_swap(
+                i,
+                format!("the new instance exited ({status}): {last}"),
+                false,
+            );
+            return;
+        }
+        if active.is_none() {
+            return;
+        }
         if let Some(swap) = self.slots[i].swap.take() {
             // The old instance died during a swap: the new one, still in standby, is killed
             // too and the stage restarts under its policy with the old configuration.
@@ -1003,7 +1022,6 @@ impl Supervisor {
                 )),
             );
         }
-        let last = self.last_line(exit.pid);
         if !self.slots[i].came_up {
             // Never came up: a configuration error (unknown backend, missing model…), which
             // restarting cannot fix.
