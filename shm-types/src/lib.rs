@@ -482,6 +482,24 @@ pub struct SimWorld {
     pub _pad: u32,
 }
 
+/// Sim only: start a new episode in the running simulator (`svm eval` between episodes). The
+/// robot process rebuilds its world (scene and imperfections) for `family` and `scene_seed`,
+/// numbers it `episode` and publishes the new truth; the sim camera follows that truth. Stages
+/// see a new start pose; their per-task state resets with the next goal.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::SimReset")]
+pub struct SimReset {
+    pub stamp_ns: u64,
+    /// The new episode's number, as [`SimWorld::episode`] will carry it; must differ from the
+    /// current one.
+    pub episode: u64,
+    pub scene_seed: u64,
+    /// Index into the task families, as in [`SimWorld::family`].
+    pub family: u32,
+    pub _pad: u32,
+}
+
 // Layouts are part of the protocol: any change must bump the type names' version.
 const _: () = assert!(size_of::<Intrinsics>() == 32);
 const _: () = assert!(size_of::<LatencyTrace>() == 40);
@@ -502,6 +520,7 @@ const _: () = assert!(size_of::<ControlRequest>() == 648);
 const _: () = assert!(size_of::<SupervisedStage>() == 400);
 const _: () = assert!(size_of::<ControlResponse>() == 16 + 256 + 8 * 400);
 const _: () = assert!(size_of::<SimWorld>() == 144);
+const _: () = assert!(size_of::<SimReset>() == 32);
 
 /// Service names, all under one configurable prefix (default `svm`).
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -552,6 +571,9 @@ impl ServiceNames {
     }
     pub fn sim_world(&self) -> String {
         self.name("sim/world")
+    }
+    pub fn sim_reset(&self) -> String {
+        self.name("sim/reset")
     }
     /// Heartbeats of one stage.
     pub fn health(&self, stage: &str) -> String {

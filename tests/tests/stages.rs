@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use shm_types::{
-    monotonic_ns, RgbdFrame, RobotCommand, RobotState, StageHealth, ROBOT_FLAG_DEADLINE_STOP,
+    monotonic_ns, RgbdFrame, RobotCommand, RobotState, SimReset, SimWorld, StageHealth,
+    ROBOT_FLAG_DEADLINE_STOP,
 };
 use svm_stage::{Stage, StageConfig};
 
@@ -187,6 +188,76 @@ fn robot_and_camera_run_as_processes() -> Result<(), Box<dyn std::error::Error>>
             at - deadline
         );
         assert!(lift1 < lift0 - 0.02, "lift {lift0} -> {lift1}");
+
+        // A sim/reset: the robot starts the new scene's episode at rest, the camera renders
+        // the new scene, and frames are stamped with the truth they show.
+        let truths = stage.input::<SimWorld>(&names.sim_world())?;
+        let mut resets = stage.output::<SimReset>(&names.sim_reset())?;
+        let before: Vec<u8> = match frames.latest()? {
+            Some(f) => f.rgb[..3 * f.header.pixels()].to_vec(),
+            None => return Err("no frame before the reset".into()),
+        };
+        let reset = SimReset {
+            stamp_ns: monotonic_ns(),
+            episode: 1,
+            scene_seed: 5,
+            family: 4, // book-push
+            _pad: 0,
+        };
+        let start = Instant::now();
+        let mut new_truth: Option<SimWorld> = None;
+        while new_truth.is_none() && start.elapsed() < Duration::from_secs(10) {
+            resets.publish(|r| *r = reset)?;
+            std::thread::sleep(Duration::from_millis(50));
+            truths.drain(|t| {
+                if t.episode == 1 && new_truth.is_none() {
+                    new_truth = Some(*t);
+                }
+            })?;
+        }
+        let Some(t0) = new_truth else {
+            return Err("the robot did not start the reset's episode".into());
+        };
+        assert_eq!((t0.scene_seed, t0.family, t0.contacts), (5, 4, 0));
+        let mut state_stamps = std::collections::HashSet::new();
+        let mut after: Option<(u64, Vec<u8>)> = None;
+        let mut at_rest = true;
+        let start = Instant::now();
+        while after.is_none() && start.elapsed() < Duration::from_secs(10) {
+            states.drain(|s| {
+                if s.stamp_ns >= t0.stamp_ns {
+                    state_stamps.insert(s.stamp_ns);
+                    at_rest &= s.velocity.iter().all(|v| *v == 0.0);
+                }
+            })?;
+            if let Some(f) = frames.latest()? {
+                if f.header.capture_ns >= t0.stamp_ns {
+                    after = Some((f.header.capture_ns, f.rgb[..3 * f.header.pixels()].to_vec()));
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let Some((capture_ns, after)) = after else {
+            return Err("no frame of the new episode".into());
+        };
+        states.drain(|s| {
+            state_stamps.insert(s.stamp_ns);
+        })?;
+        assert!(at_rest, "the new episode starts at rest");
+        assert!(
+            state_stamps.contains(&capture_ns),
+            "the frame is stamped with a robot state's time"
+        );
+        let changed = before
+            .iter()
+            .zip(&after)
+            .filter(|(a, b)| a.abs_diff(**b) > 30)
+            .count();
+        assert!(
+            changed > before.len() / 10,
+            "the camera shows another scene: {changed} of {} channels changed",
+            before.len()
+        );
         drop(children);
     }
     // Our stage's node is dropped and the children exited on SIGTERM: nothing of the domain

@@ -6,7 +6,7 @@ pub mod recording;
 
 use std::sync::Arc;
 
-use shm_types::{monotonic_ns, RgbdFrame, SimWorld, MAX_PIXELS};
+use shm_types::{RgbdFrame, SimWorld, MAX_PIXELS};
 use svm_kinematics::StretchKinematics;
 use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World, WorldError};
 
@@ -38,8 +38,11 @@ impl SimCamera {
         }
     }
 
-    /// Renders the view of `truth` into `out` (a loaned sample), stamping it with the capture
-    /// time. Rebuilds the scene when the episode changes.
+    /// Renders the view of `truth` into `out` (a loaned sample), stamped with the capture
+    /// time: the stamp of `truth`, the instant whose world the image shows (a real camera's
+    /// exposure time). Downstream stages look the camera pose up at exactly a robot state, and
+    /// a frame stamped after a `sim/reset`'s first truth shows the new episode. Rebuilds the
+    /// scene when the episode changes.
     pub fn capture(&mut self, truth: &SimWorld, out: &mut RgbdFrame) -> Result<(), WorldError> {
         let key = (truth.episode, truth.scene_seed, truth.family);
         let stale = self
@@ -60,7 +63,7 @@ impl SimCamera {
         let Some((_, _, _, world)) = self.world.as_mut() else {
             return Ok(());
         };
-        let capture_ns = monotonic_ns();
+        let capture_ns = truth.stamp_ns;
         world.render_true_joints(&svm_robot::true_joints(truth), &mut self.frame);
         self.sequence += 1;
         let k = world.intrinsics;

@@ -3,9 +3,12 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use shm_types::{monotonic_ns, InpaintedFrame, RgbdFrame, RobotState, MAX_INPAINT_SOURCES};
+use shm_types::{
+    monotonic_ns, InpaintedFrame, RgbdFrame, RobotState, TaskGoal, MAX_INPAINT_SOURCES,
+};
 use svm_inpainter::mask::{GripperMask, MaskConfig};
 use svm_inpainter::reproject::{KeptFrame, Reprojector};
+use svm_inpainter::GoalWatch;
 use svm_kinematics::StretchKinematics;
 use svm_stage::{Stage, StageArgs, Wake};
 use svm_state::StateHistory;
@@ -53,12 +56,15 @@ fn run(args: Args) -> Result<()> {
     let names = stage.names().clone();
     let frames = stage.input::<RgbdFrame>(&names.camera_rgbd())?;
     let states = stage.input::<RobotState>(&names.robot_state())?;
+    let goals = stage.input::<TaskGoal>(&names.task_goal())?;
+    let mut goal_watch = GoalWatch::default();
     let mut out = stage.output::<InpaintedFrame>(&names.inpainter_frame())?;
     let mut masks: Option<(u32, u32, GripperMask)> = None;
     let mask_config = MaskConfig::default();
     let mut gripper = 0.0;
     // Woken by frames only: the robot states (100 Hz, buffered 16 deep, more than arrive
-    // between two frames) are taken when a frame needs its capture pose.
+    // between two frames) are taken when a frame needs its capture pose, the goal (which
+    // resets the history and may ask for no inpainting) before each frame.
     stage.run_fallible(
         &[frames.listener()],
         &[],
@@ -69,6 +75,16 @@ fn run(args: Args) -> Result<()> {
                         gripper = s.position[8];
                         history.push(s);
                     })?;
+                    if let Some(g) = goals.latest()? {
+                        if goal_watch.on_goal(&g) {
+                            reprojector.clear();
+                            tracing::info!(
+                                goal = g.goal_id,
+                                inpaint = reproject && goal_watch.inpaint(),
+                                "new goal: frame history dropped"
+                            );
+                        }
+                    }
                     let Some(frame) = frames.latest()? else {
                         return Ok(());
                     };
@@ -95,7 +111,7 @@ fn run(args: Args) -> Result<()> {
                         .at(h.capture_ns)
                         .ok()
                         .map(|j| kinematics.odom_from_link(&j, kinematics.links.camera));
-                    let kept = match (reproject, pose) {
+                    let kept = match (reproject && goal_watch.inpaint(), pose) {
                         (true, Some(odom_from_camera)) => Some(KeptFrame {
                             sequence: h.sequence,
                             width: w as usize,

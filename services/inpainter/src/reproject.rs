@@ -52,6 +52,11 @@ impl Reprojector {
         }
     }
 
+    /// Forgets every kept frame (a new task: see [`crate::GoalWatch`]).
+    pub fn clear(&mut self) {
+        self.history.clear();
+    }
+
     /// Sequence numbers of the kept frames, most recent first.
     pub fn sources(&self) -> Vec<u64> {
         self.history.iter().rev().map(|f| f.sequence).collect()

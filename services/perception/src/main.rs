@@ -201,6 +201,9 @@ fn run(args: Args) -> Result<()> {
                             let Some(f) = raw.latest()? else {
                                 return Ok(());
                             };
+                            if !reacquire::frame_serves_goal(&g, &f.header) {
+                                return Ok(());
+                            }
                             let target = detect(d, &f.header, &f.rgb, None, wanted)?;
                             (f.header, target, raw.skipped())
                         }
@@ -208,6 +211,9 @@ fn run(args: Args) -> Result<()> {
                             let Some(f) = frames.latest()? else {
                                 return Ok(());
                             };
+                            if !reacquire::frame_serves_goal(&g, &f.header) {
+                                return Ok(());
+                            }
                             let target = detect(
                                 d,
                                 &f.header,
@@ -231,6 +237,9 @@ fn run(args: Args) -> Result<()> {
                     return Ok(());
                 };
                 states.drain(|s| state_history.push(s))?;
+                if !reacquire::frame_serves_goal(&g, &frame.header) {
+                    return Ok(());
+                }
                 lifted.drain(|p| {
                     if reacquire::odom_estimate(p, &g).is_some() {
                         last_estimate = Some(*p);

@@ -5,7 +5,7 @@
 //! time, it gives the pixel to start tracking from.
 
 use nalgebra::{Isometry3, Point3};
-use shm_types::{PointTarget, TargetStatus, TaskGoal};
+use shm_types::{FrameHeader, PointTarget, TargetStatus, TaskGoal};
 
 use crate::ego::Pinhole;
 
@@ -16,6 +16,18 @@ pub const FRESH_GOAL_S: f64 = 0.5;
 /// Whether `goal` is still fresh at a frame captured at `capture_ns`: its click can be used.
 pub fn click_is_fresh(goal: &TaskGoal, capture_ns: u64) -> bool {
     capture_ns.saturating_sub(goal.stamp_ns) as f64 * 1e-9 <= FRESH_GOAL_S
+}
+
+/// Whether a frame may be searched or tracked for `goal`: a clicked target is tracked from the
+/// clicked frame on (a frame numbered before it shows an earlier moment), a named target is
+/// searched in frames captured after the goal was given (in simulation, an earlier frame may
+/// show the scene before a `sim/reset`; on a robot this costs at most one frame).
+pub fn frame_serves_goal(goal: &TaskGoal, header: &FrameHeader) -> bool {
+    if goal.label.as_str().is_empty() {
+        header.sequence >= goal.click_frame_sequence
+    } else {
+        header.capture_ns >= goal.stamp_ns
+    }
 }
 
 /// The lifter's estimate of the target of `goal`, if it has one in odom.
@@ -44,6 +56,41 @@ pub fn project_into_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frames_before_the_goal_are_not_used_for_it() {
+        let frame = |sequence, capture_ns| FrameHeader {
+            sequence,
+            capture_ns,
+            ..FrameHeader::default()
+        };
+        let click = TaskGoal {
+            goal_id: 1,
+            stamp_ns: 1_000,
+            click_frame_sequence: 50,
+            ..TaskGoal::default()
+        };
+        assert!(
+            !frame_serves_goal(&click, &frame(49, 2_000)),
+            "before the click"
+        );
+        assert!(
+            frame_serves_goal(&click, &frame(50, 900)),
+            "the clicked frame"
+        );
+        assert!(frame_serves_goal(&click, &frame(51, 2_000)));
+        let named = TaskGoal {
+            goal_id: 2,
+            stamp_ns: 1_000,
+            label: shm_types::Text64::new("knob"),
+            ..TaskGoal::default()
+        };
+        assert!(
+            !frame_serves_goal(&named, &frame(10, 999)),
+            "captured before the goal"
+        );
+        assert!(frame_serves_goal(&named, &frame(10, 1_000)));
+    }
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     const CAMERA: Pinhole = Pinhole {

@@ -50,6 +50,19 @@ impl SimDriver {
         &self.world
     }
 
+    /// Starts episode `episode` in `world` (a `sim/reset`): the robot at the new start pose,
+    /// at rest, with no command and no contact. Encoders and odometry restart with the new
+    /// world's imperfections; state sequence numbers keep counting.
+    pub fn reset(&mut self, world: World, episode: u64) {
+        let sequence = self.sequence;
+        *self = Self::new(world, episode);
+        self.sequence = sequence;
+    }
+
+    pub fn episode(&self) -> u64 {
+        self.episode
+    }
+
     /// Takes a new command. Speed limits are applied again by the simulated robot.
     pub fn on_command(&mut self, command: &RobotCommand) {
         let mut joints = [0.0; SERVO_DOFS];
@@ -186,6 +199,50 @@ mod tests {
         assert!(s.position[3] < lift0 - 0.01, "it moved");
         assert_eq!(s.velocity[2], 0.0, "and stopped by itself");
         assert_ne!(s.flags & ROBOT_FLAG_DEADLINE_STOP, 0);
+    }
+
+    #[test]
+    fn a_reset_starts_the_new_episode_at_rest() {
+        let mut d = driver();
+        let mut cmd = RobotCommand {
+            stamp_ns: 1,
+            valid_until_ns: 10_000_000_000,
+            ..RobotCommand::default()
+        };
+        cmd.velocity[2] = -0.1;
+        d.on_command(&cmd);
+        for i in 0..20u64 {
+            d.tick(i * 10_000_000, 0.01);
+        }
+        let before = d.state(200_000_000);
+        assert!(before.velocity[2] < 0.0, "moving before the reset");
+        let Some(k) = StretchKinematics::load_default().ok().map(Arc::new) else {
+            panic!("urdf")
+        };
+        let Some(g) = GripperModel::load(&k).ok().map(Arc::new) else {
+            panic!("meshes")
+        };
+        let Some(spec) = SceneSpec::default_spec().ok() else {
+            panic!("spec")
+        };
+        let world = match World::new(&spec, TaskFamily::BookPush, 7, k, g) {
+            Ok(w) => w,
+            Err(e) => panic!("{e}"),
+        };
+        let start = positions(&world.robot.reported());
+        d.reset(world, 42);
+        d.tick(210_000_000, 0.01);
+        let after = d.state(210_000_000);
+        assert_eq!(after.position, start, "at the new start pose, not moving");
+        assert!(after.velocity.iter().all(|v| *v == 0.0));
+        assert!(
+            after.sequence > before.sequence,
+            "sequence numbers keep counting"
+        );
+        let truth = d.sim_world(210_000_000);
+        assert_eq!((truth.episode, truth.scene_seed), (42, 7));
+        assert_eq!(truth.contacts, 0);
+        assert_eq!(TaskFamily::ALL[truth.family as usize], TaskFamily::BookPush);
     }
 
     #[test]

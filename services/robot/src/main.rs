@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use shm_types::{monotonic_ns, RobotCommand, RobotState, SimWorld};
+use shm_types::{monotonic_ns, RobotCommand, RobotState, SimReset, SimWorld};
 use svm_kinematics::StretchKinematics;
 use svm_robot::SimDriver;
 use svm_sim::{GripperModel, SceneSpec, TaskFamily, World};
@@ -55,13 +55,21 @@ fn run(args: Args) -> Result<()> {
     };
     let kinematics = Arc::new(StretchKinematics::load_default()?);
     let gripper = Arc::new(GripperModel::load(&kinematics)?);
-    let world = World::new(&spec, family, args.seed, kinematics, gripper)?;
-    let mut driver = SimDriver::new(world, args.seed);
+    let world = World::new(
+        &spec,
+        family,
+        args.seed,
+        kinematics.clone(),
+        gripper.clone(),
+    )?;
+    // Episode 0: the scene this process started in; `sim/reset`s number theirs from 1.
+    let mut driver = SimDriver::new(world, 0);
 
     let config = args.stage.config("robot", &args.backend);
     let mut stage = Stage::start(config).context("robot stage")?;
     let names = stage.names().clone();
     let commands = stage.input::<RobotCommand>(&names.robot_command())?;
+    let resets = stage.input::<SimReset>(&names.sim_reset())?;
     let mut states = stage.output::<RobotState>(&names.robot_state())?;
     let mut truth = stage.output::<SimWorld>(&names.sim_world())?;
     tracing::info!(scene = %driver.world().scene.id, pid = std::process::id(), "robot sim running");
@@ -69,12 +77,49 @@ fn run(args: Args) -> Result<()> {
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
     let dt = period.as_secs_f64();
     stage.run_fallible(
-        &[commands.listener()],
+        &[commands.listener(), resets.listener()],
         &[period],
         |wake: Wake, stats| -> Result<()> {
             match wake {
-                Wake::Input(_) => {
+                Wake::Input(0) => {
                     commands.drain(|c| driver.on_command(c))?;
+                }
+                Wake::Input(_) => {
+                    let Some(reset) = resets.latest()?.map(|r| *r) else {
+                        return Ok(());
+                    };
+                    if reset.episode == driver.episode() {
+                        return Ok(());
+                    }
+                    // A bad reset is refused and logged; the current episode goes on (the
+                    // evaluator waits for the new episode's truth and reports the timeout).
+                    let Some(&family) = TaskFamily::ALL.get(reset.family as usize) else {
+                        tracing::error!(
+                            family = reset.family,
+                            "sim/reset: no such task family; ignored"
+                        );
+                        return Ok(());
+                    };
+                    match World::new(
+                        &spec,
+                        family,
+                        reset.scene_seed,
+                        kinematics.clone(),
+                        gripper.clone(),
+                    ) {
+                        Ok(world) => {
+                            driver.reset(world, reset.episode);
+                            tracing::info!(
+                                episode = reset.episode,
+                                scene = %driver.world().scene.id,
+                                "sim reset: new episode"
+                            );
+                        }
+                        Err(e) => tracing::error!(
+                            "sim/reset to {family} seed {}: {e}; ignored",
+                            reset.scene_seed
+                        ),
+                    }
                 }
                 Wake::Tick(_) => {
                     let started = std::time::Instant::now();

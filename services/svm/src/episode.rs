@@ -11,9 +11,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 use shm_types::{
-    monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, RgbdFrame, SimWorld, TargetStatus,
-    TaskGoal, TaskPhase, TaskStatus, Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OPEN_LOOP,
-    INTERACTION_GRASP, INTERACTION_PUSH,
+    monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, RgbdFrame, SimReset, SimWorld,
+    TargetStatus, TaskGoal, TaskPhase, TaskStatus, Text64, GOAL_FLAG_NO_INPAINT,
+    GOAL_FLAG_OPEN_LOOP, INTERACTION_GRASP, INTERACTION_PUSH,
 };
 use svm_kinematics::StretchKinematics;
 use svm_sim::{Contact, GripperModel, Interaction, SceneSpec, TaskFamily, World};
@@ -141,92 +141,230 @@ fn phase_of(v: u32) -> TaskPhase {
     }
 }
 
-/// Runs one episode end to end.
+/// Runs one episode end to end on a pipeline of its own.
 pub fn run_episode(opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
-    let mut config = PipelineConfig::load(&opts.config)?;
-    if opts.method == Method::SvmNoInpaint {
-        // SVM without inpainting: the same pipeline with the inpainter passing frames through.
-        for stage in config.stages.iter_mut().filter(|s| s.name == "inpainter") {
-            stage.backend = "passthrough".into();
-        }
-    }
-    if opts.task.semantic() {
-        let perception = config.stages.iter().find(|s| s.name == "perception");
-        if perception.is_none_or(|s| s.backend != "detector:onnx") {
-            anyhow::bail!(
-                "{}: `{}` names its target by label (`{}`), so the perception stage needs backend `detector:onnx` with a detector file; this config has {}",
-                opts.config.display(),
-                opts.task,
-                opts.task.label(),
-                perception.map_or("no perception stage".to_string(), |s| format!("`{}`", s.backend))
-            );
-        }
-    }
-    let spec = match &opts.scenes {
-        Some(p) => SceneSpec::load(p)?,
-        None => SceneSpec::default_spec()?,
-    };
-    let kinematics = Arc::new(StretchKinematics::load_default()?);
-    let gripper = Arc::new(GripperModel::load(&kinematics)?);
-    // The evaluator's own copy of the world: same scene and imperfections as the robot's.
-    let truth_world = World::new(&spec, opts.task, opts.seed, kinematics, gripper)?;
+    let mut runner = EpisodeRunner::start(&RunnerOptions {
+        config: opts.config.clone(),
+        scenes: opts.scenes.clone(),
+        task: opts.task,
+        seed: opts.seed,
+        log_stages: opts.log_stages,
+    })?;
+    runner.run(opts)
+}
 
-    // A private prefix and domain per run: runs never see each other, and cleaning up never
-    // touches another pipeline.
-    let tag = format!("svmrun{}x{}", std::process::id(), opts.seed);
-    let endpoint = Endpoint {
-        prefix: tag.clone(),
-        domain: format!("{tag}_"),
-        iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
-        start: svm_stage::StartMode::Active,
-    };
-    let mut extra = ExtraArgs::new();
-    extra.insert(
-        "robot".into(),
-        vec![
-            "--task".into(),
-            opts.task.name().into(),
-            "--seed".into(),
-            opts.seed.to_string(),
-        ],
-    );
-    if let Some(p) = &opts.scenes {
-        let p = p.to_string_lossy().into_owned();
-        extra.insert(
-            "robot".into(),
-            vec![
-                "--task".into(),
-                opts.task.name().into(),
-                "--seed".into(),
-                opts.seed.to_string(),
-                "--scenes".into(),
-                p.clone(),
-            ],
+/// What an [`EpisodeRunner`]'s pipeline is started with.
+#[derive(Clone, Debug)]
+pub struct RunnerOptions {
+    pub config: PathBuf,
+    pub scenes: Option<PathBuf>,
+    /// The scene the robot process starts in (the first episode needs no reset then).
+    pub task: TaskFamily,
+    pub seed: u64,
+    pub log_stages: StageLogs,
+}
+
+/// One running pipeline for episode after episode (`svm eval`): between two episodes the
+/// simulator starts the next scene (`sim/reset`) instead of the pipeline being started again.
+/// The methods are goal flags ([`GOAL_FLAG_OPEN_LOOP`] for the servo, [`GOAL_FLAG_NO_INPAINT`]
+/// for the inpainter), so one pipeline serves all three. A pipeline with a stage the
+/// supervisor gave up on is replaced by a fresh one before the next episode.
+pub struct EpisodeRunner {
+    options: RunnerOptions,
+    config: PipelineConfig,
+    endpoint: Endpoint,
+    servo: ServoLimits,
+    // Declared before the domain guard: the pipeline stops before its domain is removed.
+    pipeline: Option<Pipeline>,
+    _domain_guard: PrivateDomain,
+    /// The scene the robot process was started in while no episode ran on it yet.
+    fresh_scene: Option<(TaskFamily, u64)>,
+    last_goal_id: u64,
+    last_reset_episode: u64,
+    pipelines_started: u32,
+}
+
+/// Resets (sim/reset episode numbers) start above any number a robot process starts with
+/// (0), so a reset is never mistaken for the current episode, a restarted robot's included.
+const FIRST_RESET_EPISODE: u64 = 1;
+
+impl EpisodeRunner {
+    /// Starts the pipeline (under a private prefix and domain) and waits until every stage
+    /// runs.
+    pub fn start(options: &RunnerOptions) -> anyhow::Result<Self> {
+        let config = PipelineConfig::load(&options.config)?;
+        // A private prefix and domain per runner: runs never see each other, and cleaning up
+        // never touches another pipeline.
+        let tag = format!(
+            "svmrun{}x{}x{}",
+            std::process::id(),
+            options.seed,
+            RUNNER_COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
         );
-        extra.insert("camera".into(), vec!["--scenes".into(), p]);
+        let endpoint = Endpoint {
+            prefix: tag.clone(),
+            domain: format!("{tag}_"),
+            iceoryx2_config: config.pipeline.iceoryx2_config.clone(),
+            start: svm_stage::StartMode::Active,
+        };
+        let servo = ServoLimits::of(&config);
+        let mut runner = Self {
+            options: options.clone(),
+            config,
+            endpoint: endpoint.clone(),
+            servo,
+            pipeline: None,
+            _domain_guard: PrivateDomain(endpoint),
+            fresh_scene: None,
+            last_goal_id: 0,
+            last_reset_episode: FIRST_RESET_EPISODE - 1,
+            pipelines_started: 0,
+        };
+        runner.start_pipeline(options.task, options.seed)?;
+        Ok(runner)
     }
-    // Declared before the pipeline, so that it is removed after every process of it stopped,
-    // on the error paths too.
-    let _domain_guard = PrivateDomain(endpoint.clone());
-    let servo = ServoLimits::of(&config);
-    // The block's pipeline stops before the domain guard removes the domain.
-    {
-        let mut pipeline = Pipeline::start(&config, &endpoint, &extra, opts.log_stages)?;
-        pipeline.wait_ready(Duration::from_secs_f64(config.pipeline.startup_timeout_s))?;
+
+    /// How many pipelines this runner started (1 unless a stage failed for good).
+    pub fn pipelines_started(&self) -> u32 {
+        self.pipelines_started
+    }
+
+    fn start_pipeline(&mut self, task: TaskFamily, seed: u64) -> anyhow::Result<()> {
+        if let Some(mut old) = self.pipeline.take() {
+            old.stop();
+        }
+        let mut extra = ExtraArgs::new();
+        let mut robot = vec![
+            "--task".to_string(),
+            task.name().to_string(),
+            "--seed".to_string(),
+            seed.to_string(),
+        ];
+        if let Some(p) = &self.options.scenes {
+            let p = p.to_string_lossy().into_owned();
+            robot.extend(["--scenes".to_string(), p.clone()]);
+            extra.insert("camera".into(), vec!["--scenes".into(), p]);
+        }
+        extra.insert("robot".into(), robot);
+        let mut pipeline = Pipeline::start(
+            &self.config,
+            &self.endpoint,
+            &extra,
+            self.options.log_stages,
+        )?;
+        pipeline.wait_ready(Duration::from_secs_f64(
+            self.config.pipeline.startup_timeout_s,
+        ))?;
+        self.pipeline = Some(pipeline);
+        self.fresh_scene = Some((task, seed));
+        self.pipelines_started += 1;
+        Ok(())
+    }
+
+    /// Runs one episode on the running pipeline: resets the scene unless the robot process
+    /// was just started in it, sends the goal, waits for the end and judges it.
+    pub fn run(&mut self, opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
+        if opts.task.semantic() {
+            let perception = self.config.stages.iter().find(|s| s.name == "perception");
+            if perception.is_none_or(|s| s.backend != "detector:onnx") {
+                anyhow::bail!(
+                    "{}: `{}` names its target by label (`{}`), so the perception stage needs backend `detector:onnx` with a detector file; this config has {}",
+                    self.options.config.display(),
+                    opts.task,
+                    opts.task.label(),
+                    perception.map_or("no perception stage".to_string(), |s| format!("`{}`", s.backend))
+                );
+            }
+        }
+        // A stage the supervisor gave up on stays down: the episode would measure a broken
+        // pipeline, so a fresh one is started (in this episode's scene).
+        let broken = self.pipeline.as_ref().is_none_or(|p| {
+            !p.is_running()
+                || p.report()
+                    .iter()
+                    .any(|s| s.state == shm_types::SUPERVISED_FAILED)
+        });
+        if broken {
+            tracing::warn!("a stage failed for good: starting a fresh pipeline");
+            self.start_pipeline(opts.task, opts.seed)?;
+        }
+        let reset = if self.fresh_scene.take() == Some((opts.task, opts.seed)) {
+            None
+        } else {
+            self.last_reset_episode += 1;
+            let family = TaskFamily::ALL
+                .iter()
+                .position(|f| *f == opts.task)
+                .unwrap_or(0) as u32;
+            Some(SimReset {
+                stamp_ns: monotonic_ns(),
+                episode: self.last_reset_episode,
+                scene_seed: opts.seed,
+                family,
+                _pad: 0,
+            })
+        };
+        self.last_goal_id += 1;
+        let spec = match &opts.scenes {
+            Some(p) => SceneSpec::load(p)?,
+            None => SceneSpec::default_spec()?,
+        };
+        let kinematics = Arc::new(StretchKinematics::load_default()?);
+        let gripper = Arc::new(GripperModel::load(&kinematics)?);
+        // The evaluator's own copy of the world: same scene and imperfections as the robot's.
+        let truth_world = World::new(&spec, opts.task, opts.seed, kinematics, gripper)?;
+        let Some(pipeline) = self.pipeline.as_ref() else {
+            anyhow::bail!("the pipeline is not running");
+        };
+        // Events of earlier episodes are theirs.
+        let _ = pipeline.drain_events();
         let pids: Vec<(String, u32)> = pipeline
             .report()
             .into_iter()
             .map(|s| (s.name, s.pid))
             .collect();
-        let outcome = drive(opts, &endpoint, &truth_world, pids, &pipeline, servo);
+        let episode = EpisodeStart {
+            goal_id: self.last_goal_id,
+            reset,
+        };
+        let outcome = drive(
+            opts,
+            &self.endpoint,
+            &truth_world,
+            pids,
+            pipeline,
+            self.servo,
+            episode,
+        );
         let events = pipeline.drain_events();
-        pipeline.stop();
         outcome.map(|mut r| {
             r.supervision = events;
             r
         })
     }
 }
+
+impl Drop for EpisodeRunner {
+    fn drop(&mut self) {
+        if let Some(mut p) = self.pipeline.take() {
+            p.stop();
+        }
+    }
+}
+
+static RUNNER_COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// How an episode begins on the running pipeline.
+#[derive(Clone, Copy, Debug)]
+struct EpisodeStart {
+    /// Greater than every goal sent on this pipeline before.
+    goal_id: u64,
+    /// The scene to start first, unless the robot process was just started in it.
+    reset: Option<SimReset>,
+}
+
+/// How long the robot process may take to start a reset's episode.
+const RESET_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The servo's rate and target-age limit, from its arguments in the config.
 #[derive(Clone, Copy, Debug)]
@@ -264,6 +402,7 @@ fn drive(
     pids: Vec<(String, u32)>,
     pipeline: &Pipeline,
     servo: ServoLimits,
+    episode: EpisodeStart,
 ) -> anyhow::Result<EpisodeResult> {
     let mut stage = Stage::start(endpoint.config("evaluator", "sim"))?;
     let names = stage.names().clone();
@@ -279,6 +418,19 @@ fn drive(
         .map(svm_camera::recording::Recorder::new)
         .transpose()?;
     let mut goals = stage.output::<TaskGoal>(&names.task_goal())?;
+    let mut resets = stage.output::<SimReset>(&names.sim_reset())?;
+    // A reset is sent again every tick until the robot's truth shows its episode; frames count
+    // from the first one stamped at or after that truth (the sim camera stamps a frame with
+    // the truth it shows), so no frame of the previous scene is judged or clicked on.
+    let reset_sent = Instant::now();
+    let mut reset_confirmed_ns: Option<u64> = None;
+    // After a reset, the goal waits until the inpainter published a frame of the new scene:
+    // the frames still in flight behind it show the previous one.
+    let mut inpainter_caught_up = episode.reset.is_none();
+    if let Some(r) = episode.reset {
+        resets.publish(|m| *m = r)?;
+    }
+    let is_this_episode = |t: &SimWorld| episode.reset.is_none_or(|r| t.episode == r.episode);
     let commands = stage.input::<shm_types::RobotCommand>(&names.robot_command())?;
     let healths = crate::pipeline::STAGES
         .iter()
@@ -297,6 +449,7 @@ fn drive(
         Interaction::Push => INTERACTION_PUSH,
     };
     let mut flags = 0;
+    // Each method is a flag of the goal: one pipeline runs all three.
     match opts.method {
         Method::OpenLoop => flags |= GOAL_FLAG_OPEN_LOOP,
         Method::SvmNoInpaint => flags |= GOAL_FLAG_NO_INPAINT,
@@ -387,7 +540,12 @@ fn drive(
             match wake {
                 Wake::Input(2) => {
                     if let Some(t) = truths.latest()? {
-                        truth = Some(*t);
+                        if is_this_episode(&t) {
+                            if reset_confirmed_ns.is_none() {
+                                reset_confirmed_ns = Some(t.stamp_ns);
+                            }
+                            truth = Some(*t);
+                        }
                     }
                 }
                 Wake::Input(3) => {
@@ -406,6 +564,13 @@ fn drive(
                 }
                 Wake::Input(4) => {
                     if let Some(f) = inpainted.latest()? {
+                        if episode.reset.is_some()
+                            && reset_confirmed_ns.is_none_or(|t0| f.header.capture_ns < t0)
+                        {
+                            // The previous scene, still on its way through the inpainter.
+                            return Ok(Flow::Continue);
+                        }
+                        inpainter_caught_up = true;
                         let n = f.header.pixels();
                         latest_inpainted = Some((
                             f.header.sequence,
@@ -418,6 +583,12 @@ fn drive(
                     let Some(frame) = frames.latest()? else {
                         return Ok(Flow::Continue);
                     };
+                    if episode.reset.is_some()
+                        && reset_confirmed_ns.is_none_or(|t0| frame.header.capture_ns < t0)
+                    {
+                        // Still the previous scene.
+                        return Ok(Flow::Continue);
+                    }
                     frames_seen += 1;
                     if let Some(r) = recorder.as_mut() {
                         r.add_frame(&frame)?;
@@ -445,7 +616,7 @@ fn drive(
                             }
                         }
                     }
-                    if goal_sent.is_none() {
+                    if goal_sent.is_none() && inpainter_caught_up {
                         // Semantic tasks name the target (the detector finds it); the others
                         // click it on this first frame: truth plus click noise.
                         let (label, click_uv) = if family.semantic() {
@@ -462,7 +633,7 @@ fn drive(
                             (Text64::default(), click)
                         };
                         let goal = TaskGoal {
-                            goal_id: 1,
+                            goal_id: episode.goal_id,
                             stamp_ns: monotonic_ns(),
                             label,
                             click_u: click_uv[0],
@@ -541,6 +712,18 @@ fn drive(
                     }
                 }
                 Wake::Tick(_) => {
+                    if let (Some(r), None) = (episode.reset, reset_confirmed_ns) {
+                        if reset_sent.elapsed() > RESET_TIMEOUT {
+                            anyhow::bail!(
+                                "the robot process did not start episode {} ({} seed {}) within {} s of the sim/reset",
+                                r.episode,
+                                family,
+                                r.scene_seed,
+                                RESET_TIMEOUT.as_secs()
+                            );
+                        }
+                        resets.publish(|m| *m = r)?;
+                    }
                     // Let the robot settle and its truth arrive after the end, then stop.
                     if done_at.is_some_and(|t| t.elapsed() > Duration::from_millis(400)) {
                         return Ok(Flow::Stop);
@@ -635,7 +818,9 @@ fn drive(
     }
     // One last look at the truth.
     if let Some(t) = truths.latest()? {
-        truth = Some(*t);
+        if is_this_episode(&t) {
+            truth = Some(*t);
+        }
     }
     let Some(t) = truth else {
         anyhow::bail!("no simulator truth was received from the robot process");

@@ -10,7 +10,7 @@ use serde::Serialize;
 use svm_sim::TaskFamily;
 
 use crate::episode::{
-    method_name, run_episode, DetectorHits, EpisodeOptions, EpisodeResult, Method,
+    method_name, DetectorHits, EpisodeOptions, EpisodeResult, EpisodeRunner, Method, RunnerOptions,
 };
 
 /// What to evaluate.
@@ -128,7 +128,7 @@ pub struct EvalEntry {
     pub offset_m: [f64; 3],
     /// From the goal to done or failed (simulated time runs at wall-clock speed).
     pub duration_s: f64,
-    /// The whole episode including the pipeline's start-up and shutdown.
+    /// The whole episode: the scene reset, the goal, the end and the settling after it.
     pub wall_s: f64,
     pub detector: Option<DetectorHits>,
     /// The episode picture (failed episodes only).
@@ -171,8 +171,13 @@ pub struct EvalReport {
     /// Simulated seconds per wall-clock second: 1, the robot and camera processes step in real
     /// time (100 Hz, 15 fps) so that the stages run as they would on the robot.
     pub speed: f64,
-    /// Mean wall-clock seconds per episode, start-up and shutdown of its pipeline included.
+    /// Mean wall-clock seconds per episode, its scene reset included.
     pub mean_episode_s: f64,
+    /// Pipelines started: one for the whole evaluation, plus one for each time a stage
+    /// failed for good (the supervisor gave up on it) and was replaced before the next episode.
+    pub pipelines_started: u32,
+    /// Wall-clock seconds of the first pipeline's start-up (before the first episode).
+    pub startup_s: f64,
     pub entries: Vec<EvalEntry>,
 }
 
@@ -184,25 +189,39 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
     let total = opts.tasks.len() * opts.methods.len() * opts.episodes as usize;
     let started = Instant::now();
     let mut entries = Vec::with_capacity(total);
+    let (Some(&first_task), true) = (opts.tasks.first(), total > 0) else {
+        anyhow::bail!("nothing to evaluate: no task, no method or no episode");
+    };
+    // One pipeline for every episode: the simulator resets the scene in between.
+    let mut runner = EpisodeRunner::start(&RunnerOptions {
+        config: opts.config.clone(),
+        scenes: opts.scenes.clone(),
+        task: first_task,
+        seed: opts.seed,
+        log_stages: crate::pipeline::StageLogs::Quiet,
+    })?;
+    let startup_s = started.elapsed().as_secs_f64();
+    eprintln!("pipeline running ({startup_s:.1} s to start); {total} episodes");
     for &task in &opts.tasks {
         for &method in &opts.methods {
             for i in 0..opts.episodes {
                 let seed = opts.seed + i;
                 let episode_started = Instant::now();
-                let result = run_episode(&EpisodeOptions {
-                    config: opts.config.clone(),
-                    scenes: opts.scenes.clone(),
-                    task,
-                    seed,
-                    method,
-                    out: pictures.clone(),
-                    timeout_s: opts.timeout_s,
-                    log_stages: crate::pipeline::StageLogs::Quiet,
-                    faults: Vec::new(),
-                    record: None,
-                    telemetry: false,
-                })
-                .with_context(|| format!("{task} {} seed {seed}", method_name(method)))?;
+                let result = runner
+                    .run(&EpisodeOptions {
+                        config: opts.config.clone(),
+                        scenes: opts.scenes.clone(),
+                        task,
+                        seed,
+                        method,
+                        out: pictures.clone(),
+                        timeout_s: opts.timeout_s,
+                        log_stages: crate::pipeline::StageLogs::Quiet,
+                        faults: Vec::new(),
+                        record: None,
+                        telemetry: false,
+                    })
+                    .with_context(|| format!("{task} {} seed {seed}", method_name(method)))?;
                 let entry =
                     EvalEntry::from_result(&result, episode_started.elapsed().as_secs_f64());
                 if result.success {
@@ -240,6 +259,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
         wall_s,
         speed: 1.0,
         mean_episode_s,
+        pipelines_started: runner.pipelines_started(),
+        startup_s,
         entries,
     })
 }
@@ -320,7 +341,7 @@ pub fn markdown(report: &EvalReport) -> String {
         )
     };
     s.push_str(&format!(
-        "\n{} episodes per cell ({seeds}), scenes {}; {:.0} s in all ({:.1} s per episode), the simulator at {:.0}× real time.\n",
+        "\n{} episodes per cell ({seeds}), scenes {}; {:.0} s in all ({:.1} s per episode) on {}, the simulator at {:.0}× real time.\n",
         report.episodes_per_cell,
         report
             .scenes
@@ -328,6 +349,10 @@ pub fn markdown(report: &EvalReport) -> String {
             .map_or("default".to_string(), |p| p.display().to_string()),
         report.wall_s,
         report.mean_episode_s,
+        match report.pipelines_started {
+            1 => "one running pipeline (the scene reset between episodes)".to_string(),
+            n => format!("{n} pipelines (a stage failed for good and its pipeline was replaced)"),
+        },
         report.speed
     ));
     s

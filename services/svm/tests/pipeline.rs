@@ -331,6 +331,10 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     .expect("json");
     let entries = json["entries"].as_array().cloned().unwrap_or_default();
     assert_eq!(entries.len(), 18);
+    // Every episode on one running pipeline: the robot confirmed 17 scene resets (the
+    // evaluator refuses to go on without the new episode's truth) and no stage failed.
+    assert_eq!(json["pipelines_started"], 1, "{table}");
+    assert!(table.contains("on one running pipeline"), "{table}");
     for e in &entries {
         for key in [
             "task",
