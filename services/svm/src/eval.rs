@@ -133,6 +133,9 @@ pub struct EvalEntry {
     pub detector: Option<DetectorHits>,
     /// The episode picture (failed episodes only).
     pub picture: Option<PathBuf>,
+    /// What the supervisor did during the episode (restarts, hangs); empty when nothing
+    /// happened.
+    pub supervision: Vec<crate::pipeline::SupervisorEvent>,
 }
 
 impl EvalEntry {
@@ -155,6 +158,7 @@ impl EvalEntry {
             wall_s,
             detector: r.detector,
             picture: (!r.success).then(|| r.picture.clone()),
+            supervision: r.supervision.clone(),
         }
     }
 }
