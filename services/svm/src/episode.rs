@@ -83,6 +83,37 @@ pub struct DetectorHits {
     pub hits: u64,
 }
 
+/// How far the pipeline's pixel target was from the true target, over the valid and occluded
+/// pixel targets (those the servo acts on) from the goal to the end: the truth is the target's projection for the true joints
+/// at the pixel's capture stamp (the sim camera stamps a frame with the state it shows).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct PixelErrors {
+    /// Pixel targets judged.
+    pub n: u64,
+    pub median_px: f64,
+    pub p90_px: f64,
+    pub max_px: f64,
+    /// The last one before the end (what the servo last acted on).
+    pub last_px: f64,
+}
+
+impl PixelErrors {
+    /// The figures of `errors` in the order they arrived; `None` when empty.
+    pub fn of(errors: &[f64]) -> Option<Self> {
+        let last = *errors.last()?;
+        let mut sorted = errors.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+        Some(Self {
+            n: errors.len() as u64,
+            median_px: at(0.5),
+            p90_px: at(0.9),
+            max_px: at(1.0),
+            last_px: last,
+        })
+    }
+}
+
 /// A phase change with its time since the goal.
 #[derive(Clone, Debug, Serialize)]
 pub struct PhaseMark {
@@ -108,6 +139,8 @@ pub struct EpisodeResult {
     pub frames_seen: u64,
     /// Semantic tasks: the detector's outputs during the episode.
     pub detector: Option<DetectorHits>,
+    /// The pixel target against the true target (none when no valid one arrived).
+    pub pixel_error: Option<PixelErrors>,
     pub stage_pids: Vec<(String, u32)>,
     /// The injected faults and what followed each.
     pub faults: Vec<FaultRecord>,
@@ -460,6 +493,11 @@ fn drive(
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xc1c4);
 
     let mut truth: Option<SimWorld> = None;
+    // This episode's truths of the last 3 s (stamp, true joints): a pixel target is judged
+    // against the truth at its capture stamp.
+    let mut truth_history: std::collections::VecDeque<(u64, [f64; shm_types::ROBOT_JOINTS])> =
+        std::collections::VecDeque::new();
+    let mut pixel_errors: Vec<f64> = Vec::new();
     let mut goal_sent: Option<(TaskGoal, Instant)> = None;
     let mut phases: Vec<PhaseMark> = Vec::new();
     let mut last_phase = TaskPhase::Idle;
@@ -537,23 +575,46 @@ fn drive(
                 }
             })?;
             inject_faults(&mut pending, servo_since, pipeline, &mut servo_killed_at)?;
-            match wake {
-                Wake::Input(2) => {
-                    if let Some(t) = truths.latest()? {
-                        if is_this_episode(&t) {
-                            if reset_confirmed_ns.is_none() {
-                                reset_confirmed_ns = Some(t.stamp_ns);
-                            }
-                            truth = Some(*t);
-                        }
-                    }
+            // Truth on every wake: a pixel target below is judged against the truth at its
+            // capture stamp, which must have been taken in before.
+            truths.drain(|t| {
+                if !is_this_episode(t) {
+                    return;
                 }
+                if reset_confirmed_ns.is_none() {
+                    reset_confirmed_ns = Some(t.stamp_ns);
+                }
+                truth = Some(*t);
+                truth_history.push_back((t.stamp_ns, t.true_position));
+                if truth_history.len() > 300 {
+                    truth_history.pop_front();
+                }
+            })?;
+            match wake {
+                Wake::Input(2) => {}
                 Wake::Input(3) => {
                     pixels.drain(|p| {
                         if goal_sent.is_some() && terminal.is_none() {
                             pixel_stamps.push(p.trace.localized_ns);
                             if !pixel_frames.insert(p.frame_sequence) {
                                 duplicate_pixels += 1;
+                            }
+                            let at_capture = truth_history
+                                .iter()
+                                .rev()
+                                .find(|(stamp, _)| *stamp <= p.capture_ns)
+                                .filter(|(stamp, _)| p.capture_ns - stamp < 20_000_000);
+                            // Occluded targets count: the servo acts on them too.
+                            let usable = p.status == TargetStatus::Valid as u32
+                                || p.status == TargetStatus::Occluded as u32;
+                            if let (true, Some((_, position))) = (usable, at_capture)
+                            {
+                                let joints = svm_state::joints(position);
+                                if let Some([u, v]) = world
+                                    .project_for_true_joints(&joints, &world.scene.target.point)
+                                {
+                                    pixel_errors.push((p.u - u).hypot(p.v - v));
+                                }
                             }
                         }
                         latest_pixel = Some(*p);
@@ -817,11 +878,11 @@ fn drive(
         }
     }
     // One last look at the truth.
-    if let Some(t) = truths.latest()? {
-        if is_this_episode(&t) {
+    truths.drain(|t| {
+        if is_this_episode(t) {
             truth = Some(*t);
         }
-    }
+    })?;
     let Some(t) = truth else {
         anyhow::bail!("no simulator truth was received from the robot process");
     };
@@ -881,6 +942,7 @@ fn drive(
         picture,
         frames_seen,
         detector: detector_hits,
+        pixel_error: PixelErrors::of(&pixel_errors),
         stage_pids: pids,
         faults,
         safety,
@@ -1015,4 +1077,21 @@ pub fn method_name(m: Method) -> &'static str {
 /// The default pipeline config: `config/sim.toml` of the repository.
 pub fn default_config() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/sim.toml")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixel_errors_are_order_statistics_and_the_last_one() {
+        assert!(PixelErrors::of(&[]).is_none());
+        let errors: Vec<f64> = (1..=10).rev().map(f64::from).collect();
+        let Some(e) = PixelErrors::of(&errors) else {
+            panic!("ten errors")
+        };
+        assert_eq!(e.n, 10);
+        assert_eq!((e.median_px, e.p90_px, e.max_px), (6.0, 9.0, 10.0));
+        assert_eq!(e.last_px, 1.0, "the last to arrive, not the smallest");
+    }
 }

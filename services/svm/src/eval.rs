@@ -10,7 +10,8 @@ use serde::Serialize;
 use svm_sim::TaskFamily;
 
 use crate::episode::{
-    method_name, DetectorHits, EpisodeOptions, EpisodeResult, EpisodeRunner, Method, RunnerOptions,
+    method_name, DetectorHits, EpisodeOptions, EpisodeResult, EpisodeRunner, Method, PixelErrors,
+    RunnerOptions,
 };
 
 /// What to evaluate.
@@ -131,6 +132,8 @@ pub struct EvalEntry {
     /// The whole episode: the scene reset, the goal, the end and the settling after it.
     pub wall_s: f64,
     pub detector: Option<DetectorHits>,
+    /// The pixel target against the true target's projection (px).
+    pub pixel_error: Option<PixelErrors>,
     /// The episode picture (failed episodes only).
     pub picture: Option<PathBuf>,
     /// What the supervisor did during the episode (restarts, hangs); empty when nothing
@@ -157,6 +160,7 @@ impl EvalEntry {
             duration_s: r.duration_s,
             wall_s,
             detector: r.detector,
+            pixel_error: r.pixel_error,
             picture: (!r.success).then(|| r.picture.clone()),
             supervision: r.supervision.clone(),
         }
