@@ -141,6 +141,12 @@ pub struct EpisodeResult {
     pub detector: Option<DetectorHits>,
     /// The pixel target against the true target (none when no valid one arrived).
     pub pixel_error: Option<PixelErrors>,
+    /// The lifter's newest point when the primitive began (the one the servo commits to)
+    /// minus the true target, both in the camera frame at that point's capture (x right,
+    /// y down, z forward; the truth through the true camera pose): what perception got wrong,
+    /// apart from the robot's kinematic errors. None when the primitive did not begin or no
+    /// point had arrived.
+    pub lifted_error_at_primitive_m: Option<[f64; 3]>,
     pub stage_pids: Vec<(String, u32)>,
     /// The injected faults and what followed each.
     pub faults: Vec<FaultRecord>,
@@ -498,6 +504,9 @@ fn drive(
     let mut truth_history: std::collections::VecDeque<(u64, [f64; shm_types::ROBOT_JOINTS])> =
         std::collections::VecDeque::new();
     let mut pixel_errors: Vec<f64> = Vec::new();
+    let lifted = stage.input::<shm_types::PointTarget>(&names.lifter_point())?;
+    let mut latest_lifted: Option<[f64; 3]> = None;
+    let mut lifted_error_at_primitive: Option<[f64; 3]> = None;
     let mut goal_sent: Option<(TaskGoal, Instant)> = None;
     let mut phases: Vec<PhaseMark> = Vec::new();
     let mut last_phase = TaskPhase::Idle;
@@ -575,6 +584,28 @@ fn drive(
                 }
             })?;
             inject_faults(&mut pending, servo_since, pipeline, &mut servo_killed_at)?;
+            lifted.drain(|p| {
+                let usable = p.status == TargetStatus::Valid as u32
+                    || p.status == TargetStatus::Occluded as u32;
+                if !usable || goal_sent.is_none_or(|(g, _)| g.goal_id != p.goal_id) {
+                    return;
+                }
+                let at_capture = truth_history
+                    .iter()
+                    .rev()
+                    .find(|(stamp, _)| *stamp <= p.capture_ns)
+                    .filter(|(stamp, _)| p.capture_ns - stamp < 20_000_000);
+                if let Some((_, position)) = at_capture {
+                    let joints = svm_state::joints(position);
+                    let truth_camera = world.camera_for_true_joints(&joints).inverse()
+                        * world.scene.target.point;
+                    latest_lifted = Some([
+                        p.point_camera[0] - truth_camera.x,
+                        p.point_camera[1] - truth_camera.y,
+                        p.point_camera[2] - truth_camera.z,
+                    ]);
+                }
+            })?;
             // Truth on every wake: a pixel target below is judged against the truth at its
             // capture stamp, which must have been taken in before.
             truths.drain(|t| {
@@ -749,6 +780,12 @@ fn drive(
                             let phase = phase_of(s.phase);
                             if phase == TaskPhase::Servo && servo_since.is_none() {
                                 servo_since = Some(Instant::now());
+                            }
+                            if phase == TaskPhase::Primitive
+                                && last_phase != TaskPhase::Primitive
+                                && lifted_error_at_primitive.is_none()
+                            {
+                                lifted_error_at_primitive = latest_lifted;
                             }
                             if phase != last_phase {
                                 phase_marks.push((s.stamp_ns, phase));
@@ -943,6 +980,7 @@ fn drive(
         frames_seen,
         detector: detector_hits,
         pixel_error: PixelErrors::of(&pixel_errors),
+        lifted_error_at_primitive_m: lifted_error_at_primitive,
         stage_pids: pids,
         faults,
         safety,

@@ -134,6 +134,8 @@ pub struct EvalEntry {
     pub detector: Option<DetectorHits>,
     /// The pixel target against the true target's projection (px).
     pub pixel_error: Option<PixelErrors>,
+    /// The lifted point the primitive began with, minus the true target (m, camera frame).
+    pub lifted_error_at_primitive_m: Option<[f64; 3]>,
     /// The episode picture (failed episodes only).
     pub picture: Option<PathBuf>,
     /// What the supervisor did during the episode (restarts, hangs); empty when nothing
@@ -161,6 +163,7 @@ impl EvalEntry {
             wall_s,
             detector: r.detector,
             pixel_error: r.pixel_error,
+            lifted_error_at_primitive_m: r.lifted_error_at_primitive_m,
             picture: (!r.success).then(|| r.picture.clone()),
             supervision: r.supervision.clone(),
         }
