@@ -40,6 +40,16 @@ impl TaskFamily {
         TaskFamily::ToggleSwitch,
     ];
 
+    /// The family's index in [`TaskFamily::ALL`] (its number in `SimWorld`/`SimReset`).
+    pub fn index(self) -> u32 {
+        self as u32
+    }
+
+    /// The family numbered `index` in [`TaskFamily::ALL`].
+    pub fn from_index(index: u32) -> Option<TaskFamily> {
+        TaskFamily::ALL.get(index as usize).copied()
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             TaskFamily::KnobCabinet => "knob-cabinet",
@@ -1212,10 +1222,7 @@ impl Scene {
         kinematics: &StretchKinematics,
     ) -> Result<Scene, GenerateSceneError> {
         // Distinct streams per family so that seed N of two families are unrelated.
-        let stream = TaskFamily::ALL
-            .iter()
-            .position(|f| *f == family)
-            .unwrap_or(0) as u64;
+        let stream = u64::from(family.index());
         let mut rng =
             ChaCha8Rng::seed_from_u64(seed ^ (stream.wrapping_mul(0x9e37_79b9_7f4a_7c15)));
 
@@ -1362,5 +1369,19 @@ impl Scene {
             start,
             objects: builder.objects,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_family_index_is_its_place_in_all() {
+        for (i, family) in TaskFamily::ALL.iter().enumerate() {
+            assert_eq!(family.index() as usize, i);
+            assert_eq!(TaskFamily::from_index(family.index()), Some(*family));
+        }
+        assert_eq!(TaskFamily::from_index(6), None);
     }
 }

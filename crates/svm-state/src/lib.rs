@@ -68,17 +68,19 @@ impl StateHistory {
 
     /// Adds a state; out-of-order states are dropped.
     pub fn push(&mut self, state: &RobotState) {
-        if self
-            .states
-            .back()
-            .is_some_and(|(t, _)| *t >= state.stamp_ns)
-        {
+        self.push_position(state.stamp_ns, &state.position);
+    }
+
+    /// Adds a joint vector in the [`RobotState::position`] layout stamped `stamp_ns` (also the
+    /// simulator's true positions in `SimWorld`); out-of-order ones are dropped.
+    pub fn push_position(&mut self, stamp_ns: u64, position: &[f64; ROBOT_JOINTS]) {
+        if self.states.back().is_some_and(|(t, _)| *t >= stamp_ns) {
             return;
         }
         if self.states.len() == self.capacity {
             self.states.pop_front();
         }
-        self.states.push_back((state.stamp_ns, state.position));
+        self.states.push_back((stamp_ns, *position));
     }
 
     pub fn latest(&self) -> Option<(u64, StretchJoints)> {

@@ -7,7 +7,7 @@ use shm_types::{
     ROBOT_FLAG_DEADLINE_STOP,
 };
 use svm_kinematics::{StretchJoints, SERVO_DOFS};
-use svm_sim::{Contact, TaskFamily, VelocityCommand, World};
+use svm_sim::{Contact, VelocityCommand, World};
 use svm_state::positions;
 
 /// The simulated robot behind the robot stage.
@@ -123,10 +123,7 @@ impl SimDriver {
 
     /// Simulator truth for the sim camera.
     pub fn sim_world(&self, now_ns: u64) -> SimWorld {
-        let family = TaskFamily::ALL
-            .iter()
-            .position(|f| *f == self.world.scene.family)
-            .unwrap_or(0) as u32;
+        let family = self.world.scene.family.index();
         let (point, object, solid) = match self.last_contact {
             Some(c) => (c.point.coords.into(), c.object as u64, c.solid as u32),
             None => ([f64::NAN; 3], u64::MAX, u32::MAX),
@@ -156,9 +153,9 @@ mod tests {
     use super::*;
     use std::sync::Arc;
     use svm_kinematics::StretchKinematics;
-    use svm_sim::{GripperModel, SceneSpec};
+    use svm_sim::{GripperModel, SceneSpec, TaskFamily};
 
-    fn driver() -> SimDriver {
+    fn world(family: TaskFamily, seed: u64) -> World {
         let spec = SceneSpec::default_spec().ok();
         let k = StretchKinematics::load_default().ok().map(Arc::new);
         let (Some(spec), Some(k)) = (spec, k) else {
@@ -166,10 +163,14 @@ mod tests {
         };
         let g = GripperModel::load(&k).ok().map(Arc::new);
         let Some(g) = g else { panic!("meshes") };
-        match World::new(&spec, TaskFamily::LightButton, 1, k, g) {
-            Ok(w) => SimDriver::new(w, 1),
+        match World::new(&spec, family, seed, k, g) {
+            Ok(w) => w,
             Err(e) => panic!("{e}"),
         }
+    }
+
+    fn driver() -> SimDriver {
+        SimDriver::new(world(TaskFamily::LightButton, 1), 1)
     }
 
     #[test]
@@ -216,19 +217,7 @@ mod tests {
         }
         let before = d.state(200_000_000);
         assert!(before.velocity[2] < 0.0, "moving before the reset");
-        let Some(k) = StretchKinematics::load_default().ok().map(Arc::new) else {
-            panic!("urdf")
-        };
-        let Some(g) = GripperModel::load(&k).ok().map(Arc::new) else {
-            panic!("meshes")
-        };
-        let Some(spec) = SceneSpec::default_spec().ok() else {
-            panic!("spec")
-        };
-        let world = match World::new(&spec, TaskFamily::BookPush, 7, k, g) {
-            Ok(w) => w,
-            Err(e) => panic!("{e}"),
-        };
+        let world = world(TaskFamily::BookPush, 7);
         let start = positions(&world.robot.reported());
         d.reset(world, 42);
         d.tick(210_000_000, 0.01);
@@ -242,7 +231,10 @@ mod tests {
         let truth = d.sim_world(210_000_000);
         assert_eq!((truth.episode, truth.scene_seed), (42, 7));
         assert_eq!(truth.contacts, 0);
-        assert_eq!(TaskFamily::ALL[truth.family as usize], TaskFamily::BookPush);
+        assert_eq!(
+            TaskFamily::from_index(truth.family),
+            Some(TaskFamily::BookPush)
+        );
     }
 
     #[test]

@@ -93,7 +93,7 @@ fn run(args: Args) -> Result<()> {
                     }
                     // A bad reset is refused and logged; the current episode goes on (the
                     // evaluator waits for the new episode's truth and reports the timeout).
-                    let Some(&family) = TaskFamily::ALL.get(reset.family as usize) else {
+                    let Some(family) = TaskFamily::from_index(reset.family) else {
                         tracing::error!(
                             family = reset.family,
                             "sim/reset: no such task family; ignored"

@@ -211,6 +211,11 @@ pub struct RunnerOptions {
 pub struct EpisodeRunner {
     options: RunnerOptions,
     config: PipelineConfig,
+    /// The scene distribution, robot model and gripper the robot process uses too: the
+    /// evaluator builds its own copy of each episode's world from them.
+    spec: SceneSpec,
+    kinematics: Arc<StretchKinematics>,
+    gripper: Arc<GripperModel>,
     endpoint: Endpoint,
     servo: ServoLimits,
     // Declared before the domain guard: the pipeline stops before its domain is removed.
@@ -232,6 +237,12 @@ impl EpisodeRunner {
     /// runs.
     pub fn start(options: &RunnerOptions) -> anyhow::Result<Self> {
         let config = PipelineConfig::load(&options.config)?;
+        let spec = match &options.scenes {
+            Some(p) => SceneSpec::load(p)?,
+            None => SceneSpec::default_spec()?,
+        };
+        let kinematics = Arc::new(StretchKinematics::load_default()?);
+        let gripper = Arc::new(GripperModel::load(&kinematics)?);
         // A private prefix and domain per runner: runs never see each other, and cleaning up
         // never touches another pipeline.
         let tag = format!(
@@ -250,6 +261,9 @@ impl EpisodeRunner {
         let mut runner = Self {
             options: options.clone(),
             config,
+            spec,
+            kinematics,
+            gripper,
             endpoint: endpoint.clone(),
             servo,
             pipeline: None,
@@ -303,6 +317,13 @@ impl EpisodeRunner {
     /// Runs one episode on the running pipeline: resets the scene unless the robot process
     /// was just started in it, sends the goal, waits for the end and judges it.
     pub fn run(&mut self, opts: &EpisodeOptions) -> anyhow::Result<EpisodeResult> {
+        if (&opts.config, &opts.scenes) != (&self.options.config, &self.options.scenes) {
+            anyhow::bail!(
+                "an episode must use the config and scenes its runner's pipeline was started with ({} and {})",
+                self.options.config.display(),
+                self.options.scenes.as_deref().map_or("the default scenes".to_string(), |p| p.display().to_string())
+            );
+        }
         if opts.task.semantic() {
             let perception = self.config.stages.iter().find(|s| s.name == "perception");
             if perception.is_none_or(|s| s.backend != "detector:onnx") {
@@ -331,27 +352,23 @@ impl EpisodeRunner {
             None
         } else {
             self.last_reset_episode += 1;
-            let family = TaskFamily::ALL
-                .iter()
-                .position(|f| *f == opts.task)
-                .unwrap_or(0) as u32;
             Some(SimReset {
                 stamp_ns: monotonic_ns(),
                 episode: self.last_reset_episode,
                 scene_seed: opts.seed,
-                family,
+                family: opts.task.index(),
                 _pad: 0,
             })
         };
         self.last_goal_id += 1;
-        let spec = match &opts.scenes {
-            Some(p) => SceneSpec::load(p)?,
-            None => SceneSpec::default_spec()?,
-        };
-        let kinematics = Arc::new(StretchKinematics::load_default()?);
-        let gripper = Arc::new(GripperModel::load(&kinematics)?);
         // The evaluator's own copy of the world: same scene and imperfections as the robot's.
-        let truth_world = World::new(&spec, opts.task, opts.seed, kinematics, gripper)?;
+        let truth_world = World::new(
+            &self.spec,
+            opts.task,
+            opts.seed,
+            self.kinematics.clone(),
+            self.gripper.clone(),
+        )?;
         let Some(pipeline) = self.pipeline.as_ref() else {
             anyhow::bail!("the pipeline is not running");
         };
@@ -470,6 +487,14 @@ fn drive(
         resets.publish(|m| *m = r)?;
     }
     let is_this_episode = |t: &SimWorld| episode.reset.is_none_or(|r| t.episode == r.episode);
+    // A frame captured before the reset's first truth shows the previous scene.
+    let of_previous_scene = |capture_ns: u64, confirmed: Option<u64>| {
+        episode.reset.is_some() && confirmed.is_none_or(|t0| capture_ns < t0)
+    };
+    // The targets the servo acts on.
+    let usable = |status: u32| {
+        status == TargetStatus::Valid as u32 || status == TargetStatus::Occluded as u32
+    };
     let commands = stage.input::<shm_types::RobotCommand>(&names.robot_command())?;
     let healths = crate::pipeline::STAGES
         .iter()
@@ -499,13 +524,12 @@ fn drive(
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xc1c4);
 
     let mut truth: Option<SimWorld> = None;
-    // This episode's truths of the last 3 s (stamp, true joints): a pixel target is judged
-    // against the truth at its capture stamp.
-    let mut truth_history: std::collections::VecDeque<(u64, [f64; shm_types::ROBOT_JOINTS])> =
-        std::collections::VecDeque::new();
+    // This episode's true joints of the last 3 s: a pixel or 3D target is judged against the
+    // truth at its capture stamp.
+    let mut true_history = svm_state::StateHistory::new(300);
     let mut pixel_errors: Vec<f64> = Vec::new();
     let lifted = stage.input::<shm_types::PointTarget>(&names.lifter_point())?;
-    let mut latest_lifted: Option<[f64; 3]> = None;
+    let mut latest_lifted: Option<shm_types::PointTarget> = None;
     let mut lifted_error_at_primitive: Option<[f64; 3]> = None;
     let mut goal_sent: Option<(TaskGoal, Instant)> = None;
     let mut phases: Vec<PhaseMark> = Vec::new();
@@ -584,29 +608,7 @@ fn drive(
                 }
             })?;
             inject_faults(&mut pending, servo_since, pipeline, &mut servo_killed_at)?;
-            lifted.drain(|p| {
-                let usable = p.status == TargetStatus::Valid as u32
-                    || p.status == TargetStatus::Occluded as u32;
-                if !usable || goal_sent.is_none_or(|(g, _)| g.goal_id != p.goal_id) {
-                    return;
-                }
-                let at_capture = truth_history
-                    .iter()
-                    .rev()
-                    .find(|(stamp, _)| *stamp <= p.capture_ns)
-                    .filter(|(stamp, _)| p.capture_ns - stamp < 20_000_000);
-                if let Some((_, position)) = at_capture {
-                    let joints = svm_state::joints(position);
-                    let truth_camera = world.camera_for_true_joints(&joints).inverse()
-                        * world.scene.target.point;
-                    latest_lifted = Some([
-                        p.point_camera[0] - truth_camera.x,
-                        p.point_camera[1] - truth_camera.y,
-                        p.point_camera[2] - truth_camera.z,
-                    ]);
-                }
-            })?;
-            // Truth on every wake: a pixel target below is judged against the truth at its
+            // Truth on every wake: a pixel or 3D target is judged against the truth at its
             // capture stamp, which must have been taken in before.
             truths.drain(|t| {
                 if !is_this_episode(t) {
@@ -616,9 +618,11 @@ fn drive(
                     reset_confirmed_ns = Some(t.stamp_ns);
                 }
                 truth = Some(*t);
-                truth_history.push_back((t.stamp_ns, t.true_position));
-                if truth_history.len() > 300 {
-                    truth_history.pop_front();
+                true_history.push_position(t.stamp_ns, &t.true_position);
+            })?;
+            lifted.drain(|p| {
+                if usable(p.status) && goal_sent.is_some_and(|(g, _)| g.goal_id == p.goal_id) {
+                    latest_lifted = Some(*p);
                 }
             })?;
             match wake {
@@ -630,17 +634,8 @@ fn drive(
                             if !pixel_frames.insert(p.frame_sequence) {
                                 duplicate_pixels += 1;
                             }
-                            let at_capture = truth_history
-                                .iter()
-                                .rev()
-                                .find(|(stamp, _)| *stamp <= p.capture_ns)
-                                .filter(|(stamp, _)| p.capture_ns - stamp < 20_000_000);
-                            // Occluded targets count: the servo acts on them too.
-                            let usable = p.status == TargetStatus::Valid as u32
-                                || p.status == TargetStatus::Occluded as u32;
-                            if let (true, Some((_, position))) = (usable, at_capture)
-                            {
-                                let joints = svm_state::joints(position);
+                            let at_capture = true_history.at(p.capture_ns);
+                            if let (true, Ok(joints)) = (usable(p.status), at_capture) {
                                 if let Some([u, v]) = world
                                     .project_for_true_joints(&joints, &world.scene.target.point)
                                 {
@@ -656,10 +651,8 @@ fn drive(
                 }
                 Wake::Input(4) => {
                     if let Some(f) = inpainted.latest()? {
-                        if episode.reset.is_some()
-                            && reset_confirmed_ns.is_none_or(|t0| f.header.capture_ns < t0)
-                        {
-                            // The previous scene, still on its way through the inpainter.
+                        if of_previous_scene(f.header.capture_ns, reset_confirmed_ns) {
+                            // Still on its way through the inpainter.
                             return Ok(Flow::Continue);
                         }
                         inpainter_caught_up = true;
@@ -675,10 +668,7 @@ fn drive(
                     let Some(frame) = frames.latest()? else {
                         return Ok(Flow::Continue);
                     };
-                    if episode.reset.is_some()
-                        && reset_confirmed_ns.is_none_or(|t0| frame.header.capture_ns < t0)
-                    {
-                        // Still the previous scene.
+                    if of_previous_scene(frame.header.capture_ns, reset_confirmed_ns) {
                         return Ok(Flow::Continue);
                     }
                     frames_seen += 1;
@@ -781,11 +771,19 @@ fn drive(
                             if phase == TaskPhase::Servo && servo_since.is_none() {
                                 servo_since = Some(Instant::now());
                             }
-                            if phase == TaskPhase::Primitive
-                                && last_phase != TaskPhase::Primitive
-                                && lifted_error_at_primitive.is_none()
-                            {
-                                lifted_error_at_primitive = latest_lifted;
+                            if phase == TaskPhase::Primitive && lifted_error_at_primitive.is_none() {
+                                // The point the servo committed to, against the truth in the
+                                // camera that captured it.
+                                lifted_error_at_primitive = latest_lifted.and_then(|p| {
+                                    let joints = true_history.at(p.capture_ns).ok()?;
+                                    let truth = world.camera_for_true_joints(&joints).inverse()
+                                        * world.scene.target.point;
+                                    Some([
+                                        p.point_camera[0] - truth.x,
+                                        p.point_camera[1] - truth.y,
+                                        p.point_camera[2] - truth.z,
+                                    ])
+                                });
                             }
                             if phase != last_phase {
                                 phase_marks.push((s.stamp_ns, phase));
