@@ -1,5 +1,5 @@
 //! The messages every SVM process exchanges, and their service names: the only contract
-//! between processes (shared/DESIGN.md §3).
+//! between processes (`docs/architecture.md`).
 //!
 //! Every message is `#[repr(C)]`, `bytemuck::Pod` (no pointers, no padding surprises), iceoryx2
 //! `ZeroCopySend` with an explicit versioned type name, and has its size pinned by a
@@ -10,12 +10,32 @@
 use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Largest frame the messages carry.
+mod codes;
+pub use codes::{
+    ControlKind, DepthSource, Interaction, PixelSource, StageCommand, StageState, SupervisedState,
+    TargetReason, TargetStatus, TaskFamily, TaskPhase, UnknownCode, UnknownFamily,
+};
+
+/// Widest frame the messages carry (pixels).
 pub const MAX_WIDTH: usize = 640;
+/// Tallest frame the messages carry (pixels).
 pub const MAX_HEIGHT: usize = 480;
+/// Pixels of the largest frame.
 pub const MAX_PIXELS: usize = MAX_WIDTH * MAX_HEIGHT;
 /// Source frames an inpainted frame can be filled from.
 pub const MAX_INPAINT_SOURCES: usize = 10;
+
+/// The control loop's timing, shared by the servo (its defaults) and whoever judges it (the
+/// evaluator's safety report reads the servo's flags in the pipeline config, or these).
+pub mod control {
+    /// The servo's default control rate (Hz): `svm-servo --rate-hz`.
+    pub const SERVO_RATE_HZ: f64 = 100.0;
+    /// The servo's default limit on its target's age (s): older, and it holds the robot
+    /// still (`svm-servo --max-target-age-s`).
+    pub const MAX_TARGET_AGE_S: f64 = 0.5;
+    /// How long a command is valid (s): the robot stops by itself after it.
+    pub const COMMAND_VALIDITY_S: f64 = 0.25;
+}
 
 /// `CLOCK_MONOTONIC` in nanoseconds, shared by every process on the host (0 if the clock
 /// cannot be read, which Linux never does for this clock).
@@ -38,9 +58,13 @@ pub fn monotonic_ns() -> u64 {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::Intrinsics")]
 pub struct Intrinsics {
+    /// Focal length along x (pixels).
     pub fx: f64,
+    /// Focal length along y (pixels).
     pub fy: f64,
+    /// Principal point, x (pixels).
     pub cx: f64,
+    /// Principal point, y (pixels).
     pub cy: f64,
 }
 
@@ -50,10 +74,15 @@ pub struct Intrinsics {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::LatencyTrace")]
 pub struct LatencyTrace {
+    /// The frame's exposure.
     pub capture_ns: u64,
+    /// The inpainter published it.
     pub inpainted_ns: u64,
+    /// Perception published its 2D target.
     pub localized_ns: u64,
+    /// The lifter published its 3D target.
     pub lifted_ns: u64,
+    /// The servo sent the first command acting on it.
     pub commanded_ns: u64,
 }
 
@@ -62,13 +91,19 @@ pub struct LatencyTrace {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::FrameHeader")]
 pub struct FrameHeader {
+    /// The camera's frame number; never reused, a restarted camera's included.
     pub sequence: u64,
+    /// Exposure instant (ns, `CLOCK_MONOTONIC`).
     pub capture_ns: u64,
+    /// Pixels per row (≤ [`MAX_WIDTH`]).
     pub width: u32,
+    /// Rows (≤ [`MAX_HEIGHT`]).
     pub height: u32,
+    /// Pinhole intrinsics of the colour image (depth is aligned to it).
     pub intrinsics: Intrinsics,
     /// Metres per depth unit.
     pub depth_scale_m: f64,
+    /// Stamps of the stages the frame has passed.
     pub trace: LatencyTrace,
 }
 
@@ -85,8 +120,11 @@ impl FrameHeader {
 #[derive(Clone, Copy, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::RgbdFrame")]
 pub struct RgbdFrame {
+    /// Size, stamps and intrinsics.
     pub header: FrameHeader,
+    /// RGB8, interleaved; the first `3 · width · height` bytes are used.
     pub rgb: [u8; MAX_PIXELS * 3],
+    /// Depth in units of `header.depth_scale_m`; 0 = no depth.
     pub depth: [u16; MAX_PIXELS],
 }
 
@@ -95,49 +133,24 @@ pub struct RgbdFrame {
 #[derive(Clone, Copy, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::InpaintedFrame")]
 pub struct InpaintedFrame {
+    /// The camera frame's header, with the inpainter's stamp in its trace.
     pub header: FrameHeader,
+    /// RGB8 with the gripper painted out (or unchanged in passthrough).
     pub rgb: [u8; MAX_PIXELS * 3],
+    /// Depth, painted behind the gripper where earlier frames saw it.
     pub depth: [u16; MAX_PIXELS],
     /// The gripper mask used (255 = masked).
     pub mask: [u8; MAX_PIXELS],
     /// Sequence numbers of the frames that filled the mask, most recent first.
     pub source_sequences: [u64; MAX_INPAINT_SOURCES],
+    /// Entries of `source_sequences` in use.
     pub source_count: u32,
-    /// Masked pixels filled from earlier frames, and by the fallback fill.
+    /// Masked pixels filled from earlier frames.
     pub filled_from_sources: u32,
+    /// Masked pixels filled by the fallback fill (no earlier frame saw them).
     pub filled_by_fallback: u32,
     /// 0 = passthrough, 1 = inpainted.
     pub inpainted: u32,
-}
-
-/// Where a 2D target came from.
-#[repr(u32)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PixelSource {
-    Detector = 1,
-    Tracker = 2,
-}
-
-/// Validity of a target.
-#[repr(u32)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TargetStatus {
-    Valid = 1,
-    Lost = 2,
-    Occluded = 3,
-    Invalid = 4,
-}
-
-impl TargetStatus {
-    pub fn from_u32(v: u32) -> Option<Self> {
-        match v {
-            1 => Some(Self::Valid),
-            2 => Some(Self::Lost),
-            3 => Some(Self::Occluded),
-            4 => Some(Self::Invalid),
-            _ => None,
-        }
-    }
 }
 
 /// A 2D target in a frame.
@@ -145,11 +158,17 @@ impl TargetStatus {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::PixelTarget")]
 pub struct PixelTarget {
+    /// The frame the target was found in.
     pub frame_sequence: u64,
+    /// That frame's capture stamp.
     pub capture_ns: u64,
+    /// The goal the target serves.
     pub goal_id: u64,
+    /// Column (pixels; NaN when lost).
     pub u: f64,
+    /// Row (pixels; NaN when lost).
     pub v: f64,
+    /// Detector confidence, or 1 for the tracker.
     pub score: f32,
     /// [`PixelSource`] as u32.
     pub source: u32,
@@ -157,17 +176,10 @@ pub struct PixelTarget {
     pub bbox: [f32; 4],
     /// [`TargetStatus`] as u32.
     pub status: u32,
+    /// Tracked points that agree (tracker), or detections in the frame (detector).
     pub inliers: u32,
+    /// Stamps of the stages the frame has passed.
     pub trace: LatencyTrace,
-}
-
-/// Where a 3D target's depth came from.
-#[repr(u32)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DepthSource {
-    Current = 1,
-    PriorFrame = 2,
-    Inpainted = 3,
 }
 
 /// A 3D target.
@@ -175,18 +187,25 @@ pub enum DepthSource {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::PointTarget")]
 pub struct PointTarget {
+    /// The frame the 2D target was found in.
     pub frame_sequence: u64,
+    /// That frame's capture stamp.
     pub capture_ns: u64,
+    /// The goal the target serves.
     pub goal_id: u64,
+    /// The target in the camera's optical frame at capture (m).
     pub point_camera: [f64; 3],
+    /// The target in odom (m), through the camera pose at capture.
     pub point_odom: [f64; 3],
     /// [`DepthSource`] as u32.
     pub depth_source: u32,
     /// [`TargetStatus`] as u32.
     pub status: u32,
-    /// Why the target is not valid (0 = none); see the lifter's reason codes.
+    /// [`TargetReason`] as u32: why the target is not valid (0 = none).
     pub reason: u32,
+    /// Padding (zero).
     pub _pad: u32,
+    /// Stamps of the stages the frame has passed.
     pub trace: LatencyTrace,
 }
 
@@ -202,17 +221,23 @@ pub const COMMAND_JOINTS: usize = 8;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::RobotState")]
 pub struct RobotState {
+    /// When the state was read (ns, `CLOCK_MONOTONIC`).
     pub stamp_ns: u64,
+    /// Counts the states the robot process published.
     pub sequence: u64,
+    /// Joint positions in the order of [`ROBOT_JOINTS`] (m, rad).
     pub position: [f64; ROBOT_JOINTS],
     /// Base forward and rotation rates, then the other joints' velocities.
     pub velocity: [f64; ROBOT_JOINTS],
-    /// Bit 0: stopped by the command deadline; bit 1: in contact.
+    /// [`ROBOT_FLAG_DEADLINE_STOP`], [`ROBOT_FLAG_CONTACT`].
     pub flags: u32,
+    /// Padding (zero).
     pub _pad: u32,
 }
 
+/// [`RobotState::flags`]: the robot stopped by itself because a command's deadline passed.
 pub const ROBOT_FLAG_DEADLINE_STOP: u32 = 1;
+/// [`RobotState::flags`]: the tool touches a surface.
 pub const ROBOT_FLAG_CONTACT: u32 = 2;
 
 /// A joint velocity command, valid until `valid_until_ns`, after which the robot stops by
@@ -221,10 +246,15 @@ pub const ROBOT_FLAG_CONTACT: u32 = 2;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::RobotCommand")]
 pub struct RobotCommand {
+    /// When the servo sent it.
     pub stamp_ns: u64,
+    /// The robot stops by itself after this instant unless a newer command came.
     pub valid_until_ns: u64,
+    /// Joint velocities in the order of [`COMMAND_JOINTS`] (m/s, rad/s).
     pub velocity: [f64; COMMAND_JOINTS],
+    /// The goal the command serves.
     pub goal_id: u64,
+    /// The trace of the frame whose target the command acts on.
     pub trace: LatencyTrace,
 }
 
@@ -237,6 +267,7 @@ macro_rules! text_type {
         #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
         #[type_name($type_name)]
         pub struct $name {
+            /// UTF-8, NUL-padded.
             pub bytes: [u8; $n],
         }
 
@@ -258,6 +289,7 @@ macro_rules! text_type {
                 Self { bytes }
             }
 
+            /// The text up to the first NUL (the valid UTF-8 prefix of a corrupt one).
             pub fn as_str(&self) -> &str {
                 let end = self.bytes.iter().position(|&b| b == 0).unwrap_or($n);
                 match std::str::from_utf8(&self.bytes[..end]) {
@@ -281,47 +313,43 @@ text_type!(Text256, 256, "svm::v1::Text256");
 pub struct TaskGoal {
     /// Increases with every new goal; 0 = no goal (cancel).
     pub goal_id: u64,
+    /// When the goal was sent.
     pub stamp_ns: u64,
     /// Semantic label ("knob"), or empty for a clicked target.
     pub label: Text64,
-    /// Clicked pixel and the frame it was clicked on.
+    /// Clicked column (pixels; NaN for a semantic goal).
     pub click_u: f64,
+    /// Clicked row (pixels; NaN for a semantic goal).
     pub click_v: f64,
+    /// The frame the click was made on.
     pub click_frame_sequence: u64,
-    /// 1 = grasp, 2 = push.
+    /// [`Interaction`] as u32.
     pub interaction: u32,
     /// [`GOAL_FLAG_OPEN_LOOP`], [`GOAL_FLAG_NO_INPAINT`].
     pub flags: u32,
 }
 
-pub const INTERACTION_GRASP: u32 = 1;
-pub const INTERACTION_PUSH: u32 = 2;
+/// [`TaskGoal::flags`]: open loop, the servo acts on its first 3D estimate only.
 pub const GOAL_FLAG_OPEN_LOOP: u32 = 1;
+/// [`TaskGoal::flags`]: the inpainter passes frames through unchanged.
 pub const GOAL_FLAG_NO_INPAINT: u32 = 2;
-
-/// Phases of the task state machine.
-#[repr(u32)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TaskPhase {
-    Idle = 0,
-    LookAround = 1,
-    Servo = 2,
-    Primitive = 3,
-    Done = 4,
-    Failed = 5,
-}
 
 /// Where the task is.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::TaskStatus")]
 pub struct TaskStatus {
+    /// The goal this is the status of.
     pub goal_id: u64,
+    /// When the servo sent it.
     pub stamp_ns: u64,
     /// [`TaskPhase`] as u32.
     pub phase: u32,
+    /// Padding (zero).
     pub _pad: u32,
+    /// The tool's distance to the target (m; NaN when unknown).
     pub remaining_error_m: f64,
+    /// Why the phase changed (a failure's cause).
     pub reason: Text64,
 }
 
@@ -330,43 +358,28 @@ pub struct TaskStatus {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v2::StageHealth")]
 pub struct StageHealth {
+    /// When the heartbeat was sent.
     pub stamp_ns: u64,
+    /// The stage's name (`camera`, …).
     pub stage: Text64,
+    /// The backend the instance runs.
     pub backend: Text64,
+    /// The instance's process.
     pub pid: u32,
-    /// [`STAGE_STATE_RUNNING`], [`STAGE_STATE_STANDBY`], …
+    /// [`StageState`] as u32.
     pub state: u32,
+    /// Sequence number of the newest item processed.
     pub last_sequence: u64,
+    /// Items processed so far.
     pub processed: u64,
+    /// Items dropped (skipped for newer ones, or unusable).
     pub dropped: u64,
+    /// Median processing time of the recent items (µs).
     pub processing_p50_us: f32,
+    /// 99th percentile of the recent items' processing time (µs).
     pub processing_p99_us: f32,
     /// Input and tick events the stage has handled (a standby instance warms up on them).
     pub wakes: u64,
-}
-
-/// [`StageHealth::state`]: starting.
-pub const STAGE_STATE_STARTING: u32 = 1;
-/// Running and publishing.
-pub const STAGE_STATE_RUNNING: u32 = 2;
-/// Loading or warming up before its first output.
-pub const STAGE_STATE_WARMING_UP: u32 = 3;
-/// Stopping on a signal.
-pub const STAGE_STATE_STOPPING: u32 = 4;
-/// Processing its inputs but publishing nothing: a hot swap's new instance before hand-over,
-/// or the old one after it.
-pub const STAGE_STATE_STANDBY: u32 = 5;
-
-/// The name of a [`StageHealth::state`].
-pub fn stage_state_name(state: u32) -> &'static str {
-    match state {
-        STAGE_STATE_STARTING => "starting",
-        STAGE_STATE_RUNNING => "running",
-        STAGE_STATE_WARMING_UP => "warming-up",
-        STAGE_STATE_STOPPING => "stopping",
-        STAGE_STATE_STANDBY => "standby",
-        _ => "unknown",
-    }
 }
 
 /// The supervisor to one stage instance (addressed by pid): start or stop publishing.
@@ -374,15 +387,13 @@ pub fn stage_state_name(state: u32) -> &'static str {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::StageControl")]
 pub struct StageControl {
+    /// When the supervisor sent it.
     pub stamp_ns: u64,
     /// The instance this is for; every other instance of the stage ignores it.
     pub pid: u32,
-    /// [`STAGE_CONTROL_ACTIVATE`] or [`STAGE_CONTROL_STANDBY`].
+    /// [`StageCommand`] as u32.
     pub command: u32,
 }
-
-pub const STAGE_CONTROL_ACTIVATE: u32 = 1;
-pub const STAGE_CONTROL_STANDBY: u32 = 2;
 
 /// Room for `key=value` settings in one [`ControlRequest`].
 pub const MAX_CONTROL_SETTINGS: usize = 8;
@@ -395,30 +406,30 @@ pub const MAX_SUPERVISED_STAGES: usize = 8;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::ControlRequest")]
 pub struct ControlRequest {
-    /// [`CONTROL_STATUS`], [`CONTROL_SWAP`] or [`CONTROL_STOP`].
+    /// [`ControlKind`] as u32.
     pub kind: u32,
+    /// Entries of `settings` in use.
     pub setting_count: u32,
+    /// The stage a swap is for.
     pub stage: Text64,
+    /// The backend a swap starts.
     pub backend: Text64,
     /// `key=value`: the stage flag `--key value` (replaced or added).
     pub settings: [Text64; MAX_CONTROL_SETTINGS],
 }
-
-pub const CONTROL_STATUS: u32 = 1;
-pub const CONTROL_SWAP: u32 = 2;
-pub const CONTROL_STOP: u32 = 3;
 
 /// What the supervisor knows of one stage.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::SupervisedStage")]
 pub struct SupervisedStage {
+    /// The stage's name.
     pub name: Text64,
+    /// The backend of its publishing instance.
     pub backend: Text64,
     /// The publishing instance (0 while none runs).
     pub pid: u32,
-    /// [`SUPERVISED_RUNNING`], [`SUPERVISED_RESTARTING`], [`SUPERVISED_FAILED`],
-    /// [`SUPERVISED_STOPPED`].
+    /// [`SupervisedState`] as u32.
     pub state: u32,
     /// Restarts since the pipeline came up.
     pub restarts: u32,
@@ -428,25 +439,6 @@ pub struct SupervisedStage {
     pub last_event: Text256,
 }
 
-pub const SUPERVISED_RUNNING: u32 = 1;
-pub const SUPERVISED_RESTARTING: u32 = 2;
-pub const SUPERVISED_FAILED: u32 = 3;
-pub const SUPERVISED_STOPPED: u32 = 4;
-pub const SUPERVISED_STARTING: u32 = 5;
-
-/// The names of [`SupervisedStage::state`], index = value − 1.
-pub const SUPERVISED_STATE_NAMES: [&str; 5] =
-    ["running", "restarting", "failed", "stopped", "starting"];
-
-/// The name of a [`SupervisedStage::state`].
-pub fn supervised_state_name(state: u32) -> &'static str {
-    (state as usize)
-        .checked_sub(1)
-        .and_then(|i| SUPERVISED_STATE_NAMES.get(i))
-        .copied()
-        .unwrap_or("unknown")
-}
-
 /// The supervisor's answer.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
@@ -454,10 +446,15 @@ pub fn supervised_state_name(state: u32) -> &'static str {
 pub struct ControlResponse {
     /// 1: done; 0: refused or failed, `message` says why.
     pub ok: u32,
+    /// Entries of `stages` in use.
     pub stage_count: u32,
+    /// The supervisor's process.
     pub supervisor_pid: u32,
+    /// Padding (zero).
     pub _pad: u32,
+    /// What was done, or why not.
     pub message: Text256,
+    /// Every stage of the pipeline (for a status request).
     pub stages: [SupervisedStage; MAX_SUPERVISED_STAGES],
 }
 
@@ -467,18 +464,25 @@ pub struct ControlResponse {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::SimWorld")]
 pub struct SimWorld {
+    /// The instant this truth holds for (the robot state of the same stamp).
     pub stamp_ns: u64,
+    /// The episode number (0: the scene the robot process started in; resets count up).
     pub episode: u64,
+    /// The scene's seed.
     pub scene_seed: u64,
-    /// Index into the task families (knob-cabinet = 0 … toggle-switch = 5).
+    /// [`TaskFamily`] as u32.
     pub family: u32,
     /// Tool-surface contacts so far in the episode.
     pub contacts: u32,
+    /// True joint positions, in the order of [`RobotState::position`].
     pub true_position: [f64; ROBOT_JOINTS],
-    /// The last contact: point on the tool (odom, true), object and solid of the scene.
+    /// The last contact: point on the tool (odom, true).
     pub last_contact_point: [f64; 3],
+    /// The last contact's object in the scene.
     pub last_contact_object: u64,
+    /// The last contact's solid in the scene.
     pub last_contact_solid: u32,
+    /// Padding (zero).
     pub _pad: u32,
 }
 
@@ -490,13 +494,16 @@ pub struct SimWorld {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("svm::v1::SimReset")]
 pub struct SimReset {
+    /// When the evaluator sent it.
     pub stamp_ns: u64,
     /// The new episode's number, as [`SimWorld::episode`] will carry it; must differ from the
     /// current one.
     pub episode: u64,
+    /// The new scene's seed.
     pub scene_seed: u64,
-    /// Index into the task families, as in [`SimWorld::family`].
+    /// [`TaskFamily`] as u32.
     pub family: u32,
+    /// Padding (zero).
     pub _pad: u32,
 }
 
@@ -529,14 +536,17 @@ pub struct ServiceNames {
 }
 
 impl ServiceNames {
+    /// The prefix of a pipeline that sets none.
     pub const DEFAULT_PREFIX: &'static str = "svm";
 
+    /// The names under `prefix` (a trailing `/` is ignored).
     pub fn new(prefix: &str) -> Self {
         Self {
             prefix: prefix.trim_end_matches('/').to_string(),
         }
     }
 
+    /// The prefix, without a trailing `/`.
     pub fn prefix(&self) -> &str {
         &self.prefix
     }
@@ -545,33 +555,43 @@ impl ServiceNames {
         format!("{}/{topic}", self.prefix)
     }
 
+    /// Camera frames ([`RgbdFrame`]).
     pub fn camera_rgbd(&self) -> String {
         self.name("camera/rgbd")
     }
+    /// Inpainted frames ([`InpaintedFrame`]).
     pub fn inpainter_frame(&self) -> String {
         self.name("inpainter/frame")
     }
+    /// 2D targets ([`PixelTarget`]).
     pub fn perception_pixel(&self) -> String {
         self.name("perception/pixel")
     }
+    /// 3D targets ([`PointTarget`]).
     pub fn lifter_point(&self) -> String {
         self.name("lifter/point")
     }
+    /// Robot states ([`RobotState`]).
     pub fn robot_state(&self) -> String {
         self.name("robot/state")
     }
+    /// Robot commands ([`RobotCommand`]).
     pub fn robot_command(&self) -> String {
         self.name("robot/command")
     }
+    /// Goals ([`TaskGoal`]).
     pub fn task_goal(&self) -> String {
         self.name("task/goal")
     }
+    /// The servo's task status ([`TaskStatus`]).
     pub fn task_status(&self) -> String {
         self.name("task/status")
     }
+    /// Sim only: simulator truth ([`SimWorld`]).
     pub fn sim_world(&self) -> String {
         self.name("sim/world")
     }
+    /// Sim only: scene resets ([`SimReset`]).
     pub fn sim_reset(&self) -> String {
         self.name("sim/reset")
     }

@@ -1,5 +1,8 @@
 //! A message through a real iceoryx2 publish-subscribe service, written in place.
 
+// A test file: its helpers may panic on a broken fixture, as its tests do.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use iceoryx2::prelude::*;
 use shm_types::{zeroed_in_place, RgbdFrame, RobotState, ServiceNames, MAX_PIXELS};
 

@@ -1,1 +1,63 @@
-//! Multi-process integration tests live in `tests/`; this crate has no library code.
+//! What the multi-process tests of every crate share: where the checkout and its shipped
+//! config are, the iceoryx2 files a private domain left in `/dev/shm`, and whether a process
+//! the test started still exists. The multi-process tests of the stages themselves live in
+//! `tests/`.
+
+use std::path::{Path, PathBuf};
+
+/// The checkout this crate belongs to.
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
+}
+
+/// The shipped pipeline config.
+pub fn config_path() -> PathBuf {
+    repo().join("config/sim.toml")
+}
+
+/// Files in /dev/shm whose name starts with `prefix` (a test's private iceoryx2 domain).
+pub fn shm_files(prefix: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Entries under iceoryx2's root (`/tmp/iceoryx2`) whose name holds `domain`: the node and
+/// service files a domain's processes left behind.
+pub fn iceoryx_root_files(domain: &str) -> Vec<String> {
+    let mut found = Vec::new();
+    for dir in ["/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.contains(domain) {
+                found.push(format!("{dir}/{name}"));
+            }
+            // A node's directory holds files named after the domain.
+            if let Ok(inner) = std::fs::read_dir(e.path()) {
+                for f in inner.flatten() {
+                    let n = f.file_name().to_string_lossy().into_owned();
+                    if n.contains(domain) {
+                        found.push(format!("{dir}/{name}/{n}"));
+                    }
+                }
+            }
+        }
+    }
+    found
+}
+
+/// Whether a process with this PID exists (a PID this test's pipeline started).
+pub fn process_exists(pid: u64) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+}

@@ -2,6 +2,9 @@
 //! prefix and iceoryx2 domain: state at 100 Hz, frames from the sim camera, heartbeats with
 //! the children's PIDs, the command deadline, and a clean shutdown that leaves nothing behind.
 
+// A test file: its helpers may panic on a broken fixture, as its tests do.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -280,7 +283,7 @@ fn the_replay_camera_plays_a_recording() -> Result<(), Box<dyn std::error::Error
     let _ = std::fs::remove_dir_all(&dir);
     // A three-frame recording written with the recorder `svm record` uses.
     {
-        let mut recorder = svm_camera::recording::Recorder::new(&dir)?;
+        let mut recorder = svm_recording::Recorder::new(&dir)?;
         let mut slot = Box::<RgbdFrame>::new_uninit();
         let frame = shm_types::zeroed_in_place(&mut *slot);
         for seq in 1..=3u64 {

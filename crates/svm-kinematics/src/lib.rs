@@ -21,11 +21,12 @@ pub use stretch::{
 pub const STRETCH_URDF_FILE: &str = "stretch_description_RE2V0_eoa_wrist_dw3_tool_sg3.urdf";
 
 /// The folder holding the shipped URDF and meshes: `$SVM_ASSETS/stretch_urdf` when the
-/// `SVM_ASSETS` variable is set, else the repository's `assets/stretch_urdf`.
+/// `SVM_ASSETS` variable is set, else the checkout's `assets/stretch_urdf`, found from the
+/// executable or the working directory (`svm-paths`).
 pub fn default_urdf_dir() -> std::path::PathBuf {
     match std::env::var_os("SVM_ASSETS") {
         Some(dir) => std::path::PathBuf::from(dir).join("stretch_urdf"),
-        None => std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stretch_urdf"),
+        None => svm_paths::shipped("assets/stretch_urdf"),
     }
 }
 

@@ -16,31 +16,43 @@ pub struct JointId(pub usize);
 /// The joint types the Stretch URDF uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum JointKind {
+    /// Welded: no motion.
     Fixed,
+    /// A hinge with limits.
     Revolute,
+    /// A hinge without limits.
     Continuous,
+    /// A slider along its axis.
     Prismatic,
 }
 
 /// Position and velocity limits as written in the URDF.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UrdfLimit {
+    /// Lowest position (m or rad).
     pub lower: f64,
+    /// Highest position (m or rad).
     pub upper: f64,
+    /// Speed limit (m/s or rad/s).
     pub velocity: f64,
 }
 
 /// One URDF joint.
 #[derive(Clone, Debug)]
 pub struct Joint {
+    /// The URDF name.
     pub name: String,
+    /// How it moves.
     pub kind: JointKind,
+    /// The link it hangs from.
     pub parent: LinkId,
+    /// The link it moves.
     pub child: LinkId,
     /// The joint frame at zero position, in the parent link's frame (`<origin>`).
     pub parent_from_joint: Isometry3<f64>,
     /// Motion axis in the joint frame.
     pub axis: Unit<Vector3<f64>>,
+    /// The URDF's limits, if it has any.
     pub limit: Option<UrdfLimit>,
 }
 
@@ -49,20 +61,26 @@ pub struct Joint {
 pub struct Visual {
     /// The mesh file, resolved against the URDF's folder.
     pub mesh_path: PathBuf,
+    /// The mesh's pose in its link's frame.
     pub link_from_mesh: Isometry3<f64>,
+    /// The mesh's scale per axis.
     pub scale: Vector3<f64>,
 }
 
 /// One URDF link.
 #[derive(Clone, Debug)]
 pub struct Link {
+    /// The URDF name.
     pub name: String,
+    /// The joint it hangs from (`None` for the root).
     pub parent_joint: Option<JointId>,
+    /// Its visual meshes.
     pub visuals: Vec<Visual>,
 }
 
 /// Why a URDF could not be loaded.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum LoadUrdfError {
     #[error("cannot read URDF {path}: {source}")]
     Read {
@@ -95,7 +113,9 @@ pub enum LoadUrdfError {
 /// A kinematic tree parsed from a URDF file.
 #[derive(Clone, Debug)]
 pub struct RobotModel {
+    /// Every link, in URDF order.
     pub links: Vec<Link>,
+    /// Every joint, in URDF order.
     pub joints: Vec<Joint>,
     /// Joints in an order where every parent link is placed before its children.
     order: Vec<JointId>,
@@ -260,22 +280,27 @@ impl RobotModel {
         })
     }
 
+    /// The link no joint moves.
     pub fn root(&self) -> LinkId {
         self.root
     }
 
+    /// The link named `name`.
     pub fn link_id(&self, name: &str) -> Option<LinkId> {
         self.link_by_name.get(name).copied()
     }
 
+    /// The joint named `name`.
     pub fn joint_id(&self, name: &str) -> Option<JointId> {
         self.joint_by_name.get(name).copied()
     }
 
+    /// A link by id.
     pub fn link(&self, id: LinkId) -> &Link {
         &self.links[id.0]
     }
 
+    /// A joint by id.
     pub fn joint(&self, id: JointId) -> &Joint {
         &self.joints[id.0]
     }

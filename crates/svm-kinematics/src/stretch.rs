@@ -24,15 +24,20 @@ pub enum Dof {
     BaseForward,
     /// Rotation of the base about its z axis (rad).
     BaseRotation,
+    /// Lift height (m).
     Lift,
     /// Total arm extension (m), the sum of the four telescoping joints.
     Arm,
+    /// Wrist yaw (rad).
     WristYaw,
+    /// Wrist pitch (rad).
     WristPitch,
+    /// Wrist roll (rad).
     WristRoll,
 }
 
 impl Dof {
+    /// Every degree of freedom, in Jacobian column order.
     pub const ALL: [Dof; SERVO_DOFS] = [
         Dof::BaseForward,
         Dof::BaseRotation,
@@ -47,13 +52,21 @@ impl Dof {
 /// The robot's joint state in SI units. `base_*` is the planar pose of `base_link` in `odom`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StretchJoints {
+    /// Base position along odom x (m).
     pub base_x: f64,
+    /// Base position along odom y (m).
     pub base_y: f64,
+    /// Base heading about odom z (rad).
     pub base_theta: f64,
+    /// Lift height (m).
     pub lift: f64,
+    /// Total arm extension (m).
     pub arm: f64,
+    /// Wrist yaw (rad).
     pub wrist_yaw: f64,
+    /// Wrist pitch (rad).
     pub wrist_pitch: f64,
+    /// Wrist roll (rad).
     pub wrist_roll: f64,
     /// Finger joint angle (rad); positive opens, 0 is fingers parallel.
     pub gripper: f64,
@@ -72,17 +85,22 @@ impl StretchJoints {
 /// A closed interval.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Range {
+    /// Lowest value.
     pub min: f64,
+    /// Highest value.
     pub max: f64,
 }
 
 impl Range {
+    /// `[min, max]`.
     pub const fn new(min: f64, max: f64) -> Self {
         Self { min, max }
     }
+    /// Whether `x` lies inside, bounds included.
     pub fn contains(&self, x: f64) -> bool {
         x >= self.min && x <= self.max
     }
+    /// `x` clamped into the range.
     pub fn clamp(&self, x: f64) -> f64 {
         x.clamp(self.min, self.max)
     }
@@ -91,17 +109,25 @@ impl Range {
 /// RE2 position, speed and acceleration limits.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StretchLimits {
+    /// Lift travel (m).
     pub lift: Range,
+    /// Arm extension (m).
     pub arm: Range,
+    /// Wrist yaw (rad).
     pub wrist_yaw: Range,
+    /// Wrist pitch (rad).
     pub wrist_pitch: Range,
+    /// Wrist roll (rad).
     pub wrist_roll: Range,
+    /// Gripper joint (rad): closed to open.
     pub gripper: Range,
     /// Speed limits per [`Dof`] (m/s or rad/s), then the gripper.
     pub speed: [f64; SERVO_DOFS],
+    /// Gripper speed limit (rad/s).
     pub gripper_speed: f64,
     /// Acceleration limits per [`Dof`] (m/s² or rad/s²), then the gripper.
     pub accel: [f64; SERVO_DOFS],
+    /// Gripper acceleration limit (rad/s²).
     pub gripper_accel: f64,
 }
 
@@ -159,14 +185,19 @@ impl StretchLimits {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("joint `{joint}` = {value} is outside its limits [{min}, {max}]")]
 pub struct JointLimitError {
+    /// The joint.
     pub joint: String,
+    /// The value asked for.
     pub value: f64,
+    /// Its lowest allowed value.
     pub min: f64,
+    /// Its highest allowed value.
     pub max: f64,
 }
 
 /// Why a map of named joint values was refused.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum JointInputError {
     #[error("unknown joint `{name}`; known joints: {known}")]
     UnknownJoint { name: String, known: String },
@@ -178,6 +209,7 @@ pub enum JointInputError {
 
 /// Why the Stretch kinematics could not be built.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum LoadStretchError {
     #[error(transparent)]
     Urdf(#[from] LoadUrdfError),
@@ -192,12 +224,17 @@ pub enum LoadStretchError {
 /// Named links the project uses.
 #[derive(Clone, Copy, Debug)]
 pub struct StretchLinks {
+    /// `base_link`.
     pub base: LinkId,
     /// `gripper_camera_color_optical_frame`: the D405 colour optical frame (z forward).
     pub camera: LinkId,
+    /// `link_grasp_center`: between the fingertips, the grasp point.
     pub grasp_center: LinkId,
+    /// The left fingertip.
     pub fingertip_left: LinkId,
+    /// The right fingertip.
     pub fingertip_right: LinkId,
+    /// The SG3's body.
     pub gripper_body: LinkId,
 }
 
@@ -215,6 +252,7 @@ pub struct StretchKinematics {
     wrist_roll: JointId,
     finger_left: JointId,
     finger_right: JointId,
+    /// The links the project uses, by id.
     pub links: StretchLinks,
     limits: StretchLimits,
 }
@@ -283,7 +321,7 @@ impl StretchKinematics {
             // pads touch at about 0 rad and stand 13 cm apart at 0.5 rad.
             gripper: Range::new(GRIPPER_CLOSED, GRIPPER_OPEN),
             // RE2 speed limits (base from stretch_body's default profile; lift and arm as in
-            // DESIGN.md §5; wrist from the URDF's 1 rad/s).
+            // docs/simulation.md; wrist from the URDF's 1 rad/s).
             speed: [0.3, 1.0, 0.15, 0.4, 1.0, 1.0, 1.0],
             gripper_speed: 1.0,
             accel: [0.5, 1.5, 0.5, 1.0, 4.0, 4.0, 4.0],
@@ -308,10 +346,12 @@ impl StretchKinematics {
         Self::load(&crate::default_urdf_path())
     }
 
+    /// The URDF's tree.
     pub fn model(&self) -> &RobotModel {
         &self.model
     }
 
+    /// Position, speed and acceleration limits.
     pub fn limits(&self) -> &StretchLimits {
         &self.limits
     }
@@ -566,7 +606,9 @@ pub const GRIPPER_OPEN: f64 = 0.5;
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("position IK did not converge: {residual_m:.4} m left after {iterations} iterations")]
 pub struct IkError {
+    /// Distance still to go (m).
     pub residual_m: f64,
+    /// Iterations run.
     pub iterations: usize,
 }
 

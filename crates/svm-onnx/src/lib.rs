@@ -25,25 +25,29 @@ use ort::value::ValueType;
 /// the 1.31 API).
 pub const ONNXRUNTIME_VERSION: &str = "1.31.1";
 
-/// Where `scripts/setup-ort.sh` puts the library, relative to the workspace root.
+/// Where `scripts/setup-ort.sh` puts the library, relative to the checkout.
 pub const SETUP_LIBRARY: &str = ".ort/lib/libonnxruntime.so.1.31.1";
 
-/// The workspace's own copy of the library (see [`SETUP_LIBRARY`]).
+/// The checkout's own copy of the library (see [`SETUP_LIBRARY`]), found from the executable
+/// or the working directory (`svm-paths`).
 pub fn setup_library_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(SETUP_LIBRARY)
+    svm_paths::shipped(SETUP_LIBRARY)
 }
 
 /// Which execution provider runs the sessions.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Provider {
+    /// ONNX Runtime's CPU provider.
     #[default]
     Cpu,
+    /// NVIDIA CUDA (cargo feature `cuda`).
     Cuda {
+        /// The GPU.
         device_id: i32,
     },
+    /// NVIDIA TensorRT (cargo feature `tensorrt`).
     TensorRt {
+        /// The GPU.
         device_id: i32,
     },
 }
@@ -77,6 +81,7 @@ impl fmt::Display for Provider {
 pub struct RuntimeConfig {
     /// `libonnxruntime.so`; `None`: `ORT_DYLIB_PATH`, then [`setup_library_path`].
     pub library: Option<PathBuf>,
+    /// Which execution provider runs the sessions.
     pub provider: Provider,
     /// Threads of one operator (ONNX Runtime's intra-op pool); 0 lets ONNX Runtime choose.
     pub intra_threads: usize,
@@ -84,6 +89,7 @@ pub struct RuntimeConfig {
 
 /// Why the runtime could not start.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum InitError {
     #[error("ONNX Runtime library not found at {path} ({origin}); run `scripts/setup-ort.sh` (it extracts libonnxruntime.so.{ONNXRUNTIME_VERSION} from the onnxruntime {ONNXRUNTIME_VERSION} wheel on PyPI into .ort/lib), or point ORT_DYLIB_PATH or the config key `runtime.library` at a libonnxruntime.so of version 1.31 or newer")]
     LibraryMissing { path: PathBuf, origin: &'static str },
@@ -102,7 +108,7 @@ pub fn resolve_library(config: &RuntimeConfig) -> (PathBuf, &'static str) {
     }
     match std::env::var_os("ORT_DYLIB_PATH") {
         Some(p) if !p.is_empty() => (PathBuf::from(p), "ORT_DYLIB_PATH"),
-        _ => (setup_library_path(), "the workspace's .ort/lib"),
+        _ => (setup_library_path(), "the checkout's .ort/lib"),
     }
 }
 
@@ -145,6 +151,7 @@ pub fn init(config: &RuntimeConfig) -> Result<&'static Environment, InitError> {
 
 /// Why a model could not be opened.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum OpenSessionError {
     #[error("model {path} not found")]
     Missing { path: PathBuf },
@@ -245,12 +252,16 @@ pub enum Dim {
 /// A tensor a stage expects of a model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TensorSpec {
+    /// The tensor's name in the model.
     pub name: String,
+    /// Its element type.
     pub element: TensorElementType,
+    /// Its dimensions.
     pub dims: Vec<Dim>,
 }
 
 impl TensorSpec {
+    /// A tensor named `name` of `element`s with `dims`.
     pub fn new(name: impl Into<String>, element: TensorElementType, dims: &[Dim]) -> Self {
         Self {
             name: name.into(),
@@ -282,7 +293,9 @@ fn shape_text(shape: &[i64]) -> String {
 /// Inputs or outputs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Side {
+    /// A model input.
     Input,
+    /// A model output.
     Output,
 }
 
@@ -297,6 +310,7 @@ impl fmt::Display for Side {
 
 /// How a model differs from what the stage expects.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum SignatureError {
     #[error("{model}: no {side} tensor `{name}` (the model's {side}s: {found})")]
     Missing {
@@ -332,8 +346,11 @@ pub enum SignatureError {
 /// A model tensor as the stage sees it: name, element type, shape (-1 = dynamic).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelTensor {
+    /// The tensor's name.
     pub name: String,
+    /// Its element type (`None` for a non-tensor value).
     pub element: Option<TensorElementType>,
+    /// Its shape (-1: dynamic).
     pub shape: Vec<i64>,
 }
 

@@ -24,6 +24,7 @@ use crate::world::{GripperModel, World, WorldError};
 /// What to render.
 #[derive(Clone, Debug)]
 pub struct DatasetOptions {
+    /// Images to render (the families take turns).
     pub images: usize,
     /// Scene seeds are `seed, seed + 1, …`; keep them apart from evaluation seeds.
     pub seed: u64,
@@ -47,24 +48,32 @@ impl Default for DatasetOptions {
 /// One box of a rendered image, in pixels.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LabelledBox {
+    /// The class id (its index in the dataset's classes).
     pub class: usize,
+    /// The class's label.
     pub label: String,
     /// `[x0, y0, x1, y1]`, pixel edges (x1, y1 exclusive).
     pub bbox: [u32; 4],
+    /// Visible pixels of the object.
     pub pixels: usize,
 }
 
 /// One image of the dataset.
 #[derive(Clone, Debug, Serialize)]
 pub struct DatasetImage {
+    /// The image file, relative to the dataset folder.
     pub file: String,
+    /// The scene's id (`family/seed`).
     pub scene: String,
+    /// The joints it was rendered from.
     pub joints: StretchJoints,
+    /// Every labelled object in view.
     pub boxes: Vec<LabelledBox>,
 }
 
 /// Why the dataset could not be written.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum DatasetError {
     #[error(transparent)]
     World(#[from] WorldError),

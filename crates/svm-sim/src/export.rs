@@ -7,13 +7,15 @@ use nalgebra::Isometry3;
 use serde::Serialize;
 use svm_kinematics::StretchJoints;
 
-use crate::render::{Frame, Intrinsics};
+use crate::render::Frame;
 use crate::robot::Imperfections;
 use crate::scene::{Interaction, TaskFamily};
 use crate::world::World;
+use svm_camera_model::Pinhole;
 
 /// Why frame files could not be written.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum ExportError {
     #[error("cannot create {path}: {source}")]
     CreateDir {
@@ -79,21 +81,37 @@ pub fn matrix_rows(t: &Isometry3<f64>) -> [[f64; 4]; 4] {
 /// `meta.json` of a rendered frame.
 #[derive(Serialize)]
 pub struct FrameMeta {
+    /// The scene's id (`family/seed`).
     pub scene_id: String,
+    /// The task family.
     pub family: TaskFamily,
+    /// The scene's seed.
     pub seed: u64,
+    /// The instance in words.
     pub description: String,
-    pub intrinsics: Intrinsics,
+    /// The camera.
+    pub intrinsics: Pinhole,
+    /// Metres per depth unit.
     pub depth_scale_m: f64,
+    /// The true camera pose (row-major 4×4).
     pub odom_from_camera_true: [[f64; 4]; 4],
+    /// The camera pose the reported joints give (row-major 4×4).
     pub odom_from_camera_reported: [[f64; 4]; 4],
+    /// The target's pixel through the true camera, if in front of it.
     pub target_pixel: Option<[f64; 2]>,
+    /// The target point in odom.
     pub target_point_odom: [f64; 3],
+    /// The target surface's normal in odom.
     pub target_normal_odom: [f64; 3],
+    /// The capture tolerance (m).
     pub target_tolerance_m: f64,
+    /// Grasp or push.
     pub interaction: Interaction,
+    /// The reported joints.
     pub joints_reported: StretchJoints,
+    /// The true joints.
     pub joints_true: StretchJoints,
+    /// The episode's draw of the imperfections.
     pub imperfections: Imperfections,
     /// Fraction of the image covered by the gripper (truth mask).
     pub gripper_fraction: f64,
@@ -102,6 +120,7 @@ pub struct FrameMeta {
 }
 
 impl FrameMeta {
+    /// The metadata of `frame`, rendered in `world`.
     pub fn new(world: &World, frame: &Frame) -> Self {
         let target = &world.scene.target;
         let n = frame.gripper_mask.len().max(1) as f64;

@@ -6,9 +6,23 @@ use serde::Serialize;
 /// A primitive in its own frame (boxes centred on the origin; cylinders along z).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum Shape {
-    Box { half: [f64; 3] },
-    Cylinder { radius: f64, half_height: f64 },
-    Sphere { radius: f64 },
+    /// A box.
+    Box {
+        /// Half-extents per axis (m).
+        half: [f64; 3],
+    },
+    /// A cylinder along z.
+    Cylinder {
+        /// Radius (m).
+        radius: f64,
+        /// Half its length (m).
+        half_height: f64,
+    },
+    /// A sphere.
+    Sphere {
+        /// Radius (m).
+        radius: f64,
+    },
 }
 
 /// What a solid is in the task, for evaluation and labels.
@@ -25,10 +39,14 @@ pub enum Role {
 /// A placed primitive with a material.
 #[derive(Clone, Debug, Serialize)]
 pub struct Solid {
+    /// Its shape in its own frame.
     pub shape: Shape,
+    /// Its pose.
     #[serde(skip)]
     pub odom_from_solid: Isometry3<f64>,
+    /// Its material, an index into the scene's materials.
     pub material: usize,
+    /// What it is to the task.
     pub role: Role,
     /// Solids of one object (a knob's stem and cap) share an object id.
     pub object: usize,
@@ -156,22 +174,28 @@ impl Solid {
 /// Triangles with per-vertex normals and the index of the solid (or robot part) they belong to.
 #[derive(Clone, Debug, Default)]
 pub struct TriangleSoup {
+    /// Each triangle's three vertices.
     pub vertices: Vec<[Point3<f32>; 3]>,
+    /// Each vertex's normal.
     pub normals: Vec<[Vector3<f32>; 3]>,
+    /// Each triangle's owner (a solid's index or a robot part).
     pub owner: Vec<u32>,
 }
 
 impl TriangleSoup {
+    /// Adds a triangle.
     pub fn push(&mut self, v: [Point3<f64>; 3], n: [Vector3<f64>; 3], owner: u32) {
         self.vertices.push(v.map(|p| p.cast::<f32>()));
         self.normals.push(n.map(|x| x.cast::<f32>()));
         self.owner.push(owner);
     }
 
+    /// Triangles.
     pub fn len(&self) -> usize {
         self.vertices.len()
     }
 
+    /// Whether there is no triangle.
     pub fn is_empty(&self) -> bool {
         self.vertices.is_empty()
     }

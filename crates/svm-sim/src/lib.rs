@@ -1,4 +1,4 @@
-//! The simulated world every SVM stage is tested in (shared/DESIGN.md §5): a Stretch RE2 on
+//! The simulated world every SVM stage is tested in (docs/simulation.md): a Stretch RE2 on
 //! its real URDF with per-episode imperfections, a D405-like wrist camera rendered by a
 //! software rasterizer with the real SG3 gripper meshes in view, and seeded procedural
 //! household scenes for the six task families with their ground truth.
@@ -17,8 +17,9 @@ pub mod scene;
 pub mod spec;
 pub mod world;
 
-pub use render::{Frame, Intrinsics, Renderer};
+pub use render::{camera_of, Frame, Renderer};
 pub use robot::{Imperfections, SimRobot, VelocityCommand};
 pub use scene::{Interaction, Scene, TargetTruth, TaskFamily, UnknownFamily};
 pub use spec::{LoadSpecError, SceneSpec};
+pub use svm_camera_model::Pinhole;
 pub use world::{Contact, GripperModel, Judgement, World, WorldError};

@@ -7,9 +7,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MaterialKind {
+    /// Wood grain.
     Wood,
+    /// Painted, matt.
     Paint,
+    /// Brushed metal.
     Metal,
+    /// Plastic, slightly glossy.
     Plastic,
     /// Matte dark plastic and rubber of the SG3 gripper.
     Gripper,
@@ -19,8 +23,11 @@ pub enum MaterialKind {
 /// and a texture scale.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Material {
+    /// What it looks like.
     pub kind: MaterialKind,
+    /// Its main colour (linear RGB).
     pub base: [f32; 3],
+    /// Its second colour (grain, speckle).
     pub accent: [f32; 3],
     /// Spatial frequency of the pattern (1/m).
     pub frequency: f32,
@@ -161,12 +168,14 @@ pub fn value_noise(p: [f32; 3], seed: u32) -> f32 {
 
 /// Named colour palettes the generator draws from (linear RGB).
 pub mod palette {
+    /// Wood colours: base and grain.
     pub const WOOD: [([f32; 3], [f32; 3]); 4] = [
         ([0.55, 0.33, 0.16], [0.36, 0.19, 0.08]), // oak
         ([0.28, 0.15, 0.08], [0.15, 0.07, 0.03]), // walnut
         ([0.75, 0.55, 0.34], [0.58, 0.39, 0.21]), // maple
         ([0.45, 0.20, 0.12], [0.29, 0.11, 0.06]), // cherry
     ];
+    /// Paint colours.
     pub const PAINT: [[f32; 3]; 7] = [
         [0.80, 0.80, 0.76], // off-white
         [0.20, 0.32, 0.45], // navy
@@ -176,12 +185,14 @@ pub mod palette {
         [0.12, 0.12, 0.13], // black
         [0.60, 0.30, 0.25], // terracotta
     ];
+    /// Metal colours.
     pub const METAL: [[f32; 3]; 4] = [
         [0.62, 0.62, 0.64], // steel
         [0.66, 0.50, 0.22], // brass
         [0.10, 0.10, 0.11], // black iron
         [0.55, 0.38, 0.28], // bronze
     ];
+    /// Plastic colours.
     pub const PLASTIC: [[f32; 3]; 6] = [
         [0.88, 0.88, 0.86], // white
         [0.82, 0.78, 0.66], // ivory
@@ -190,6 +201,7 @@ pub mod palette {
         [0.70, 0.15, 0.12], // red
         [0.15, 0.35, 0.65], // blue
     ];
+    /// Book-cover colours.
     pub const BOOK: [[f32; 3]; 8] = [
         [0.55, 0.10, 0.10],
         [0.10, 0.25, 0.50],

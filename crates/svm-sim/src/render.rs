@@ -7,75 +7,49 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
-use serde::Serialize;
+
+use svm_camera_model::{Pinhole, PinholeF32};
 
 use crate::geometry::TriangleSoup;
 use crate::material::{hash32, Material};
 use crate::spec::CameraSpec;
 
-/// Pinhole intrinsics, pixel centres at integer coordinates (OpenCV convention).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Intrinsics {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-}
-
-impl Intrinsics {
-    pub fn from_spec(c: &CameraSpec) -> Self {
-        Self {
-            width: c.width,
-            height: c.height,
-            fx: c.fx,
-            fy: c.fy,
-            cx: c.cx,
-            cy: c.cy,
-        }
-    }
-
-    /// Projects a point in the optical frame; `None` behind the camera.
-    pub fn project(&self, p: &Point3<f64>) -> Option<[f64; 2]> {
-        if p.z <= 1e-9 {
-            return None;
-        }
-        Some([self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy])
-    }
-
-    /// The optical-frame point at pixel (u, v) and depth z.
-    pub fn unproject(&self, u: f64, v: f64, z: f64) -> Point3<f64> {
-        Point3::new((u - self.cx) / self.fx * z, (v - self.cy) / self.fy * z, z)
-    }
-
-    pub fn contains(&self, uv: [f64; 2]) -> bool {
-        uv[0] >= -0.5
-            && uv[1] >= -0.5
-            && uv[0] < self.width as f64 - 0.5
-            && uv[1] < self.height as f64 - 0.5
+/// The simulated camera of a scene spec.
+pub fn camera_of(c: &CameraSpec) -> Pinhole {
+    Pinhole {
+        width: c.width,
+        height: c.height,
+        fx: c.fx,
+        fy: c.fy,
+        cx: c.cx,
+        cy: c.cy,
     }
 }
 
 /// A rendered sensor frame (what the pipeline may see) plus evaluation-only truth.
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// Pixels per row.
     pub width: u32,
+    /// Rows.
     pub height: u32,
     /// Interleaved RGB8, row-major.
     pub rgb: Vec<u8>,
     /// Depth in units of `depth_scale_m`, 0 = no depth.
     pub depth: Vec<u16>,
+    /// Metres per depth unit.
     pub depth_scale_m: f64,
     /// Truth: 255 where the gripper is in view.
     pub gripper_mask: Vec<u8>,
-    /// Truth: which surface owns each pixel ([`Owner`] encoding).
+    /// Truth: which surface owns each pixel (a solid's index, [`ROBOT_OWNER_BASE`] + a robot
+    /// part, or [`NO_OWNER`]).
     pub owner: Vec<u32>,
     /// Truth: noise-free depth along the optical axis (m), 0 where nothing was hit.
     pub true_depth: Vec<f32>,
 }
 
 impl Frame {
+    /// An empty `width × height` frame.
     pub fn new(width: u32, height: u32, depth_scale_m: f64) -> Self {
         let n = (width * height) as usize;
         Self {
@@ -99,8 +73,11 @@ pub const ROBOT_OWNER_BASE: u32 = 1 << 30;
 /// A mesh attached to a link, with its material, in the link frame.
 #[derive(Clone, Debug)]
 pub struct LinkMesh {
+    /// The link's name.
     pub name: String,
+    /// Its triangles, in the link frame.
     pub soup: TriangleSoup,
+    /// Its material.
     pub material: Material,
 }
 
@@ -109,22 +86,29 @@ pub struct LinkMesh {
 pub struct Lighting {
     /// Unit vector from the surface to the light, in odom.
     pub direction: Vector3<f64>,
+    /// Directional intensity.
     pub intensity: f64,
+    /// Ambient intensity.
     pub ambient: f64,
 }
 
 /// Everything one frame needs.
 pub struct RenderRequest<'a> {
-    pub intrinsics: Intrinsics,
+    /// The camera's intrinsics.
+    pub intrinsics: Pinhole,
+    /// The camera's sensor model.
     pub camera: &'a CameraSpec,
+    /// The true camera pose.
     pub odom_from_camera: Isometry3<f64>,
     /// Scene triangles in odom; `owner` is the solid index.
     pub scene: &'a TriangleSoup,
     /// `solid_from_odom` for each solid (texture coordinates) and its material.
     pub solid_from_odom: &'a [Isometry3<f64>],
+    /// Each solid's material.
     pub solid_material: &'a [Material],
     /// Robot meshes with their current `odom_from_link`.
     pub robot: &'a [(Isometry3<f64>, &'a LinkMesh)],
+    /// The light.
     pub lighting: Lighting,
     /// Seeds the sensor noise of this frame.
     pub noise_seed: u64,
@@ -166,6 +150,7 @@ const NEAR: f32 = 0.01;
 const BAND_ROWS: usize = 16;
 
 impl Renderer {
+    /// A renderer with empty buffers (they grow to the first frame's size).
     pub fn new() -> Self {
         Self::default()
     }
@@ -213,7 +198,7 @@ impl Renderer {
         self.fragments.clear();
         self.fragments.resize(w * h, EMPTY);
         let triangles = &self.triangles;
-        let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+        let k32 = k.to_f32();
         self.fragments
             .par_chunks_mut(w * BAND_ROWS)
             .enumerate()
@@ -224,15 +209,7 @@ impl Renderer {
                     if tri.bbox[3] < y_start || tri.bbox[1] > y_end {
                         continue;
                     }
-                    raster_triangle(
-                        tri,
-                        index as u32,
-                        frags,
-                        w,
-                        y_start,
-                        y_end,
-                        [fx, fy, cx, cy],
-                    );
+                    raster_triangle(tri, index as u32, frags, w, y_start, y_end, &k32);
                 }
             });
 
@@ -313,8 +290,8 @@ impl Renderer {
                     true_depth[x] = z;
 
                     // Vignetting, then sRGB encoding, then sensor noise.
-                    let du = (x as f32 - cx) / cx;
-                    let dv = (y as f32 - cy) / cy;
+                    let du = (x as f32 - k32.cx) / k32.cx;
+                    let dv = (y as f32 - k32.cy) / k32.cy;
                     let vignette = 1.0 - 0.18 * (du * du + dv * dv);
                     // Three hashes per pixel feed all sensor noise: 12-bit indices into a
                     // Gaussian table for RGB and depth, 16-bit uniforms for dropout.
@@ -452,7 +429,7 @@ fn push_clipped(
     v: &[Point3<f32>; 3],
     n: &[Vector3<f32>; 3],
     owner: u32,
-    k: &Intrinsics,
+    k: &Pinhole,
     cull_back_faces: bool,
 ) {
     let p = [tf * v[0], tf * v[1], tf * v[2]].map(|p| p.coords);
@@ -504,12 +481,12 @@ fn push_clipped(
     }
 }
 
-fn screen_bbox(p: &[Vector3<f32>; 3], k: &Intrinsics) -> Option<[i32; 4]> {
-    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+fn screen_bbox(p: &[Vector3<f32>; 3], k: &Pinhole) -> Option<[i32; 4]> {
+    let k32 = k.to_f32();
     let mut min = [f32::INFINITY; 2];
     let mut max = [f32::NEG_INFINITY; 2];
     for v in p {
-        let s = [fx * v.x / v.z + cx, fy * v.y / v.z + cy];
+        let s = k32.project(v);
         for a in 0..2 {
             min[a] = min[a].min(s[a]);
             max[a] = max[a].max(s[a]);
@@ -532,9 +509,9 @@ fn raster_triangle(
     w: usize,
     y_start: i32,
     y_end: i32,
-    [fx, fy, cx, cy]: [f32; 4],
+    k: &PinholeF32,
 ) {
-    let s: [[f32; 2]; 3] = tri.p.map(|v| [fx * v.x / v.z + cx, fy * v.y / v.z + cy]);
+    let s: [[f32; 2]; 3] = tri.p.map(|v| k.project(&v));
     let inv_z = tri.p.map(|v| 1.0 / v.z);
     let area =
         (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[2][0] - s[0][0]) * (s[1][1] - s[0][1]);

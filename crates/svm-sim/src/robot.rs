@@ -1,5 +1,5 @@
 //! The simulated Stretch: commanded velocities tracked under speed and acceleration limits, a
-//! true state that suffers the per-episode imperfections of DESIGN.md §5, and the reported
+//! true state that suffers the per-episode imperfections of docs/simulation.md, and the reported
 //! state that encoders and odometry would give.
 
 use std::sync::Arc;
@@ -19,6 +19,7 @@ pub struct Imperfections {
     /// Camera extrinsic error: `nominal_optical_from_true_optical`, rotation (rad, per axis xyz)
     /// and translation (m).
     pub camera_rotation_rad: [f64; 3],
+    /// Camera translation error (m, per axis).
     pub camera_translation_m: [f64; 3],
     /// True base motion = odometry × (1 + scale).
     pub base_scale: f64,
@@ -93,7 +94,9 @@ impl Imperfections {
 /// Joint velocity command: [`svm_kinematics::Dof`] order, then the gripper.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct VelocityCommand {
+    /// Joint velocities per servo degree of freedom (m/s, rad/s).
     pub joints: [f64; SERVO_DOFS],
+    /// Gripper velocity (rad/s).
     pub gripper: f64,
 }
 
@@ -116,6 +119,7 @@ pub struct SimRobot {
 
 /// Why a robot could not be built.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum SimRobotError {
     #[error("the URDF lacks joint `{0}`, which the simulator needs")]
     MissingJoint(&'static str),
@@ -150,10 +154,12 @@ impl SimRobot {
         })
     }
 
+    /// The robot's kinematics.
     pub fn kinematics(&self) -> &Arc<StretchKinematics> {
         &self.kinematics
     }
 
+    /// This episode's draw of the imperfections.
     pub fn imperfections(&self) -> &Imperfections {
         &self.imperfections
     }
@@ -306,6 +312,7 @@ impl SimRobot {
         self.velocity = [0.0; SERVO_DOFS + 1];
     }
 
+    /// The state to go back to if the next step is undone.
     pub fn snapshot(&self) -> SimRobotSnapshot {
         SimRobotSnapshot {
             reported: self.reported,

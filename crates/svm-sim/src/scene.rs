@@ -5,9 +5,6 @@
 //! placed in `odom` in front of the wrist camera at the family's start pose, as a navigation
 //! step to a pre-grasp pose would leave the robot.
 
-use std::fmt;
-use std::str::FromStr;
-
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,124 +15,29 @@ use crate::geometry::{Role, Shape, Solid};
 use crate::material::{palette, Material, MaterialKind};
 use crate::spec::{ButtonShape, Count, HandleStyle, KnobShape, Orientation, SceneSpec, Span};
 
-/// The six task families of the paper's Table I.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TaskFamily {
-    KnobCabinet,
-    KnobDrawer,
-    HandleCabinet,
-    LightButton,
-    BookPush,
-    ToggleSwitch,
-}
-
-impl TaskFamily {
-    pub const ALL: [TaskFamily; 6] = [
-        TaskFamily::KnobCabinet,
-        TaskFamily::KnobDrawer,
-        TaskFamily::HandleCabinet,
-        TaskFamily::LightButton,
-        TaskFamily::BookPush,
-        TaskFamily::ToggleSwitch,
-    ];
-
-    /// The family's index in [`TaskFamily::ALL`] (its number in `SimWorld`/`SimReset`).
-    pub fn index(self) -> u32 {
-        self as u32
-    }
-
-    /// The family numbered `index` in [`TaskFamily::ALL`].
-    pub fn from_index(index: u32) -> Option<TaskFamily> {
-        TaskFamily::ALL.get(index as usize).copied()
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            TaskFamily::KnobCabinet => "knob-cabinet",
-            TaskFamily::KnobDrawer => "knob-drawer",
-            TaskFamily::HandleCabinet => "handle-cabinet",
-            TaskFamily::LightButton => "light-button",
-            TaskFamily::BookPush => "book-push",
-            TaskFamily::ToggleSwitch => "toggle-switch",
-        }
-    }
-
-    /// How the task ends: a grasp (knobs, handles) or a push (button, book, switch).
-    pub fn interaction(self) -> Interaction {
-        match self {
-            TaskFamily::KnobCabinet | TaskFamily::KnobDrawer | TaskFamily::HandleCabinet => {
-                Interaction::Grasp
-            }
-            _ => Interaction::Push,
-        }
-    }
-
-    /// Whether the user names the target by its label (knobs, handles: found by a detector)
-    /// rather than clicking it (buttons, books, switches: tracked), as in the paper's Table I.
-    pub fn semantic(self) -> bool {
-        matches!(
-            self,
-            TaskFamily::KnobCabinet | TaskFamily::KnobDrawer | TaskFamily::HandleCabinet
-        )
-    }
-
-    /// The semantic label of the target, as a detector would name it.
-    pub fn label(self) -> &'static str {
-        match self {
-            TaskFamily::KnobCabinet | TaskFamily::KnobDrawer => "knob",
-            TaskFamily::HandleCabinet => "handle",
-            TaskFamily::LightButton => "button",
-            TaskFamily::BookPush => "book",
-            TaskFamily::ToggleSwitch => "switch",
-        }
-    }
-}
-
-impl fmt::Display for TaskFamily {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// An unknown family name.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("unknown task family `{0}`; known families: knob-cabinet, knob-drawer, handle-cabinet, light-button, book-push, toggle-switch")]
-pub struct UnknownFamily(pub String);
-
-impl FromStr for TaskFamily {
-    type Err = UnknownFamily;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        TaskFamily::ALL
-            .into_iter()
-            .find(|f| f.name() == s)
-            .ok_or_else(|| UnknownFamily(s.to_string()))
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Interaction {
-    Grasp,
-    Push,
-}
+pub use shm_types::{Interaction, TaskFamily, UnknownFamily};
 
 /// Where an interaction counts as a success: a disc or rectangle on a plane, with a depth
 /// band along the normal. All in odom.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct TargetRegion {
+    /// The region's centre.
     pub center: Point3<f64>,
     /// Unit normal, pointing out of the surface towards the robot.
     pub normal: Vector3<f64>,
     /// In-plane unit axes (u is the long axis of bars and books, v completes the frame).
     pub u: Vector3<f64>,
+    /// The second in-plane axis.
     pub v: Vector3<f64>,
+    /// Half-size along `u` (m; the radius of a disc).
     pub half_u: f64,
+    /// Half-size along `v` (m).
     pub half_v: f64,
     /// Disc of radius `half_u` instead of a rectangle.
     pub round: bool,
     /// Accepted offsets along the normal: `[-behind, front]`.
     pub behind: f64,
+    /// Accepted offset in front of the surface (m).
     pub front: f64,
 }
 
@@ -164,9 +66,11 @@ pub struct TargetTruth {
     /// The point the robot should reach: the knob's or button's front-face centre, the handle
     /// bar's centre, the book spine's centre, the centre of the paddle half to push.
     pub point: Point3<f64>,
+    /// The surface normal there, out of the surface.
     pub normal: Vector3<f64>,
     /// The capture tolerance (m): the smaller half-size of the success region.
     pub tolerance_m: f64,
+    /// Grasp or push.
     pub interaction: Interaction,
     /// Where a push contact (push tasks) or the grasp centre (grasp tasks) must end up.
     pub region: TargetRegion,
@@ -179,21 +83,30 @@ pub struct TargetTruth {
 /// A directional light plus ambient term. `direction` points from the scene to the light.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Light {
+    /// Unit vector from the scene to the light.
     pub direction: Vector3<f64>,
+    /// Directional intensity.
     pub intensity: f64,
+    /// Ambient intensity.
     pub ambient: f64,
 }
 
 /// A generated scene instance.
 #[derive(Clone, Debug, Serialize)]
 pub struct Scene {
+    /// The task family.
     pub family: TaskFamily,
+    /// The scene's seed.
     pub seed: u64,
     /// `family/seed`.
     pub id: String,
+    /// Every solid.
     pub solids: Vec<Solid>,
+    /// Every material, indexed by the solids.
     pub materials: Vec<Material>,
+    /// The light.
     pub light: Light,
+    /// The target, for judging.
     pub target: TargetTruth,
     /// The start pose (reported joints) at which the target is in front of the camera.
     pub start: StretchJoints,
@@ -204,8 +117,11 @@ pub struct Scene {
 /// A labelled object of the scene, for datasets and evaluation.
 #[derive(Clone, Debug, Serialize)]
 pub struct SceneObject {
+    /// The object's id (see [`Solid::object`]).
     pub id: usize,
+    /// What a detector would call it.
     pub label: &'static str,
+    /// Target or distractor.
     pub role: Role,
 }
 
@@ -225,6 +141,7 @@ impl Scene {
 
 /// Why a scene could not be generated.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum GenerateSceneError {
     #[error("{family} seed {seed}: no start pose within the joint limits puts the target {distance_m:.2} m ahead of the camera at height {height_m:.2} m")]
     Unreachable {
@@ -1222,7 +1139,7 @@ impl Scene {
         kinematics: &StretchKinematics,
     ) -> Result<Scene, GenerateSceneError> {
         // Distinct streams per family so that seed N of two families are unrelated.
-        let stream = u64::from(family.index());
+        let stream = u64::from(family.code());
         let mut rng =
             ChaCha8Rng::seed_from_u64(seed ^ (stream.wrapping_mul(0x9e37_79b9_7f4a_7c15)));
 
@@ -1379,9 +1296,9 @@ mod tests {
     #[test]
     fn a_family_index_is_its_place_in_all() {
         for (i, family) in TaskFamily::ALL.iter().enumerate() {
-            assert_eq!(family.index() as usize, i);
-            assert_eq!(TaskFamily::from_index(family.index()), Some(*family));
+            assert_eq!(family.code() as usize, i);
+            assert_eq!(TaskFamily::try_from(family.code()).ok(), Some(*family));
         }
-        assert_eq!(TaskFamily::from_index(6), None);
+        assert_eq!(TaskFamily::try_from(6).ok(), None);
     }
 }

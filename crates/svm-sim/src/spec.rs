@@ -1,5 +1,11 @@
 //! The scene-distribution spec (`config/scenes/default.toml`): camera, imperfections, start
 //! pose and per-family geometry, all as data so other distributions need no code change.
+//!
+//! The types here mirror the scene file key by key (`deny_unknown_fields`); what each key
+//! means, its unit and its default are documented once, next to it in
+//! `config/scenes/default.toml`, and checked by [`SceneSpec::load`], whose errors name the
+//! key. Restating every key here would be a second source that drifts.
+#![allow(missing_docs)]
 
 use std::path::{Path, PathBuf};
 
@@ -219,6 +225,7 @@ pub struct SceneSpec {
 
 /// Why a scene spec was refused.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum LoadSpecError {
     #[error("cannot read scene spec {path}: {source}")]
     Read {

@@ -9,10 +9,11 @@ use svm_kinematics::{LinkId, StretchJoints, StretchKinematics};
 
 use crate::geometry::{Role, TriangleSoup};
 use crate::material::{Material, MaterialKind};
-use crate::render::{Frame, Intrinsics, Lighting, LinkMesh, RenderRequest, Renderer};
+use crate::render::{camera_of, Frame, Lighting, LinkMesh, RenderRequest, Renderer};
 use crate::robot::{Imperfections, SimRobot, SimRobotError, VelocityCommand};
 use crate::scene::{GenerateSceneError, Interaction, Scene, TaskFamily};
 use crate::spec::SceneSpec;
+use svm_camera_model::Pinhole;
 
 /// Gripper links rendered into the wrist camera, with the real SG3 meshes of the URDF.
 pub const GRIPPER_LINKS: [&str; 5] = [
@@ -36,6 +37,7 @@ const CONTACT_POINTS_PER_LINK: usize = 80;
 
 /// Why the gripper meshes could not be loaded.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum LoadMeshError {
     #[error("URDF has no link `{0}`")]
     MissingLink(String),
@@ -52,7 +54,9 @@ pub enum LoadMeshError {
 /// The SG3 gripper's render meshes and contact points, in link frames.
 #[derive(Clone, Debug)]
 pub struct GripperModel {
+    /// Render meshes, each on its link.
     pub meshes: Vec<(LinkId, LinkMesh)>,
+    /// Contact sample points, each on its link.
     pub contact_points: Vec<(LinkId, Point3<f64>)>,
     /// Where the closed fingertip pads reach furthest along the gripper's pointing axis (the
     /// `link_grasp_center` x axis), in that frame, found from the meshes.
@@ -63,10 +67,11 @@ pub struct GripperModel {
     pub push_tip_in_grasp: Point3<f64>,
 }
 
-/// A rigid push tool held between the closed fingertips (DESIGN.md §1: pushing tasks use a
+/// A rigid push tool held between the closed fingertips (the paper's pushing tasks use a
 /// rigid push-tool tip): a rod along the gripper's pointing axis.
 #[derive(Clone, Debug)]
 pub struct PushTool {
+    /// Its render mesh, in the `link_grasp_center` frame.
     pub mesh: LinkMesh,
     /// Contact sample points in the `link_grasp_center` frame.
     pub contact_points: Vec<Point3<f64>>,
@@ -74,6 +79,7 @@ pub struct PushTool {
 
 /// Push-tool rod radius and how far it reaches past `link_grasp_center` (m).
 pub const PUSH_TOOL_RADIUS_M: f64 = 0.005;
+/// How far the push tool reaches past `link_grasp_center` (m).
 pub const PUSH_TOOL_REACH_M: f64 = 0.06;
 
 impl PushTool {
@@ -236,6 +242,7 @@ impl GripperModel {
 
 /// Why a world could not be built.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum WorldError {
     #[error(transparent)]
     Scene(#[from] GenerateSceneError),
@@ -244,28 +251,34 @@ pub enum WorldError {
 }
 
 /// A tool-surface contact.
+/// A contact between the tool and a scene solid.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Contact {
     /// Contact point on the tool (odom, true).
     pub point: Point3<f64>,
+    /// The solid touched.
     pub solid: usize,
+    /// Its object.
     pub object: usize,
+    /// What it is to the task.
     pub role: Role,
+    /// When (s of simulated time).
     pub time_s: f64,
 }
 
 /// A success judgement from simulator truth.
 #[derive(Clone, Debug, Serialize)]
 pub struct Judgement {
+    /// Judged a success.
     pub success: bool,
     /// Offsets of the judged point from the target region centre (u, v, normal), m.
     pub offset_m: [f64; 3],
     /// Distance from the judged point to the target point, m.
     pub error_m: f64,
+    /// Why, in words.
     pub reason: String,
 }
 
-/// The whole simulated world of one episode.
 /// Whether a render draws the robot's own meshes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum RobotInView {
@@ -273,11 +286,16 @@ enum RobotInView {
     Hidden,
 }
 
+/// The whole simulated world of one episode: the scene, the robot (true and reported state), the camera and the contacts.
 pub struct World {
+    /// The generated scene.
     pub scene: Scene,
+    /// The simulated robot.
     pub robot: SimRobot,
+    /// The spec it was drawn from.
     pub spec: SceneSpec,
-    pub intrinsics: Intrinsics,
+    /// The wrist camera.
+    pub intrinsics: Pinhole,
     gripper: Arc<GripperModel>,
     scene_soup: TriangleSoup,
     solid_from_odom: Vec<Isometry3<f64>>,
@@ -328,7 +346,7 @@ impl World {
             .map(|s| scene.materials[s.material])
             .collect();
         Ok(Self {
-            intrinsics: Intrinsics::from_spec(&spec.camera),
+            intrinsics: camera_of(&spec.camera),
             spec: spec.clone(),
             scene,
             robot,
@@ -352,10 +370,12 @@ impl World {
         Ok(())
     }
 
+    /// Simulated seconds since the episode began.
     pub fn time_s(&self) -> f64 {
         self.time_s
     }
 
+    /// Every contact so far.
     pub fn contacts(&self) -> &[Contact] {
         &self.contacts
     }
@@ -491,6 +511,7 @@ impl World {
         poses[self.robot.kinematics().links.grasp_center.0] * self.gripper.push_tip_in_grasp
     }
 
+    /// The gripper model.
     pub fn gripper(&self) -> &GripperModel {
         &self.gripper
     }

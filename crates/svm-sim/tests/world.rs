@@ -1,5 +1,8 @@
 //! Tests of the simulated world through its public API.
 
+// A test file: its helpers may panic on a broken fixture, as its tests do.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -8,7 +11,7 @@ use svm_sim::geometry::{Role, Shape, Solid, TriangleSoup};
 use svm_sim::material::{Material, MaterialKind};
 use svm_sim::render::{Lighting, RenderRequest, NO_OWNER};
 use svm_sim::{
-    Frame, GripperModel, Imperfections, Intrinsics, Renderer, Scene, SceneSpec, TaskFamily,
+    camera_of, Frame, GripperModel, Imperfections, Renderer, Scene, SceneSpec, TaskFamily,
     VelocityCommand, World,
 };
 
@@ -236,7 +239,7 @@ fn render_box(center_z: f64, half: [f64; 3]) -> (Frame, SceneSpec) {
     };
     let mut frame = Frame::new(640, 480, spec.camera.depth_scale_m);
     let request = RenderRequest {
-        intrinsics: Intrinsics::from_spec(&spec.camera),
+        intrinsics: camera_of(&spec.camera),
         camera: &spec.camera,
         odom_from_camera: Isometry3::identity(),
         scene: &soup,

@@ -3,8 +3,9 @@
 
 use std::collections::VecDeque;
 
+use nalgebra::Isometry3;
 use shm_types::{RobotState, ROBOT_JOINTS};
-use svm_kinematics::StretchJoints;
+use svm_kinematics::{StretchJoints, StretchKinematics};
 
 /// Joint positions in [`RobotState::position`] order.
 pub fn positions(j: &StretchJoints) -> [f64; ROBOT_JOINTS] {
@@ -38,13 +39,20 @@ pub fn joints(p: &[f64; ROBOT_JOINTS]) -> StretchJoints {
 
 /// Why no state could be given for a time.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum StateLookupError {
+    /// No state has been pushed.
     #[error("no robot state received yet")]
     Empty,
+    /// The stamp (ns) precedes the oldest state kept.
     #[error("{0} ns is older than the robot-state history")]
     TooOld(u64),
+    /// The stamp lies further past the newest state than a lookup may hold it.
     #[error("{ahead_ns} ns past the newest robot state")]
-    TooNew { ahead_ns: u64 },
+    TooNew {
+        /// How far past the newest state (ns).
+        ahead_ns: u64,
+    },
 }
 
 /// The last few seconds of robot states, by stamp.
@@ -83,6 +91,7 @@ impl StateHistory {
         self.states.push_back((stamp_ns, *position));
     }
 
+    /// The newest state and its stamp.
     pub fn latest(&self) -> Option<(u64, StretchJoints)> {
         self.states.back().map(|(t, p)| (*t, joints(p)))
     }
@@ -112,6 +121,18 @@ impl StateHistory {
             p[k] = p0[k] + (p1[k] - p0[k]) * f;
         }
         Ok(joints(&p))
+    }
+
+    /// The pose of the wrist camera's optical frame in odom at `stamp_ns` (a frame's capture
+    /// stamp), through the reported joints at that instant; `None` when the history has no
+    /// state for it.
+    pub fn odom_from_camera_at(
+        &self,
+        kinematics: &StretchKinematics,
+        stamp_ns: u64,
+    ) -> Option<Isometry3<f64>> {
+        let j = self.at(stamp_ns).ok()?;
+        Some(kinematics.odom_from_link(&j, kinematics.links.camera))
     }
 }
 

@@ -1,14 +1,26 @@
 //! The camera stage's library: the `sim` backend renders the wrist camera from the true robot
 //! state that the robot process publishes in `sim/world`; the `replay` backend plays a
-//! recorded episode ([`recording`]).
+//! recorded episode (`svm-recording`).
 
-pub mod recording;
+pub mod node;
 
 use std::sync::Arc;
 
-use shm_types::{RgbdFrame, SimWorld, MAX_PIXELS};
+use shm_types::{RgbdFrame, SimWorld, TaskFamily, UnknownCode, MAX_PIXELS};
 use svm_kinematics::StretchKinematics;
-use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World, WorldError};
+use svm_sim::{Frame, GripperModel, SceneSpec, World, WorldError};
+
+/// Why a frame could not be rendered.
+#[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
+pub enum CaptureError {
+    /// The truth names no task family this build knows.
+    #[error("sim/world: {0}")]
+    Family(#[from] UnknownCode),
+    /// The episode's scene could not be built.
+    #[error(transparent)]
+    World(#[from] WorldError),
+}
 
 /// Renders frames for the episode announced in `sim/world`.
 pub struct SimCamera {
@@ -21,6 +33,7 @@ pub struct SimCamera {
 }
 
 impl SimCamera {
+    /// A camera for the scenes of `spec`, with the robot's kinematics and gripper meshes.
     pub fn new(
         spec: SceneSpec,
         kinematics: Arc<StretchKinematics>,
@@ -43,14 +56,14 @@ impl SimCamera {
     /// exposure time). Downstream stages look the camera pose up at exactly a robot state, and
     /// a frame stamped after a `sim/reset`'s first truth shows the new episode. Rebuilds the
     /// scene when the episode changes.
-    pub fn capture(&mut self, truth: &SimWorld, out: &mut RgbdFrame) -> Result<(), WorldError> {
+    pub fn capture(&mut self, truth: &SimWorld, out: &mut RgbdFrame) -> Result<(), CaptureError> {
         let key = (truth.episode, truth.scene_seed, truth.family);
         let stale = self
             .world
             .as_ref()
             .is_none_or(|(e, s, f, _)| (*e, *s, *f) != key);
         if stale {
-            let family = TaskFamily::ALL[(truth.family as usize).min(TaskFamily::ALL.len() - 1)];
+            let family = TaskFamily::try_from(truth.family)?;
             let world = World::new(
                 &self.spec,
                 family,
@@ -64,7 +77,7 @@ impl SimCamera {
             return Ok(());
         };
         let capture_ns = truth.stamp_ns;
-        world.render_true_joints(&svm_robot::true_joints(truth), &mut self.frame);
+        world.render_true_joints(&svm_state::joints(&truth.true_position), &mut self.frame);
         self.sequence += 1;
         let k = world.intrinsics;
         let h = &mut out.header;
@@ -72,12 +85,7 @@ impl SimCamera {
         h.capture_ns = capture_ns;
         h.width = k.width;
         h.height = k.height;
-        h.intrinsics = shm_types::Intrinsics {
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-        };
+        h.intrinsics = k.intrinsics();
         h.depth_scale_m = self.frame.depth_scale_m;
         h.trace.capture_ns = capture_ns;
         let n = (k.width * k.height) as usize;
@@ -93,6 +101,7 @@ impl SimCamera {
         self.sequence = self.sequence.max(last);
     }
 
+    /// The newest frame's number.
     pub fn sequence(&self) -> u64 {
         self.sequence
     }

@@ -2,6 +2,7 @@
 //! simulator truth) and the inpainting backends.
 
 pub mod mask;
+pub mod node;
 pub mod reproject;
 
 use shm_types::{TaskGoal, GOAL_FLAG_NO_INPAINT};

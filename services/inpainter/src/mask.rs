@@ -92,6 +92,7 @@ pub struct GripperMask {
 }
 
 impl GripperMask {
+    /// The masks of `config` rasterized at `width × height`.
     pub fn new(config: &MaskConfig, width: usize, height: usize) -> Self {
         Self {
             open: rasterize(&config.open, width, height),

@@ -10,28 +10,49 @@
 use std::collections::VecDeque;
 
 use nalgebra::{Isometry3, Point3};
-use shm_types::Intrinsics;
+use svm_camera_model::Pinhole;
 
 /// A kept frame.
 #[derive(Clone, Debug)]
 pub struct KeptFrame {
+    /// The camera's frame number.
     pub sequence: u64,
-    pub width: usize,
-    pub height: usize,
+    /// RGB8, `camera.width` per row.
     pub rgb: Vec<u8>,
+    /// Depth in units of `depth_scale_m` (0 = none).
     pub depth: Vec<u16>,
+    /// The gripper mask used for it (non-zero = masked).
     pub mask: Vec<u8>,
+    /// Metres per depth unit.
     pub depth_scale_m: f64,
-    pub intrinsics: Intrinsics,
+    /// The frame's camera.
+    pub camera: Pinhole,
+    /// The camera pose at capture.
     pub odom_from_camera: Isometry3<f64>,
+}
+
+impl KeptFrame {
+    /// Pixels per row.
+    pub fn width(&self) -> usize {
+        self.camera.width as usize
+    }
+
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.camera.height as usize
+    }
 }
 
 /// What an inpainting did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct InpaintReport {
+    /// Pixels under the mask.
     pub masked: u32,
+    /// Masked pixels filled from kept frames.
     pub from_sources: u32,
+    /// Masked pixels filled by the edge-inwards fill.
     pub by_fallback: u32,
+    /// Kept frames that filled at least one pixel.
     pub sources_used: u32,
 }
 
@@ -70,7 +91,7 @@ impl Reprojector {
         rgb: &mut [u8],
         depth: &mut [u16],
     ) -> InpaintReport {
-        let (w, h) = (current.width, current.height);
+        let (w, h) = (current.width(), current.height());
         let n = w * h;
         let mut report = InpaintReport {
             masked: current.mask[..n].iter().filter(|&&m| m > 0).count() as u32,
@@ -81,18 +102,18 @@ impl Reprojector {
         let mut filled = vec![false; n];
         let mut filled_count = 0u32;
         let camera_from_odom = current.odom_from_camera.inverse();
-        let k = current.intrinsics;
+        let k = current.camera.to_f32();
         let mask_box = mask_bounds(current);
         let depth_range = depth_range(current);
         for source in self.history.iter().rev() {
-            if source.width != w || source.height != h {
+            if source.width() != w || source.height() != h {
                 continue;
             }
             if filled_count >= report.masked {
                 break;
             }
             let current_from_source = (camera_from_odom * source.odom_from_camera).cast::<f32>();
-            let ks = source.intrinsics;
+            let ks = source.camera;
             let mut used = false;
             // Only the source pixels that can land in the mask: the mask's bounding box seen
             // from the source at the nearest and farthest depth of the scene, plus a margin.
@@ -110,19 +131,15 @@ impl Reprojector {
                         continue;
                     }
                     let z = (source.depth[i] as f64 * source.depth_scale_m) as f32;
-                    let p = Point3::new(
-                        ((x as f64 - ks.cx) / ks.fx) as f32 * z,
-                        ((y as f64 - ks.cy) / ks.fy) as f32 * z,
-                        z,
-                    );
+                    let [nx, ny] = ks.normalized([x as f64, y as f64]);
+                    let p = Point3::new(nx as f32 * z, ny as f32 * z, z);
                     let q = current_from_source * p;
                     if q.z <= 0.01 {
                         continue;
                     }
                     // A 2×2 splat: the view moves closer during an approach, and single-pixel
                     // splats would leave cracks when the surface is magnified.
-                    let u = k.fx as f32 * q.x / q.z + k.cx as f32;
-                    let v = k.fy as f32 * q.y / q.z + k.cy as f32;
+                    let [u, v] = k.project(&q.coords);
                     let (u0, v0) = (u.floor(), v.floor());
                     for (du, dv) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
                         let (uu, vv) = (u0 + du, v0 + dv);
@@ -172,7 +189,7 @@ impl Reprojector {
 
 /// The bounding box (x0, y0, x1, y1, exclusive) of the masked pixels.
 fn mask_bounds(frame: &KeptFrame) -> Option<(usize, usize, usize, usize)> {
-    let (w, h) = (frame.width, frame.height);
+    let (w, h) = (frame.width(), frame.height());
     let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
     for y in 0..h {
         for x in 0..w {
@@ -214,7 +231,7 @@ fn source_window(
     camera_from_odom: &Isometry3<f64>,
 ) -> Option<(usize, usize, usize, usize)> {
     let source_from_current = source.odom_from_camera.inverse() * camera_from_odom.inverse();
-    let (k, ks) = (current.intrinsics, source.intrinsics);
+    let (k, ks) = (current.camera, source.camera);
     let (bx0, by0, bx1, by1) = mask_box;
     let (mut u0, mut v0, mut u1, mut v1) = (
         f64::INFINITY,
@@ -224,17 +241,12 @@ fn source_window(
     );
     for (x, y) in [(bx0, by0), (bx1, by0), (bx0, by1), (bx1, by1)] {
         for z in [near, far] {
-            let p = Point3::new(
-                (x as f64 - k.cx) / k.fx * z,
-                (y as f64 - k.cy) / k.fy * z,
-                z,
-            );
-            let q = source_from_current * p;
-            if q.z <= 0.01 {
+            let q = source_from_current * k.backproject([x as f64, y as f64], z);
+            let projected = ks.project(&q).filter(|_| q.z > 0.01);
+            let Some([u, v]) = projected else {
                 // Behind the source camera: no bound from this corner, use the whole frame.
-                return Some((0, 0, source.width, source.height));
-            }
-            let (u, v) = (ks.fx * q.x / q.z + ks.cx, ks.fy * q.y / q.z + ks.cy);
+                return Some((0, 0, source.width(), source.height()));
+            };
             u0 = u0.min(u);
             v0 = v0.min(v);
             u1 = u1.max(u);
@@ -243,19 +255,19 @@ fn source_window(
     }
     let clamp = |a: f64, n: usize| (a.max(0.0) as usize).min(n);
     let (x0, y0) = (
-        clamp(u0 - 8.0, source.width),
-        clamp(v0 - 8.0, source.height),
+        clamp(u0 - 8.0, source.width()),
+        clamp(v0 - 8.0, source.height()),
     );
     let (x1, y1) = (
-        clamp(u1 + 9.0, source.width),
-        clamp(v1 + 9.0, source.height),
+        clamp(u1 + 9.0, source.width()),
+        clamp(v1 + 9.0, source.height()),
     );
     (x1 > x0 && y1 > y0).then_some((x0, y0, x1, y1))
 }
 
 /// Fills masked pixels not yet `filled`, from the edge inwards; returns how many it filled.
 fn fill_holes(current: &KeptFrame, filled: &mut [bool], rgb: &mut [u8], depth: &mut [u16]) -> u32 {
-    let (w, h) = (current.width, current.height);
+    let (w, h) = (current.width(), current.height());
     let known = |i: usize, filled: &[bool]| current.mask[i] == 0 || filled[i];
     let mut frontier: Vec<usize> = Vec::new();
     for y in 0..h {
@@ -358,8 +370,10 @@ mod tests {
     const W: usize = 160;
     const H: usize = 120;
 
-    fn intrinsics() -> Intrinsics {
-        Intrinsics {
+    fn camera() -> Pinhole {
+        Pinhole {
+            width: W as u32,
+            height: H as u32,
             fx: 100.0,
             fy: 100.0,
             cx: 80.0,
@@ -369,13 +383,13 @@ mod tests {
 
     /// A textured wall at z = 0.5 m in odom, seen from `odom_from_camera`.
     fn render(odom_from_camera: Isometry3<f64>) -> (Vec<u8>, Vec<u16>) {
-        let k = intrinsics();
+        let k = camera();
         let mut rgb = vec![0u8; 3 * W * H];
         let mut depth = vec![0u16; W * H];
         for y in 0..H {
             for x in 0..W {
-                let dir = odom_from_camera.rotation
-                    * Vector3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+                let [nx, ny] = k.normalized([x as f64, y as f64]);
+                let dir = odom_from_camera.rotation * Vector3::new(nx, ny, 1.0);
                 let o = odom_from_camera.translation.vector;
                 let t = (0.5 - o.z) / dir.z;
                 let p = o + dir * t;
@@ -393,13 +407,11 @@ mod tests {
         let (rgb, depth) = render(pose);
         KeptFrame {
             sequence: seq,
-            width: W,
-            height: H,
             rgb,
             depth,
             mask,
             depth_scale_m: 1e-4,
-            intrinsics: intrinsics(),
+            camera: camera(),
             odom_from_camera: pose,
         }
     }

@@ -6,34 +6,19 @@
 //! is expressed in the current camera and its depth used along the current pixel's ray.
 
 use nalgebra::{Isometry3, Point3};
-use shm_types::{DepthSource, Intrinsics, PixelTarget, PointTarget, TargetStatus};
+use shm_types::{DepthSource, PixelTarget, PointTarget, TargetReason, TargetStatus};
+use svm_camera_model::Pinhole;
 
-/// Reason codes of [`PointTarget::reason`].
-pub const REASON_NONE: u32 = 0;
-pub const REASON_PIXEL_NOT_VALID: u32 = 1;
-pub const REASON_OFF_IMAGE: u32 = 2;
-pub const REASON_NO_DEPTH: u32 = 3;
-pub const REASON_NO_POSE: u32 = 4;
-pub const REASON_OCCLUDED_UNTRACKED: u32 = 5;
+pub mod node;
 
-/// Human-readable reason.
-pub fn reason_text(reason: u32) -> &'static str {
-    match reason {
-        REASON_NONE => "",
-        REASON_PIXEL_NOT_VALID => "the 2D target is not valid (lost or occluded)",
-        REASON_OFF_IMAGE => "the 2D target is off the image",
-        REASON_NO_DEPTH => "no valid depth at the target and no prior frame saw it",
-        REASON_NO_POSE => "no robot state at the frame's capture time",
-        REASON_OCCLUDED_UNTRACKED => "the target is behind the gripper and its position is unknown",
-        _ => "unknown",
-    }
-}
-
+/// How the lifter reads depth.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LifterParams {
     /// The depth window is (2·half + 1)² pixels.
     pub half_window: usize,
+    /// Nearest valid depth (m).
     pub depth_min_m: f64,
+    /// Farthest valid depth (m).
     pub depth_max_m: f64,
 }
 
@@ -49,12 +34,14 @@ impl Default for LifterParams {
 
 /// The depth image of one frame, as the lifter reads it.
 pub struct DepthView<'a> {
+    /// Depth, row-major, `camera.width` per row (0 = none).
     pub depth: &'a [u16],
+    /// The gripper mask (non-zero = masked).
     pub mask: &'a [u8],
-    pub width: usize,
-    pub height: usize,
+    /// Metres per depth unit.
     pub depth_scale_m: f64,
-    pub intrinsics: Intrinsics,
+    /// The frame's camera.
+    pub camera: Pinhole,
     /// The masked pixels' depth was painted from earlier frames (not the gripper's own).
     pub inpainted: bool,
 }
@@ -62,11 +49,13 @@ pub struct DepthView<'a> {
 /// Lifts targets, remembering the last point that had its own depth.
 #[derive(Default)]
 pub struct Lifter {
+    /// How depth is read.
     pub params: LifterParams,
     last_seen: Option<Point3<f64>>,
 }
 
 impl Lifter {
+    /// A lifter with no prior target.
     pub fn new(params: LifterParams) -> Self {
         Self {
             params,
@@ -97,10 +86,14 @@ impl Lifter {
         for dy in -hw..=hw {
             for dx in -hw..=hw {
                 let (x, y) = (u as isize + dx, v as isize + dy);
-                if x < 0 || y < 0 || x >= view.width as isize || y >= view.height as isize {
+                if x < 0
+                    || y < 0
+                    || x >= (view.camera.width as usize) as isize
+                    || y >= (view.camera.height as usize) as isize
+                {
                     continue;
                 }
-                let i = y as usize * view.width + x as usize;
+                let i = y as usize * (view.camera.width as usize) + x as usize;
                 if !use_pixel(i) || view.depth[i] == 0 {
                     continue;
                 }
@@ -129,43 +122,42 @@ impl Lifter {
             capture_ns: pixel.capture_ns,
             goal_id: pixel.goal_id,
             trace: pixel.trace,
-            status: TargetStatus::Invalid as u32,
+            status: TargetStatus::Invalid.code(),
             ..PointTarget::default()
         };
-        let occluded = TargetStatus::from_u32(pixel.status) == Some(TargetStatus::Occluded);
+        let occluded = TargetStatus::try_from(pixel.status) == Ok(TargetStatus::Occluded);
         if occluded && pixel.inliers == 0 {
             // The tracker could not move the target behind the gripper: no point to give.
-            out.status = TargetStatus::Occluded as u32;
-            out.reason = REASON_OCCLUDED_UNTRACKED;
+            out.status = TargetStatus::Occluded.code();
+            out.reason = TargetReason::OccludedUntracked.code();
             return out;
         }
-        if !occluded && TargetStatus::from_u32(pixel.status) != Some(TargetStatus::Valid) {
-            out.status = if pixel.status == TargetStatus::Lost as u32 {
-                TargetStatus::Lost as u32
+        if !occluded && TargetStatus::try_from(pixel.status) != Ok(TargetStatus::Valid) {
+            out.status = if pixel.status == TargetStatus::Lost.code() {
+                TargetStatus::Lost.code()
             } else {
-                TargetStatus::Invalid as u32
+                TargetStatus::Invalid.code()
             };
-            out.reason = REASON_PIXEL_NOT_VALID;
+            out.reason = TargetReason::PixelNotValid.code();
             return out;
         }
         let (u, v) = (pixel.u, pixel.v);
         if !(u.is_finite() && v.is_finite())
             || u < 0.0
             || v < 0.0
-            || u > (view.width - 1) as f64
-            || v > (view.height - 1) as f64
+            || u > ((view.camera.width as usize) - 1) as f64
+            || v > ((view.camera.height as usize) - 1) as f64
         {
-            out.reason = REASON_OFF_IMAGE;
+            out.reason = TargetReason::OffImage.code();
             return out;
         }
         let Some(odom_from_camera) = odom_from_camera else {
-            out.reason = REASON_NO_POSE;
+            out.reason = TargetReason::NoPose.code();
             return out;
         };
         let (ui, vi) = (u.round() as usize, v.round() as usize);
-        let masked = occluded || view.mask[vi * view.width + ui] > 0;
-        let k = &view.intrinsics;
-        let ray = |z: f64| Point3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z);
+        let masked = occluded || view.mask[vi * (view.camera.width as usize) + ui] > 0;
+        let ray = |z: f64| view.camera.backproject([u, v], z);
         let own = if masked {
             None
         } else {
@@ -190,7 +182,7 @@ impl Lifter {
                             (p, DepthSource::Inpainted)
                         }
                         _ => {
-                            out.reason = REASON_NO_DEPTH;
+                            out.reason = TargetReason::NoDepth.code();
                             return out;
                         }
                     },
@@ -204,11 +196,11 @@ impl Lifter {
         // An occluded pixel still gives a point (its depth from a prior frame); the status
         // tells the servo it was not seen directly.
         out.status = if occluded {
-            TargetStatus::Occluded as u32
+            TargetStatus::Occluded.code()
         } else {
-            TargetStatus::Valid as u32
+            TargetStatus::Valid.code()
         };
-        out.reason = REASON_NONE;
+        out.reason = TargetReason::None.code();
         out
     }
 }
@@ -221,8 +213,10 @@ mod tests {
     const W: usize = 64;
     const H: usize = 48;
 
-    fn intrinsics() -> Intrinsics {
-        Intrinsics {
+    fn camera() -> Pinhole {
+        Pinhole {
+            width: W as u32,
+            height: H as u32,
             fx: 50.0,
             fy: 50.0,
             cx: 32.0,
@@ -234,7 +228,7 @@ mod tests {
         PixelTarget {
             u,
             v,
-            status: TargetStatus::Valid as u32,
+            status: TargetStatus::Valid.code(),
             frame_sequence: 1,
             ..PixelTarget::default()
         }
@@ -249,17 +243,15 @@ mod tests {
         let view = DepthView {
             depth: &depth,
             mask: &mask,
-            width: W,
-            height: H,
             depth_scale_m: 1e-4,
-            intrinsics: intrinsics(),
+            camera: camera(),
             inpainted: false,
         };
         let pose =
             Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::identity());
         let t = Lifter::default().lift(&pixel(42.0, 24.0), &view, Some(&pose));
-        assert_eq!(t.status, TargetStatus::Valid as u32);
-        assert_eq!(t.depth_source, DepthSource::Current as u32);
+        assert_eq!(t.status, TargetStatus::Valid.code());
+        assert_eq!(t.depth_source, DepthSource::Current.code());
         assert!((t.point_camera[2] - 0.5).abs() < 1e-9);
         assert!(
             (t.point_camera[0] - 0.1).abs() < 1e-9,
@@ -276,32 +268,28 @@ mod tests {
         let first = DepthView {
             depth: &depth,
             mask: &clear,
-            width: W,
-            height: H,
             depth_scale_m: 1e-4,
-            intrinsics: intrinsics(),
+            camera: camera(),
             inpainted: false,
         };
         let pose0 = Isometry3::identity();
         let seen = lifter.lift(&pixel(32.0, 24.0), &first, Some(&pose0));
-        assert_eq!(seen.depth_source, DepthSource::Current as u32);
+        assert_eq!(seen.depth_source, DepthSource::Current.code());
         // The camera moved 10 cm towards the target, and the gripper now covers it.
         let masked = vec![255u8; W * H];
         let zeros = vec![0u16; W * H];
         let second = DepthView {
             depth: &zeros,
             mask: &masked,
-            width: W,
-            height: H,
             depth_scale_m: 1e-4,
-            intrinsics: intrinsics(),
+            camera: camera(),
             inpainted: false,
         };
         let pose1 =
             Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
         let t = lifter.lift(&pixel(32.0, 24.0), &second, Some(&pose1));
-        assert_eq!(t.status, TargetStatus::Valid as u32);
-        assert_eq!(t.depth_source, DepthSource::PriorFrame as u32);
+        assert_eq!(t.status, TargetStatus::Valid.code());
+        assert_eq!(t.depth_source, DepthSource::PriorFrame.code());
         assert!(
             (t.point_camera[2] - 0.3).abs() < 1e-9,
             "{:?}",
@@ -318,25 +306,23 @@ mod tests {
         let mut view = DepthView {
             depth: &painted,
             mask: &masked,
-            width: W,
-            height: H,
             depth_scale_m: 1e-4,
-            intrinsics: intrinsics(),
+            camera: camera(),
             inpainted: true,
         };
         let pose = Isometry3::identity();
         let occluded = PixelTarget {
-            status: TargetStatus::Occluded as u32,
+            status: TargetStatus::Occluded.code(),
             inliers: 5,
             ..pixel(32.0, 24.0)
         };
         let t = Lifter::default().lift(&occluded, &view, Some(&pose));
-        assert_eq!(t.depth_source, DepthSource::Inpainted as u32, "{t:?}");
+        assert_eq!(t.depth_source, DepthSource::Inpainted.code(), "{t:?}");
         assert!((t.point_camera[2] - 0.42).abs() < 1e-9);
         // Passed through, the masked depth is the gripper's own: no point.
         view.inpainted = false;
         let t = Lifter::default().lift(&occluded, &view, Some(&pose));
-        assert_eq!(t.reason, REASON_NO_DEPTH, "{t:?}");
+        assert_eq!(t.reason, TargetReason::NoDepth.code(), "{t:?}");
     }
 
     #[test]
@@ -347,26 +333,27 @@ mod tests {
         let view = DepthView {
             depth: &depth,
             mask: &mask,
-            width: W,
-            height: H,
             depth_scale_m: 1e-4,
-            intrinsics: intrinsics(),
+            camera: camera(),
             inpainted: false,
         };
         let pose = Isometry3::identity();
         let t = lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose));
         assert_eq!(
             (t.status, t.reason),
-            (TargetStatus::Invalid as u32, REASON_NO_DEPTH)
+            (TargetStatus::Invalid.code(), TargetReason::NoDepth.code())
         );
         let t = lifter.lift(&pixel(-3.0, 10.0), &view, Some(&pose));
-        assert_eq!(t.reason, REASON_OFF_IMAGE);
+        assert_eq!(t.reason, TargetReason::OffImage.code());
         let mut lost = pixel(10.0, 10.0);
-        lost.status = TargetStatus::Lost as u32;
+        lost.status = TargetStatus::Lost.code();
         let t = lifter.lift(&lost, &view, Some(&pose));
         assert_eq!(
             (t.status, t.reason),
-            (TargetStatus::Lost as u32, REASON_PIXEL_NOT_VALID)
+            (
+                TargetStatus::Lost.code(),
+                TargetReason::PixelNotValid.code()
+            )
         );
         let far = vec![15000u16; W * H]; // 1.5 m: out of range
         let view = DepthView {
@@ -375,11 +362,11 @@ mod tests {
         };
         assert_eq!(
             lifter.lift(&pixel(10.0, 10.0), &view, Some(&pose)).reason,
-            REASON_NO_DEPTH
+            TargetReason::NoDepth.code()
         );
         assert_eq!(
             lifter.lift(&pixel(10.0, 10.0), &view, None).reason,
-            REASON_NO_POSE
+            TargetReason::NoPose.code()
         );
     }
 }

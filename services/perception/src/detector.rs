@@ -27,7 +27,9 @@ use svm_onnx::{Dim, Provider, RuntimeConfig, TensorElementType, TensorSpec};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Layout {
+    /// Ultralytics YOLOv8/YOLO11 and YOLO-World: one output `[1, 4 + nc, N]`.
     Yolo,
+    /// Detic / Detectron2 instance segmentation: boxes, scores, classes, masks.
     Detic,
 }
 
@@ -46,7 +48,9 @@ pub enum FrameSource {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Channels {
+    /// Red, green, blue.
     Rgb,
+    /// Blue, green, red.
     Bgr,
 }
 
@@ -54,6 +58,7 @@ pub enum Channels {
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LabelClasses {
+    /// The model's class ids.
     pub classes: Vec<i64>,
     /// Overrides the file's `score_threshold` for this label.
     pub score_threshold: Option<f32>,
@@ -63,13 +68,17 @@ pub struct LabelClasses {
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TensorNames {
+    /// The input (default: the model's only input).
     pub input: Option<String>,
     /// YOLO: the one output.
     pub output: String,
     /// Detic: the four outputs.
     pub boxes: String,
+    /// Detic: the scores.
     pub scores: String,
+    /// Detic: the class ids.
     pub classes: String,
+    /// Detic: the masks.
     pub masks: String,
 }
 
@@ -94,6 +103,7 @@ pub struct RuntimeSection {
     pub library: String,
     /// `cpu`, `cuda` or `tensorrt`.
     pub provider: String,
+    /// ONNX Runtime's intra-op threads (1: six processes share the cores).
     pub intra_threads: usize,
 }
 
@@ -113,11 +123,15 @@ impl Default for RuntimeSection {
 pub struct DetectorFile {
     /// The ONNX model, relative to the file.
     pub model: PathBuf,
+    /// The export's layout.
     pub layout: Layout,
+    /// Which frame the detector sees.
     #[serde(default)]
     pub source: FrameSource,
+    /// Detections below this score are dropped.
     #[serde(default = "default_threshold")]
     pub score_threshold: f32,
+    /// NMS overlap threshold.
     #[serde(default = "default_nms")]
     pub nms_iou: f32,
     /// Boxes with more than this fraction of their pixels on the gripper mask are taken for
@@ -129,11 +143,15 @@ pub struct DetectorFile {
     /// the frame goes in at its own size).
     #[serde(default = "default_input_size")]
     pub input_size: usize,
+    /// Channel order of the input (default: the layout's).
     pub channels: Option<Channels>,
+    /// Tensor names.
     #[serde(default)]
     pub tensors: TensorNames,
+    /// `[runtime]`: library, provider, threads.
     #[serde(default)]
     pub runtime: RuntimeSection,
+    /// Each task label and the model classes that mean it.
     pub labels: BTreeMap<String, LabelClasses>,
 }
 
@@ -152,6 +170,7 @@ fn default_input_size() -> usize {
 
 /// Why a detector could not be loaded.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum LoadDetectorError {
     #[error("cannot read detector file {path}")]
     Read {
@@ -178,7 +197,9 @@ pub enum LoadDetectorError {
 pub struct Detection {
     /// `[x0, y0, x1, y1]` in frame pixels.
     pub bbox: [f32; 4],
+    /// Its score.
     pub score: f32,
+    /// The model's class id.
     pub class: i64,
     /// The point to reach: the box centre (YOLO) or the mask centre (Detic), frame pixels.
     pub point: [f32; 2],
@@ -187,13 +208,18 @@ pub struct Detection {
 /// The map from model input pixels back to frame pixels: `frame = (input - pad) / scale`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct InputTransform {
+    /// Input pixels per frame pixel along x.
     pub scale_x: f32,
+    /// Input pixels per frame pixel along y.
     pub scale_y: f32,
+    /// Padding left of the frame in the input (pixels).
     pub pad_x: f32,
+    /// Padding above the frame in the input (pixels).
     pub pad_y: f32,
 }
 
 impl InputTransform {
+    /// The frame pixel of input pixel (x, y).
     pub fn frame_from_input(&self, x: f32, y: f32) -> [f32; 2] {
         [
             (x - self.pad_x) / self.scale_x,
@@ -254,7 +280,9 @@ pub fn letterbox(
 /// Class ids wanted for a label and their score threshold.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Wanted {
+    /// The model's class ids.
     pub classes: Vec<i64>,
+    /// Their score threshold.
     pub score_threshold: f32,
 }
 
@@ -427,6 +455,7 @@ pub fn nearest_to_centre(
 
 /// Why a frame could not be run.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum DetectError {
     #[error("no class of detector {path} is mapped to label `{label}` (labels: {known})")]
     UnknownLabel {
@@ -446,8 +475,11 @@ pub enum DetectError {
 
 /// A loaded detector: an ort session checked against its layout.
 pub struct Detector {
+    /// The detector file.
     pub file: DetectorFile,
+    /// Where it was read from.
     pub path: PathBuf,
+    /// The model it names.
     pub model_path: PathBuf,
     session: Session,
     input_name: String,

@@ -5,35 +5,12 @@
 //! rocker paddle) or goes behind the gripper, its pixel follows this motion.
 
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
-
-/// Pinhole intrinsics (pixels), pixel centres at integer coordinates.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pinhole {
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-}
-
-impl Pinhole {
-    /// The pixel of a point in the camera frame (z forward); `None` behind the camera.
-    pub fn project(&self, p: &Point3<f64>) -> Option<[f64; 2]> {
-        (p.z > 1e-3).then(|| [self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy])
-    }
-
-    /// The point at depth `z` (m) seen at `pixel`.
-    pub fn backproject(&self, pixel: [f64; 2], z: f64) -> Point3<f64> {
-        Point3::new(
-            (pixel[0] - self.cx) / self.fx * z,
-            (pixel[1] - self.cy) / self.fy * z,
-            z,
-        )
-    }
-}
+pub use svm_camera_model::Pinhole;
 
 /// Fit parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EgoParams {
+    /// Gauss–Newton iterations per round.
     pub iterations: usize,
     /// Huber threshold of the reprojection residual (pixels).
     pub huber_px: f64,
@@ -57,7 +34,9 @@ impl Default for EgoParams {
 /// A motion estimate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EgoMotion {
+    /// The camera's motion: a point in the previous camera frame mapped into the current one.
     pub current_from_previous: Isometry3<f64>,
+    /// Correspondences that agree with it.
     pub inliers: usize,
     /// RMS reprojection residual of the inliers (pixels).
     pub rms_px: f64,
@@ -159,6 +138,8 @@ mod tests {
     use super::*;
 
     const CAMERA: Pinhole = Pinhole {
+        width: 640,
+        height: 480,
         fx: 383.0,
         fy: 383.0,
         cx: 320.0,

@@ -5,8 +5,11 @@
 /// A single-channel `f32` image.
 #[derive(Clone, Debug)]
 pub struct Gray {
+    /// Pixels per row.
     pub width: usize,
+    /// Rows.
     pub height: usize,
+    /// Intensities, row-major.
     pub data: Vec<f32>,
 }
 
@@ -74,12 +77,14 @@ impl Gray {
 /// that must not take part in tracking (the gripper).
 #[derive(Clone, Debug)]
 pub struct Pyramid {
+    /// The levels, full resolution first.
     pub levels: Vec<Gray>,
     /// Per level, `true` where the pixel is masked; empty when no mask was given.
     masks: Vec<Vec<bool>>,
 }
 
 impl Pyramid {
+    /// A pyramid of `levels` levels over `base`.
     pub fn new(base: Gray, levels: usize) -> Self {
         Self::with_mask(base, None, levels)
     }
@@ -135,7 +140,9 @@ impl Pyramid {
 pub struct LkParams {
     /// Half window size (pixels): the window is (2·half + 1)².
     pub half_window: usize,
+    /// Pyramid levels.
     pub levels: usize,
+    /// Iterations per level.
     pub iterations: usize,
     /// Stop iterating when the update is below this (pixels).
     pub epsilon: f32,

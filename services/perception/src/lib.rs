@@ -3,5 +3,6 @@
 pub mod detector;
 pub mod ego;
 pub mod klt;
+pub mod node;
 pub mod reacquire;
 pub mod tracker;

@@ -7,7 +7,7 @@
 use nalgebra::{Isometry3, Point3};
 use shm_types::{FrameHeader, PointTarget, TargetStatus, TaskGoal};
 
-use crate::ego::Pinhole;
+use svm_camera_model::Pinhole;
 
 /// A goal sent this long before the frame that first sees it was sent before this instance
 /// started: the click is stale, the robot has moved since.
@@ -33,7 +33,7 @@ pub fn frame_serves_goal(goal: &TaskGoal, header: &FrameHeader) -> bool {
 /// The lifter's estimate of the target of `goal`, if it has one in odom.
 pub fn odom_estimate(point: &PointTarget, goal: &TaskGoal) -> Option<Point3<f64>> {
     let usable = matches!(
-        TargetStatus::from_u32(point.status),
+        TargetStatus::try_from(point.status).ok(),
         Some(TargetStatus::Valid | TargetStatus::Occluded)
     );
     (point.goal_id == goal.goal_id && usable && point.point_odom != [0.0; 3])
@@ -94,6 +94,8 @@ mod tests {
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     const CAMERA: Pinhole = Pinhole {
+        width: 640,
+        height: 480,
         fx: 383.0,
         fy: 383.0,
         cx: 320.0,
@@ -136,7 +138,7 @@ mod tests {
         assert!(!click_is_fresh(&goal, 3_000_000_000));
         let point = PointTarget {
             goal_id: 4,
-            status: TargetStatus::Valid as u32,
+            status: TargetStatus::Valid.code(),
             point_odom: [0.5, 0.1, 0.9],
             ..PointTarget::default()
         };
@@ -147,7 +149,7 @@ mod tests {
         };
         assert!(odom_estimate(&other_goal, &goal).is_none());
         let invalid = PointTarget {
-            status: TargetStatus::Invalid as u32,
+            status: TargetStatus::Invalid.code(),
             ..point
         };
         assert!(odom_estimate(&invalid, &goal).is_none());

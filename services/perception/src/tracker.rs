@@ -11,8 +11,11 @@ use crate::klt::{corner_score, track_point_checked, Gray, LkParams, Pyramid};
 /// A frame's depth image (units of `scale_m`, 0 = none) and the camera that took it.
 #[derive(Clone, Copy, Debug)]
 pub struct Depth<'a> {
+    /// Depth, row-major (0 = none).
     pub depth: &'a [u16],
+    /// Metres per depth unit.
     pub scale_m: f64,
+    /// The frame's camera.
     pub camera: Pinhole,
 }
 
@@ -67,7 +70,9 @@ pub struct TrackerParams {
     /// The points around the target are trusted over the scene motion when they agree with
     /// it within this (pixels).
     pub agree_px: f32,
+    /// Lucas–Kanade parameters.
     pub lk: LkParams,
+    /// Camera-motion fit parameters.
     pub ego: EgoParams,
 }
 
@@ -98,8 +103,11 @@ pub const NEAR_MASK_PX: f32 = 15.0;
 /// The result of one update.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrackUpdate {
+    /// The target pixel.
     pub target: [f32; 2],
+    /// Points that agree with its motion.
     pub inliers: usize,
+    /// Too few points survived.
     pub lost: bool,
     /// The target pixel lies in the gripper mask: it moves with the points around it.
     pub occluded: bool,
@@ -314,10 +322,12 @@ impl PointTracker {
         mask.is_some_and(|m| m[y as usize * l.width + x as usize] > 0)
     }
 
+    /// The target pixel.
     pub fn target(&self) -> [f32; 2] {
         self.target
     }
 
+    /// The tracked points around it.
     pub fn points(&self) -> &[[f32; 2]] {
         &self.points
     }
@@ -683,6 +693,8 @@ mod tests {
     }
 
     const TEST_CAMERA: Pinhole = Pinhole {
+        width: 320,
+        height: 240,
         fx: 383.0,
         fy: 383.0,
         cx: 160.0,

@@ -2,6 +2,9 @@
 //! the shipped sim detector on a rendered frame, the Detic-layout decoder on a model of exactly
 //! that signature, and models with the wrong tensors refused at load and at stage start.
 
+// A test file: its helpers may panic on a broken fixture, as its tests do.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 

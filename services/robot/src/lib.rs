@@ -2,11 +2,13 @@
 //! itself when a command's validity deadline passes, and reports what encoders and odometry
 //! say (plus, for the sim camera only, the true state in `sim/world`).
 
+pub mod node;
+
 use shm_types::{
     RobotCommand, RobotState, SimWorld, COMMAND_JOINTS, ROBOT_FLAG_CONTACT,
     ROBOT_FLAG_DEADLINE_STOP,
 };
-use svm_kinematics::{StretchJoints, SERVO_DOFS};
+use svm_kinematics::SERVO_DOFS;
 use svm_sim::{Contact, VelocityCommand, World};
 use svm_state::positions;
 
@@ -28,10 +30,12 @@ pub struct SimDriver {
 pub struct TickReport {
     /// The command deadline passed during this tick.
     pub deadline_passed: bool,
+    /// A contact in this tick, if any.
     pub contact: Option<Contact>,
 }
 
 impl SimDriver {
+    /// The robot in `world`, numbered `episode`, at rest.
     pub fn new(world: World, episode: u64) -> Self {
         Self {
             world,
@@ -46,6 +50,7 @@ impl SimDriver {
         }
     }
 
+    /// The simulated world.
     pub fn world(&self) -> &World {
         &self.world
     }
@@ -59,6 +64,7 @@ impl SimDriver {
         self.sequence = sequence;
     }
 
+    /// The running episode's number.
     pub fn episode(&self) -> u64 {
         self.episode
     }
@@ -123,7 +129,7 @@ impl SimDriver {
 
     /// Simulator truth for the sim camera.
     pub fn sim_world(&self, now_ns: u64) -> SimWorld {
-        let family = self.world.scene.family.index();
+        let family = self.world.scene.family.code();
         let (point, object, solid) = match self.last_contact {
             Some(c) => (c.point.coords.into(), c.object as u64, c.solid as u32),
             None => ([f64::NAN; 3], u64::MAX, u32::MAX),
@@ -141,11 +147,6 @@ impl SimDriver {
             _pad: 0,
         }
     }
-}
-
-/// The true joint state carried in a [`SimWorld`].
-pub fn true_joints(world: &SimWorld) -> StretchJoints {
-    svm_state::joints(&world.true_position)
 }
 
 #[cfg(test)]
@@ -232,7 +233,7 @@ mod tests {
         assert_eq!((truth.episode, truth.scene_seed), (42, 7));
         assert_eq!(truth.contacts, 0);
         assert_eq!(
-            TaskFamily::from_index(truth.family),
+            TaskFamily::try_from(truth.family).ok(),
             Some(TaskFamily::BookPush)
         );
     }

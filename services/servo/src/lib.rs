@@ -1,4 +1,5 @@
 //! The servo stage's library: whole-body PBVS and the task state machine.
 
+pub mod node;
 pub mod pbvs;
 pub mod task;

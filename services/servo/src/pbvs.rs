@@ -44,7 +44,9 @@ impl Default for PbvsParams {
 /// A tool point: a point fixed in a link's frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ToolPoint {
+    /// The link it is attached to.
     pub link: LinkId,
+    /// Its position in that link's frame.
     pub point: Point3<f64>,
 }
 

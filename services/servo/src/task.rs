@@ -4,9 +4,7 @@
 //! slower; with the open-loop method it keeps the first estimate only.
 
 use nalgebra::{Point3, Vector3};
-use shm_types::{
-    PointTarget, TargetStatus, TaskGoal, TaskPhase, GOAL_FLAG_OPEN_LOOP, INTERACTION_PUSH,
-};
+use shm_types::{Interaction, PointTarget, TargetStatus, TaskGoal, TaskPhase, GOAL_FLAG_OPEN_LOOP};
 use svm_kinematics::{StretchJoints, StretchKinematics, SERVO_DOFS};
 
 use crate::pbvs::{clamp_to_joint_limits, servo_step, PbvsParams, ToolPoint};
@@ -26,18 +24,25 @@ pub struct TaskParams {
     pub look_around_m: f64,
     /// Standoff in front of the target where the servo phase ends (m).
     pub push_standoff_m: f64,
+    /// Standoff for a grasp (m).
     pub grasp_standoff_m: f64,
     /// Servo phase ends when within this distance (m) for `settle_s`.
     pub arrive_tolerance_m: f64,
+    /// How long the tool must stay within the tolerance (s).
     pub settle_s: f64,
     /// Push: speed (m/s) and how far past the observed surface to go before giving up (m).
     pub push_speed: f64,
+    /// How far past the observed surface a push goes before giving up (m).
     pub push_beyond_m: f64,
+    /// Retreat after the push (m).
     pub retract_m: f64,
     /// Grasp: how far behind the observed front face the grasp centre goes (m).
     pub grasp_depth_m: f64,
+    /// Gripper closing speed (rad/s).
     pub close_speed: f64,
+    /// Gripper position that counts as closed (rad).
     pub gripper_closed_rad: f64,
+    /// The whole task's time limit (s).
     pub timeout_s: f64,
     /// Validity of each command (s): the robot stops by itself after it.
     pub command_validity_s: f64,
@@ -48,7 +53,7 @@ pub struct TaskParams {
 impl Default for TaskParams {
     fn default() -> Self {
         Self {
-            max_target_age_s: 0.5,
+            max_target_age_s: shm_types::control::MAX_TARGET_AGE_S,
             lost_timeout_s: 3.0,
             stall_timeout_s: 12.0,
             look_around_m: 0.015,
@@ -63,7 +68,7 @@ impl Default for TaskParams {
             close_speed: 0.6,
             gripper_closed_rad: -0.01,
             timeout_s: 60.0,
-            command_validity_s: 0.25,
+            command_validity_s: shm_types::control::COMMAND_VALIDITY_S,
             // The rigid push tool held by the closed SG3 reaches 6 cm past link_grasp_center.
             push_tip_in_grasp: [0.06, 0.0, 0.0],
         }
@@ -93,8 +98,11 @@ enum Step {
 pub struct StepOutput {
     /// Joint velocities ([`svm_kinematics::Dof`] order) then the gripper.
     pub velocity: [f64; SERVO_DOFS + 1],
+    /// The task's phase after the step.
     pub phase: TaskPhase,
+    /// The tool's distance to its goal (m).
     pub error_m: f64,
+    /// Why the phase changed, or why it failed.
     pub reason: String,
     /// The velocity is zero because the target is stale.
     pub holding: bool,
@@ -123,6 +131,7 @@ pub struct Task {
 }
 
 impl Task {
+    /// A task with no goal.
     pub fn new(params: TaskParams, pbvs: PbvsParams) -> Self {
         Self {
             params,
@@ -141,12 +150,14 @@ impl Task {
         }
     }
 
+    /// The running goal (0: none).
     pub fn goal_id(&self) -> u64 {
         self.goal.map(|g| g.goal_id).unwrap_or(0)
     }
 
     fn push_task(&self) -> bool {
-        self.goal.is_some_and(|g| g.interaction == INTERACTION_PUSH)
+        self.goal
+            .is_some_and(|g| g.interaction == Interaction::Push.code())
     }
 
     fn open_loop(&self) -> bool {
@@ -191,7 +202,7 @@ impl Task {
         // The target went behind the gripper and could not be followed there: that is expected
         // at the end of an approach, so commit to the last estimate (the object is static in
         // odom) instead of holding; a lost or invalid target still holds the robot.
-        if TargetStatus::from_u32(t.status) == Some(TargetStatus::Occluded)
+        if TargetStatus::try_from(t.status).ok() == Some(TargetStatus::Occluded)
             && t.point_odom == [0.0; 3]
         {
             if let Some((_, stamp)) = self.target.as_mut() {
@@ -204,7 +215,7 @@ impl Task {
         // Occluded targets with a point: the tracker moved them with the scene around them and
         // the lifter took a prior frame's depth.
         if !matches!(
-            TargetStatus::from_u32(t.status),
+            TargetStatus::try_from(t.status).ok(),
             Some(TargetStatus::Valid | TargetStatus::Occluded)
         ) {
             return;
@@ -490,7 +501,7 @@ pub fn limit_command(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shm_types::INTERACTION_GRASP;
+    use shm_types::Interaction;
 
     fn kin() -> StretchKinematics {
         match StretchKinematics::load_default() {
@@ -516,7 +527,7 @@ mod tests {
         };
         let goal = TaskGoal {
             goal_id: 1,
-            interaction: INTERACTION_GRASP,
+            interaction: Interaction::Grasp.code(),
             ..TaskGoal::default()
         };
         task.set_goal(&goal, 0, &k, &j);
@@ -524,7 +535,7 @@ mod tests {
         let target = PointTarget {
             goal_id: 1,
             capture_ns: 1_000_000,
-            status: TargetStatus::Valid as u32,
+            status: TargetStatus::Valid.code(),
             point_odom: p.coords.into(),
             ..PointTarget::default()
         };
@@ -565,14 +576,14 @@ mod tests {
         };
         let goal = TaskGoal {
             goal_id: 1,
-            interaction: INTERACTION_GRASP,
+            interaction: Interaction::Grasp.code(),
             ..TaskGoal::default()
         };
         let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
         let valid = PointTarget {
             goal_id: 1,
             capture_ns: 1_000_000,
-            status: TargetStatus::Valid as u32,
+            status: TargetStatus::Valid.code(),
             point_odom: p.coords.into(),
             ..PointTarget::default()
         };
@@ -599,7 +610,7 @@ mod tests {
         into_servo(&mut lost);
         lost.on_target(&PointTarget {
             capture_ns: 4 * s,
-            status: TargetStatus::Lost as u32,
+            status: TargetStatus::Lost.code(),
             ..valid
         });
         let out = lost.step(4 * s + 1000, &k, &j, false, 0.01);
@@ -618,7 +629,7 @@ mod tests {
         };
         let goal = TaskGoal {
             goal_id: 3,
-            interaction: INTERACTION_PUSH,
+            interaction: Interaction::Push.code(),
             flags: GOAL_FLAG_OPEN_LOOP,
             ..TaskGoal::default()
         };
@@ -626,7 +637,7 @@ mod tests {
         let first = PointTarget {
             goal_id: 3,
             capture_ns: 1,
-            status: TargetStatus::Valid as u32,
+            status: TargetStatus::Valid.code(),
             point_odom: [1.0, 2.0, 3.0],
             ..PointTarget::default()
         };

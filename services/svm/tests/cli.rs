@@ -1,5 +1,8 @@
 //! The `svm` binary as a user runs it.
 
+// A test file: its helpers may panic on a broken fixture, as its tests do.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -272,57 +275,6 @@ fn bad_input_gives_one_clear_error() {
 }
 
 #[test]
-fn bench_render_prints_a_table() {
-    let out = svm(&["bench", "render", "--frames", "2"]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        text.contains("| knob-cabinet |") && text.contains("frame budget"),
-        "{text}"
-    );
-}
-
-#[test]
-fn bench_transport_quick_writes_well_formed_results() {
-    let dir = temp_dir("transport");
-    let out = svm(&[
-        "bench",
-        "transport",
-        "--quick",
-        "--out",
-        &dir.to_string_lossy(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("| RgbdFrame 640x480 |"), "{text}");
-    let json = std::fs::read_to_string(dir.join("transport.json")).unwrap_or_default();
-    let rows: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap_or_default();
-    assert_eq!(rows.len(), 5 * 3, "5 sizes × 3 transports: {json}");
-    for row in &rows {
-        let num = |k: &str| row[k].as_f64().unwrap_or(f64::NAN);
-        assert!(
-            row["transport"].is_string() && row["size_bytes"].as_u64().is_some(),
-            "{row}"
-        );
-        assert!(
-            num("p50_us") > 0.0 && num("p50_us") <= num("p99_us") && num("p99_us") <= num("max_us"),
-            "{row}"
-        );
-    }
-    for transport in ["iceoryx2", "uds", "tcp"] {
-        assert!(
-            rows.iter().any(|r| r["transport"] == transport),
-            "{transport}"
-        );
-    }
-    assert!(
-        std::fs::metadata(dir.join("transport.png")).is_ok_and(|m| m.len() > 1000),
-        "transport.png"
-    );
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
 fn bad_pipeline_input_gives_one_clear_error() {
     let dir = temp_dir("pipeline");
     let _ = std::fs::create_dir_all(&dir);
@@ -509,32 +461,17 @@ fn sim_dataset_writes_images_and_yolo_labels() {
 }
 
 #[test]
-fn bench_detector_writes_hit_rates() {
-    let dir = temp_dir("bench-detector");
-    let out = svm(&[
-        "bench",
-        "detector",
-        "--tasks",
-        "knob-cabinet",
-        "--episodes",
-        "1",
-        "--views",
-        "3",
-        "--out",
-        &dir.to_string_lossy(),
-    ]);
+fn svm_bench_hands_over_to_the_bench_binary() {
+    let out = svm(&["bench", "render", "--frames", "1"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("| knob-cabinet | 3 |"), "{stdout}");
-    let json: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("detector.json")).expect("detector.json"),
-    )
-    .expect("json");
-    let row = &json["rows"][0];
-    for kind in ["raw", "inpainted", "gripper_free"] {
-        assert_eq!(row[kind]["views"], 3, "{json}");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("| toggle-switch |"), "{text}");
+    let help = svm(&["bench", "--help"]);
+    let text = String::from_utf8_lossy(&help.stdout);
+    for bench in ["render", "transport", "pipeline", "detector", "swap"] {
+        assert!(
+            text.contains(bench),
+            "svm bench --help lists {bench}: {text}"
+        );
     }
-    assert!(json["inference_ms_p50"].as_f64().is_some_and(|v| v > 0.0));
-    assert!(dir.join("views_knob-cabinet.png").is_file());
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,8 +3,10 @@
 //! instance keeps running), a crashed stage restarted, and `svm down`. The pipeline runs
 //! under a prefix and iceoryx2 domain of its own.
 
-mod common;
-use common::{process_exists, shm_files};
+// A test file: its helpers may panic on a broken fixture, as its tests do.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use svm_integration_tests::{process_exists, shm_files};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -46,6 +48,34 @@ impl Drop for UpGuard {
     }
 }
 
+/// `svm up --config CONFIG --task TASK --seed SEED` in the background, its stderr in
+/// `dir/up.log`.
+fn spawn_up(dir: &Path, config: &str, task: &str, seed: &str) -> UpGuard {
+    let log = std::fs::File::create(dir.join("up.log")).expect("log");
+    let child = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args(["up", "--config", config, "--task", task, "--seed", seed])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .expect("svm up");
+    UpGuard(child)
+}
+
+/// `svm status` until six stages heartbeat and the supervisor says they run (60 s at most).
+fn wait_until_up(config: &str) -> Vec<serde_json::Value> {
+    let start = Instant::now();
+    let mut rows = Vec::new();
+    while start.elapsed() < Duration::from_secs(60) {
+        rows = status(config);
+        if rows.len() == 6 && rows.iter().all(|r| r["supervision"] == "running") {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    rows
+}
+
 fn private_config(dir: &Path, tag: &str) -> PathBuf {
     let shipped = std::fs::read_to_string(repo().join("config/sim.toml")).expect("sim.toml");
     let config_dir = repo().join("config");
@@ -77,42 +107,18 @@ fn up_status_swap_restart_and_down_through_the_cli() {
     let config = config.to_string_lossy().into_owned();
     // Removes the domain's last segment when the test ends, after `svm up` (declared below,
     // so dropped first) is gone — on a failed assertion too.
-    let endpoint = svm::pipeline::Endpoint {
+    let endpoint = svm_supervisor::Endpoint {
         prefix: tag.clone(),
         domain: format!("{tag}_"),
         iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
         start: svm_stage::StartMode::Active,
     };
-    let domain = svm::pipeline::PrivateDomain(endpoint);
-    let log = std::fs::File::create(dir.join("up.log")).expect("log");
-    let child = Command::new(env!("CARGO_BIN_EXE_svm"))
-        .args([
-            "up",
-            "--config",
-            &config,
-            "--task",
-            "light-button",
-            "--seed",
-            "1",
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(log)
-        .spawn()
-        .expect("svm up");
-    let mut up = UpGuard(child);
+    let domain = svm_supervisor::PrivateDomain(endpoint);
+    let mut up = spawn_up(&dir, &config, "light-button", "1");
     let log_text = || std::fs::read_to_string(dir.join("up.log")).unwrap_or_default();
 
     // Up: six stages heartbeating, the supervisor answering.
-    let start = Instant::now();
-    let mut rows = Vec::new();
-    while start.elapsed() < Duration::from_secs(60) {
-        rows = status(&config);
-        if rows.len() == 6 && rows.iter().all(|r| r["supervision"] == "running") {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(300));
-    }
+    let rows = wait_until_up(&config);
     assert_eq!(rows.len(), 6, "{rows:?}\n{}", log_text());
     assert!(rows.iter().all(|r| r["restarts"] == 0), "{rows:?}");
 
@@ -214,5 +220,80 @@ fn up_status_swap_restart_and_down_through_the_cli() {
     // `svm up` removed its domain's last segment once no node of it remained.
     assert_eq!(shm_files(&tag), Vec::<String>::new());
     drop(domain);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `svm up` then `svm down` on a pipeline whose `domain` is empty — iceoryx2's domain of the
+/// config file, as the shipped config has it — leaves nothing in `/dev/shm` and no node files
+/// under iceoryx2's root. The file's `global.prefix` is private to this test, so the check
+/// cannot see (or disturb) another program on the machine's default domain.
+#[test]
+fn up_and_down_on_the_config_files_domain_leave_nothing_behind() {
+    let tag = format!("svmud{}", std::process::id());
+    let dir = std::env::temp_dir().join(&tag);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let iceoryx = std::fs::read_to_string(repo().join("config/iceoryx2.toml"))
+        .expect("iceoryx2.toml")
+        .replace("prefix = \"iox2_\"", &format!("prefix = \"{tag}_\""));
+    let iceoryx_path = dir.join("iceoryx2.toml");
+    std::fs::write(&iceoryx_path, iceoryx).expect("write iceoryx2.toml");
+    let shipped = std::fs::read_to_string(repo().join("config/sim.toml")).expect("sim.toml");
+    assert!(
+        shipped.contains("domain = \"\""),
+        "the shipped config uses the file's domain"
+    );
+    let text = shipped
+        .replace("prefix = \"svm\"", &format!("prefix = \"{tag}\""))
+        .replace(
+            "iceoryx2_config = \"iceoryx2.toml\"",
+            &format!("iceoryx2_config = \"{}\"", iceoryx_path.display()),
+        )
+        .replace(
+            "detectors/sim.toml",
+            &repo()
+                .join("config/detectors/sim.toml")
+                .display()
+                .to_string(),
+        );
+    let config = dir.join("pipeline.toml");
+    std::fs::write(&config, text).expect("write config");
+    let config = config.to_string_lossy().into_owned();
+    let mut up = spawn_up(&dir, &config, "book-push", "2");
+    let log_text = || std::fs::read_to_string(dir.join("up.log")).unwrap_or_default();
+    let rows = wait_until_up(&config);
+    assert_eq!(rows.len(), 6, "{rows:?}\n{}", log_text());
+    assert!(
+        !shm_files(&format!("{tag}_")).is_empty(),
+        "the pipeline runs in the file's domain"
+    );
+    let down = svm(&["down", "--config", &config]);
+    assert!(
+        down.status.success(),
+        "{}",
+        String::from_utf8_lossy(&down.stderr)
+    );
+    let stopped = Instant::now();
+    while stopped.elapsed() < Duration::from_secs(20) {
+        if let Ok(Some(_)) = up.0.try_wait() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        matches!(up.0.try_wait(), Ok(Some(s)) if s.success()),
+        "{}",
+        log_text()
+    );
+    assert_eq!(
+        shm_files(&format!("{tag}_")),
+        Vec::<String>::new(),
+        "{}",
+        log_text()
+    );
+    assert_eq!(
+        svm_integration_tests::iceoryx_root_files(&format!("{tag}_")),
+        Vec::<String>::new(),
+        "node files left under iceoryx2's root"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

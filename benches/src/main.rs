@@ -1,0 +1,218 @@
+//! `svm-bench`: the benchmarks, reached as `svm bench …` (the CLI hands the arguments over)
+//! or directly. Each prints numbers and ratios; `--out DIR` writes JSON and plots.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use shm_types::TaskFamily;
+use svm_bench::{detector, pipeline, plots, render, swap, transport};
+
+#[derive(Parser)]
+#[command(name = "svm bench", about = "Benchmarks that print numbers and ratios")]
+struct Cli {
+    #[command(subcommand)]
+    command: Bench,
+}
+
+#[derive(Subcommand)]
+enum Bench {
+    /// Wrist-camera render time per 640x480 frame, per family.
+    Render {
+        /// Frames per family.
+        #[arg(long, default_value_t = 60)]
+        frames: usize,
+        /// Scene seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write render.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// One frame from one process to another: iceoryx2 against a Unix domain socket and TCP
+    /// on loopback, from 64 B to a 1280x720 RGB-D frame; p50/p99/max latency, throughput and
+    /// the ratio to iceoryx2.
+    Transport {
+        /// A few seconds instead of a minute (fewer messages per size).
+        #[arg(long)]
+        quick: bool,
+        /// Write transport.json and transport.png here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The full sim pipeline running episodes of a clicked-target task: per-stage processing
+    /// time, capture→command latency from the commands' traces, servo period and jitter,
+    /// frames dropped, CPU per process.
+    Pipeline {
+        /// Seconds of episodes to measure (episodes run back to back until reached).
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// Task family.
+        #[arg(long, default_value = "light-button")]
+        task: String,
+        /// Seed of the first episode (the next ones count up).
+        #[arg(long, default_value_t = 100)]
+        seed: u64,
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write pipeline.json and the plots here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The detector on the same approach views three ways — raw (gripper in view),
+    /// inpainted, and rendered without the robot — hit rate of the chosen box per task, and
+    /// inference time per frame.
+    Detector {
+        /// Detector file; default: the shipped config/detectors/sim.toml.
+        #[arg(long)]
+        detector: Option<PathBuf>,
+        /// Comma-separated families.
+        #[arg(long, default_value = "knob-cabinet,knob-drawer,handle-cabinet")]
+        tasks: String,
+        /// First seed (fresh scenes: the detector trained on seeds from 1 000 000).
+        #[arg(long, default_value_t = 300)]
+        seed: u64,
+        /// Approaches (scenes) per task.
+        #[arg(long, default_value_t = 10)]
+        episodes: u64,
+        /// Views per approach.
+        #[arg(long, default_value_t = 12)]
+        views: usize,
+        /// Scene-distribution spec (TOML).
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// Write detector.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// What a hot swap and a restart cost the running pipeline: per event (none, inpainter
+    /// and perception swaps, inpainter and perception restarts), the longest gap in
+    /// perception/pixel and robot/command and the servo's missed control periods.
+    Swap {
+        /// A clicked-target task family.
+        #[arg(long, default_value = "book-push")]
+        task: String,
+        /// Scene seed.
+        #[arg(long, default_value_t = 2)]
+        seed: u64,
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write swap.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse().command) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// The pipeline config to run: the given file, or the shipped one.
+fn config_path(config: Option<PathBuf>) -> Result<PathBuf> {
+    let path = config.unwrap_or_else(svm_supervisor::default_config);
+    svm_supervisor::PipelineConfig::load(&path)?;
+    Ok(path)
+}
+
+fn run(bench: Bench) -> Result<()> {
+    match bench {
+        Bench::Render { frames, seed, out } => render::run(frames, seed, out.as_deref()).map(drop),
+        Bench::Transport { quick, out } => bench_transport(quick, out.as_deref()),
+        Bench::Pipeline {
+            seconds,
+            task,
+            seed,
+            config,
+            out,
+        } => {
+            let family: TaskFamily = task.parse()?;
+            if !seconds.is_finite() || seconds <= 0.0 {
+                bail!("--seconds must be positive");
+            }
+            let report =
+                pipeline::measure(&config_path(config)?, family, seed, seconds, out.as_deref())?;
+            println!("{}", pipeline::markdown(&report));
+            Ok(())
+        }
+        Bench::Detector {
+            detector: file,
+            tasks,
+            seed,
+            episodes,
+            views,
+            scenes,
+            out,
+        } => {
+            let file = file.unwrap_or_else(|| svm_paths::shipped("config/detectors/sim.toml"));
+            let tasks = tasks
+                .split(',')
+                .map(|t| t.trim().parse::<TaskFamily>())
+                .collect::<Result<Vec<_>, _>>()?;
+            let result = detector::run(&detector::DetectorBenchOptions {
+                detector: &file,
+                tasks,
+                seeds: seed..seed + episodes,
+                views,
+                scenes: scenes.as_deref(),
+                pictures: out.as_deref(),
+            })?;
+            print!("{}", detector::markdown(&result));
+            if let Some(dir) = out {
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("create {}", dir.display()))?;
+                let path = dir.join("detector.json");
+                std::fs::write(&path, serde_json::to_string_pretty(&result)?)
+                    .with_context(|| format!("write {}", path.display()))?;
+                println!("wrote {}", path.display());
+            }
+            Ok(())
+        }
+        Bench::Swap {
+            task,
+            seed,
+            config,
+            out,
+        } => {
+            let family: TaskFamily = task.parse()?;
+            if family.semantic() {
+                bail!("svm bench swap needs a clicked-target task (the perception swap goes to tracker:klt); `{task}` is semantic");
+            }
+            let rows = swap::run(&config_path(config)?, family, seed)?;
+            println!("{}", swap::markdown(&rows, family.name(), seed));
+            if let Some(dir) = out {
+                let path = swap::write_json(&dir, &rows)?;
+                println!("wrote {}", path.display());
+            }
+            Ok(())
+        }
+    }
+}
+
+fn bench_transport(quick: bool, out: Option<&Path>) -> Result<()> {
+    let peer = svm_supervisor::resolve_binary("svm-bench-transport-peer");
+    let bench = transport::TransportBench::new(quick, peer);
+    eprintln!(
+        "svm bench transport: {} and {} messages per size (small, large) per transport…",
+        bench.messages_small, bench.messages_large
+    );
+    let results = bench.run()?;
+    println!("{}", transport::markdown(&results));
+    let frame = results
+        .iter()
+        .filter(|r| r.payload.starts_with("RgbdFrame"))
+        .map(|r| format!("{} {:.1}×", r.transport, r.p50_ratio_to_iceoryx2))
+        .collect::<Vec<_>>()
+        .join(", ");
+    println!("p50 relative to iceoryx2 for a 640x480 RgbdFrame: {frame}");
+    if let Some(dir) = out {
+        let json = transport::write_json(dir, &results)?;
+        let png = plots::transport(dir, &results)?;
+        println!("wrote {} and {}", json.display(), png.display());
+    }
+    Ok(())
+}

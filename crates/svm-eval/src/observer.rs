@@ -1,0 +1,956 @@
+//! One episode as the evaluator watches it: [`EpisodeObserver`] takes every message of the
+//! running pipeline through one method per input — frames, the inpainter's frames, pixel and
+//! 3D targets, commands, robot states, the servo's status, the simulator's truth — gives the
+//! goal when the episode's first frame arrives (for clicked targets, the true target pixel
+//! plus click noise), injects the faults when their time comes, and [`EpisodeObserver::finish`]
+//! judges the end from simulator truth and draws the episode's picture.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Result};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use shm_types::{
+    monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame, RobotCommand,
+    RobotState, SimReset, SimWorld, StageHealth, TargetStatus, TaskGoal, TaskPhase, TaskStatus,
+    Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OPEN_LOOP, ROBOT_FLAG_DEADLINE_STOP,
+};
+use svm_recording::Recorder;
+use svm_sim::{Contact, Interaction, World};
+use svm_stage::{Handled, Input, Output, Stage, Wakes};
+use svm_state::StateHistory;
+use svm_supervisor::{Endpoint, Pipeline, PipelineConfig};
+
+use crate::faults::{FaultPlan, SafetyLog};
+use crate::picture::{contact_sheet, Snapshot};
+use crate::result::{DetectorHits, EpisodeResult, Method, PhaseMark, PixelErrors};
+use crate::runner::EpisodeOptions;
+use crate::telemetry::{cpu_seconds, Telemetry};
+
+/// Margin around a detector's box within which the true target pixel counts as a hit (the
+/// truth is sampled when the box arrives, a frame or two after its capture).
+const HIT_MARGIN_PX: f64 = 6.0;
+
+/// How long the robot process may take to start a reset's episode.
+const RESET_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// How an episode begins on the running pipeline.
+#[derive(Clone, Copy, Debug)]
+pub struct EpisodeStart {
+    /// Greater than every goal sent on this pipeline before.
+    pub goal_id: u64,
+    /// The scene to start first, unless the robot process was just started in it.
+    pub reset: Option<SimReset>,
+}
+
+/// The servo's rate and target-age limit: its flags in the config, else its defaults.
+#[derive(Clone, Copy, Debug)]
+pub struct ServoLimits {
+    /// The control period (ns).
+    pub period_ns: u64,
+    /// Older targets hold the robot still (s).
+    pub max_target_age_s: f64,
+}
+
+impl ServoLimits {
+    /// The limits the servo of `config` runs with.
+    pub fn of(config: &PipelineConfig) -> Self {
+        let arg = |flag: &str| {
+            let servo = config.stages.iter().find(|s| s.name == "servo")?;
+            let i = servo.args.iter().position(|a| a == flag)?;
+            servo.args.get(i + 1)?.parse::<f64>().ok()
+        };
+        let rate = arg("--rate-hz").unwrap_or(shm_types::control::SERVO_RATE_HZ);
+        Self {
+            period_ns: (1e9 / rate) as u64,
+            max_target_age_s: arg("--max-target-age-s")
+                .unwrap_or(shm_types::control::MAX_TARGET_AGE_S),
+        }
+    }
+}
+
+/// The scene reset that starts the episode: sent again every tick until the robot's truth
+/// shows its episode. Frames count from the first one stamped at or after that truth (the
+/// sim camera stamps a frame with the truth it shows), so no frame of the previous scene is
+/// judged or clicked on.
+struct SceneReset {
+    reset: Option<SimReset>,
+    sent: Instant,
+    confirmed_ns: Option<u64>,
+    /// After a reset, the goal waits until the inpainter published a frame of the new scene:
+    /// the frames still in flight behind it show the previous one.
+    inpainter_caught_up: bool,
+}
+
+impl SceneReset {
+    fn new(reset: Option<SimReset>) -> Self {
+        Self {
+            reset,
+            sent: Instant::now(),
+            confirmed_ns: None,
+            inpainter_caught_up: reset.is_none(),
+        }
+    }
+
+    fn is_this_episode(&self, t: &SimWorld) -> bool {
+        self.reset.is_none_or(|r| t.episode == r.episode)
+    }
+
+    /// A frame captured before the reset's first truth shows the previous scene.
+    fn of_previous_scene(&self, capture_ns: u64) -> bool {
+        self.reset.is_some() && self.confirmed_ns.is_none_or(|t0| capture_ns < t0)
+    }
+
+    /// The reset to send again, until confirmed; an error once it timed out.
+    fn due(&self, family: shm_types::TaskFamily) -> Result<Option<SimReset>> {
+        let (Some(r), None) = (self.reset, self.confirmed_ns) else {
+            return Ok(None);
+        };
+        if self.sent.elapsed() > RESET_TIMEOUT {
+            bail!(
+                "the robot process did not start episode {} ({} seed {}) within {} s of the sim/reset",
+                r.episode,
+                family,
+                r.scene_seed,
+                RESET_TIMEOUT.as_secs()
+            );
+        }
+        Ok(Some(r))
+    }
+}
+
+/// The contact sheet's frames, one every 0.4 s.
+struct Sheet {
+    snapshots: Vec<Snapshot>,
+    last: Instant,
+    /// The newest inpainted frame of this episode: sequence, RGB and mask.
+    latest_inpainted: Option<(u64, Vec<u8>, Vec<u8>)>,
+}
+
+/// What the goal asks for.
+struct GoalSpec {
+    interaction: Interaction,
+    flags: u32,
+    click_noise: Normal<f64>,
+    rng: ChaCha8Rng,
+}
+
+/// What an episode's tick asks of the ports.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TickAction {
+    /// Send the scene reset (again).
+    pub reset: Option<SimReset>,
+    /// The episode is over.
+    pub stop: bool,
+}
+
+/// Everything the evaluator follows during one episode.
+pub struct EpisodeObserver<'a> {
+    opts: &'a EpisodeOptions,
+    world: &'a World,
+    servo: ServoLimits,
+    goal_id: u64,
+    pids: Vec<(String, u32)>,
+    scene: SceneReset,
+    goal_spec: GoalSpec,
+    faults: FaultPlan,
+    safety: SafetyLog,
+    sheet: Sheet,
+    recorder: Option<Recorder>,
+    telemetry: Option<Telemetry>,
+    cpu_at_goal: Vec<(String, f64)>,
+    truth: Option<SimWorld>,
+    /// This episode's true joints of the last 3 s: a pixel or 3D target is judged against the
+    /// truth at its capture stamp.
+    true_history: StateHistory,
+    pixel_errors: Vec<f64>,
+    latest_lifted: Option<PointTarget>,
+    lifted_error_at_primitive: Option<[f64; 3]>,
+    goal_sent: Option<(TaskGoal, Instant)>,
+    phases: Vec<PhaseMark>,
+    last_phase: TaskPhase,
+    terminal: Option<(TaskPhase, String, f64)>,
+    latest_pixel: Option<PixelTarget>,
+    /// Semantic tasks: the newest detector output not judged yet, and the tally.
+    fresh_pixel: Option<PixelTarget>,
+    detector_hits: Option<DetectorHits>,
+    frames_seen: u64,
+    click: [f64; 2],
+    started: Instant,
+    done_at: Option<Instant>,
+}
+
+/// The targets the servo acts on.
+fn usable(status: u32) -> bool {
+    status == TargetStatus::Valid.code() || status == TargetStatus::Occluded.code()
+}
+
+impl<'a> EpisodeObserver<'a> {
+    /// The observer of one episode of `opts` in `world` (the evaluator's own copy of the
+    /// robot process's world), on a pipeline whose stages run as `pids`.
+    pub fn new(
+        opts: &'a EpisodeOptions,
+        world: &'a World,
+        pids: Vec<(String, u32)>,
+        servo: ServoLimits,
+        episode: EpisodeStart,
+    ) -> Result<Self> {
+        // Each method is a flag of the goal: one pipeline runs all three.
+        let flags = match opts.method {
+            Method::OpenLoop => GOAL_FLAG_OPEN_LOOP,
+            Method::SvmNoInpaint => GOAL_FLAG_NO_INPAINT,
+            Method::Svm => 0,
+        };
+        let click_noise = Normal::new(0.0, world.robot.imperfections().click_noise_px.max(1e-9))
+            .map_err(|e| anyhow!("click noise: {e}"))?;
+        Ok(Self {
+            opts,
+            world,
+            servo,
+            goal_id: episode.goal_id,
+            pids,
+            scene: SceneReset::new(episode.reset),
+            goal_spec: GoalSpec {
+                interaction: opts.task.interaction(),
+                flags,
+                click_noise,
+                rng: ChaCha8Rng::seed_from_u64(opts.seed ^ 0xc1c4),
+            },
+            faults: FaultPlan::new(&opts.faults),
+            safety: SafetyLog::default(),
+            sheet: Sheet {
+                snapshots: Vec::new(),
+                last: Instant::now() - Duration::from_secs(10),
+                latest_inpainted: None,
+            },
+            recorder: opts.record.as_deref().map(Recorder::new).transpose()?,
+            telemetry: opts.telemetry.then(Telemetry::default),
+            cpu_at_goal: Vec::new(),
+            truth: None,
+            true_history: StateHistory::new(300),
+            pixel_errors: Vec::new(),
+            latest_lifted: None,
+            lifted_error_at_primitive: None,
+            goal_sent: None,
+            phases: Vec::new(),
+            last_phase: TaskPhase::Idle,
+            terminal: None,
+            latest_pixel: None,
+            fresh_pixel: None,
+            detector_hits: opts.task.semantic().then(DetectorHits::default),
+            frames_seen: 0,
+            click: [f64::NAN; 2],
+            started: Instant::now(),
+            done_at: None,
+        })
+    }
+
+    /// The reset to send first, if the episode starts with one.
+    pub fn first_reset(&self) -> Option<SimReset> {
+        self.scene.reset
+    }
+
+    /// From the goal to the end only: the stages' start-up is not the pipeline's steady
+    /// state.
+    fn measuring(&self) -> bool {
+        self.goal_sent.is_some() && self.terminal.is_none()
+    }
+
+    /// A servo command.
+    pub fn on_command(&mut self, c: &RobotCommand) {
+        if !self.measuring() {
+            return;
+        }
+        self.safety.on_command(c);
+        if let Some(t) = self.telemetry.as_mut() {
+            t.commands.push(*c);
+        }
+    }
+
+    /// A robot state: recorded, and watched for the deadline stop after a killed servo.
+    pub fn on_state(&mut self, s: &RobotState) {
+        if let Some(r) = self.recorder.as_mut() {
+            r.add_state(s);
+        }
+        let stopped =
+            s.flags & ROBOT_FLAG_DEADLINE_STOP != 0 && s.velocity.iter().all(|v| v.abs() < 1e-9);
+        self.faults.on_robot_state(s.stamp_ns, stopped);
+    }
+
+    /// Injects the faults whose time has come, through the supervisor of `pipeline`.
+    pub fn inject_faults(&mut self, pipeline: &Pipeline) {
+        self.faults.inject(pipeline);
+    }
+
+    /// Simulator truth of this episode (a previous episode's is ignored).
+    pub fn on_truth(&mut self, t: &SimWorld) {
+        if !self.scene.is_this_episode(t) {
+            return;
+        }
+        if self.scene.confirmed_ns.is_none() {
+            self.scene.confirmed_ns = Some(t.stamp_ns);
+        }
+        self.truth = Some(*t);
+        self.true_history
+            .push_position(t.stamp_ns, &t.true_position);
+    }
+
+    /// A 3D target of this episode's goal.
+    pub fn on_lifted(&mut self, p: &PointTarget) {
+        if usable(p.status) && self.goal_sent.is_some_and(|(g, _)| g.goal_id == p.goal_id) {
+            self.latest_lifted = Some(*p);
+        }
+    }
+
+    /// A 2D target: its stamp, a duplicate check, and its error against the true target's
+    /// projection at its capture stamp.
+    pub fn on_pixel(&mut self, p: &PixelTarget) {
+        if self.measuring() {
+            self.safety.on_pixel(p);
+            let at_capture = self.true_history.at(p.capture_ns);
+            if let (true, Ok(joints)) = (usable(p.status), at_capture) {
+                let target = &self.world.scene.target.point;
+                if let Some([u, v]) = self.world.project_for_true_joints(&joints, target) {
+                    self.pixel_errors.push((p.u - u).hypot(p.v - v));
+                }
+            }
+        }
+        self.latest_pixel = Some(*p);
+        if p.source == PixelSource::Detector.code() {
+            self.fresh_pixel = Some(*p);
+        }
+    }
+
+    /// An inpainted frame of this episode, for the picture.
+    pub fn on_inpainted(&mut self, f: &InpaintedFrame) {
+        if self.scene.of_previous_scene(f.header.capture_ns) {
+            // Still on its way through the inpainter.
+            return;
+        }
+        self.scene.inpainter_caught_up = true;
+        let n = f.header.pixels();
+        self.sheet.latest_inpainted = Some((
+            f.header.sequence,
+            f.rgb[..3 * n].to_vec(),
+            f.mask[..n].to_vec(),
+        ));
+    }
+
+    /// A camera frame of this episode: recorded, the detector's newest box judged, the goal
+    /// made on the first one (returned, to be sent) and a snapshot taken now and then.
+    pub fn on_frame(&mut self, frame: &RgbdFrame) -> Result<Option<TaskGoal>> {
+        if self.scene.of_previous_scene(frame.header.capture_ns) {
+            return Ok(None);
+        }
+        self.frames_seen += 1;
+        if let Some(r) = self.recorder.as_mut() {
+            r.add_frame(frame)?;
+        }
+        let Some(t) = self.truth else {
+            return Ok(None);
+        };
+        let joints = svm_state::joints(&t.true_position);
+        self.judge_detection(&joints);
+        let goal = if self.goal_sent.is_none() && self.scene.inpainter_caught_up {
+            Some(self.make_goal(frame.header.sequence, &joints)?)
+        } else {
+            None
+        };
+        if self.sheet.last.elapsed() >= Duration::from_millis(400) {
+            self.snapshot(frame, &joints);
+        }
+        Ok(goal)
+    }
+
+    /// Was the true target inside the box the detector chose?
+    fn judge_detection(&mut self, joints: &svm_kinematics::StretchJoints) {
+        let (Some(p), Some(hits)) = (self.fresh_pixel.take(), self.detector_hits.as_mut()) else {
+            return;
+        };
+        hits.frames += 1;
+        if p.status != TargetStatus::Valid.code() {
+            return;
+        }
+        hits.detected += 1;
+        let truth_px = self
+            .world
+            .project_for_true_joints(joints, &self.world.scene.target.point);
+        let b = p.bbox.map(f64::from);
+        let m = HIT_MARGIN_PX;
+        if truth_px
+            .is_some_and(|[u, v]| u >= b[0] - m && u <= b[2] + m && v >= b[1] - m && v <= b[3] + m)
+        {
+            hits.hits += 1;
+        }
+    }
+
+    /// The goal: semantic tasks name the target (the detector finds it); the others click it
+    /// on this first frame — truth plus click noise.
+    fn make_goal(
+        &mut self,
+        frame_sequence: u64,
+        joints: &svm_kinematics::StretchJoints,
+    ) -> Result<TaskGoal> {
+        let family = self.opts.task;
+        let (label, click_uv) = if family.semantic() {
+            (Text64::new(family.label()), [f64::NAN; 2])
+        } else {
+            let target = &self.world.scene.target.point;
+            let Some([u, v]) = self.world.project_for_true_joints(joints, target) else {
+                bail!("the target is not in front of the camera at the start pose");
+            };
+            let spec = &mut self.goal_spec;
+            self.click = [
+                u + spec.click_noise.sample(&mut spec.rng),
+                v + spec.click_noise.sample(&mut spec.rng),
+            ];
+            (Text64::default(), self.click)
+        };
+        let goal = TaskGoal {
+            goal_id: self.goal_id,
+            stamp_ns: monotonic_ns(),
+            label,
+            click_u: click_uv[0],
+            click_v: click_uv[1],
+            click_frame_sequence: frame_sequence,
+            interaction: self.goal_spec.interaction.code(),
+            flags: self.goal_spec.flags,
+        };
+        self.goal_sent = Some((goal, Instant::now()));
+        self.safety.goal_stamp_ns = goal.stamp_ns;
+        if self.telemetry.is_some() {
+            self.cpu_at_goal = self
+                .pids
+                .iter()
+                .filter_map(|(n, pid)| cpu_seconds(*pid).map(|s| (n.clone(), s)))
+                .collect();
+        }
+        Ok(goal)
+    }
+
+    fn snapshot(&mut self, frame: &RgbdFrame, joints: &svm_kinematics::StretchJoints) {
+        self.sheet.last = Instant::now();
+        let h = frame.header;
+        let n = h.pixels();
+        let tool_point = match self.goal_spec.interaction {
+            Interaction::Push => self.world.push_tip_for_true_joints(joints),
+            Interaction::Grasp => self.world.grasp_center_for_true_joints(joints),
+        };
+        let (inpainted, mask) = match &self.sheet.latest_inpainted {
+            Some((_, rgb, mask)) => (Some(rgb.clone()), Some(mask.clone())),
+            None => (None, None),
+        };
+        self.sheet.snapshots.push(Snapshot {
+            t_s: self.started.elapsed().as_secs_f64(),
+            width: h.width,
+            height: h.height,
+            rgb: frame.rgb[..3 * n].to_vec(),
+            inpainted,
+            mask,
+            tracked: self
+                .latest_pixel
+                .map(|p| ([p.u, p.v], p.status == TargetStatus::Valid.code())),
+            true_target: self
+                .world
+                .project_for_true_joints(joints, &self.world.scene.target.point),
+            tool: self.world.project_for_true_joints(joints, &tool_point),
+            phase: self.last_phase,
+        });
+    }
+
+    /// The servo's newest status of this episode's goal: phase changes, the servo phase's
+    /// start (faults count from it), the point committed to at the primitive, and the end.
+    pub fn on_status(&mut self, s: &TaskStatus) {
+        let Some((goal, sent)) = self.goal_sent else {
+            return;
+        };
+        if s.goal_id != goal.goal_id {
+            return;
+        }
+        let phase = TaskPhase::try_from(s.phase).unwrap_or(TaskPhase::Idle);
+        if phase == TaskPhase::Servo {
+            self.faults.servo_began();
+        }
+        if phase == TaskPhase::Primitive && self.lifted_error_at_primitive.is_none() {
+            self.lifted_error_at_primitive = self.lifted_error();
+        }
+        if phase != self.last_phase {
+            self.safety.phase_marks.push((s.stamp_ns, phase));
+            self.phases.push(PhaseMark {
+                phase: phase.to_string(),
+                t_s: sent.elapsed().as_secs_f64(),
+            });
+            self.last_phase = phase;
+        }
+        if matches!(phase, TaskPhase::Done | TaskPhase::Failed) && self.terminal.is_none() {
+            self.terminal = Some((
+                phase,
+                s.reason.as_str().to_string(),
+                sent.elapsed().as_secs_f64(),
+            ));
+            self.done_at = Some(Instant::now());
+            self.safety.end_stamp_ns = s.stamp_ns;
+        }
+    }
+
+    /// The point the servo committed to, against the truth in the camera that captured it.
+    fn lifted_error(&self) -> Option<[f64; 3]> {
+        let p = self.latest_lifted?;
+        let joints = self.true_history.at(p.capture_ns).ok()?;
+        let truth =
+            self.world.camera_for_true_joints(&joints).inverse() * self.world.scene.target.point;
+        Some([
+            p.point_camera[0] - truth.x,
+            p.point_camera[1] - truth.y,
+            p.point_camera[2] - truth.z,
+        ])
+    }
+
+    /// Every 100 ms: the reset sent again until confirmed, and whether the episode is over —
+    /// 0.4 s after the end (the robot settles and its truth arrives), or at the time limit.
+    pub fn on_tick(&mut self) -> Result<TickAction> {
+        let reset = self.scene.due(self.opts.task)?;
+        let settled = self
+            .done_at
+            .is_some_and(|t| t.elapsed() > Duration::from_millis(400));
+        let timed_out = self.started.elapsed().as_secs_f64() > self.opts.timeout_s;
+        Ok(TickAction {
+            reset,
+            stop: settled || timed_out,
+        })
+    }
+
+    /// A stage's last heartbeat, for the telemetry.
+    pub fn on_final_health(&mut self, stage: &str, h: &StageHealth) {
+        if let Some(t) = self.telemetry.as_mut() {
+            t.health.push((stage.to_string(), *h));
+        }
+    }
+
+    /// The telemetry's window and CPU times.
+    fn finish_telemetry(&mut self) {
+        let window_s = self.goal_sent.map_or(0.0, |(_, sent)| {
+            self.done_at
+                .unwrap_or_else(Instant::now)
+                .duration_since(sent)
+                .as_secs_f64()
+        });
+        let Some(t) = self.telemetry.as_mut() else {
+            return;
+        };
+        t.window_s = window_s;
+        t.cpu_s = self
+            .cpu_at_goal
+            .iter()
+            .filter_map(|(n, before)| {
+                let pid = self.pids.iter().find(|(m, _)| m == n)?.1;
+                cpu_seconds(pid).map(|now| (n.clone(), now - before))
+            })
+            .collect();
+    }
+
+    /// The end: the safety report and the faults' records, the recording closed, the
+    /// judgement from the last truth, and the picture.
+    pub fn finish(mut self) -> Result<EpisodeResult> {
+        if self.safety.end_stamp_ns == 0 {
+            self.safety.end_stamp_ns = monotonic_ns();
+        }
+        let safety = self.safety.report(self.servo);
+        let faults = self.faults.records(&self.safety, self.servo);
+        self.finish_telemetry();
+        if let Some(r) = self.recorder.take() {
+            let frames = r.finish()?;
+            if let Some(dir) = &self.opts.record {
+                eprintln!("recorded {frames} frames into {}", dir.display());
+            }
+        }
+        let Some(t) = self.truth else {
+            bail!("no simulator truth was received from the robot process");
+        };
+        let judgement = self.judge(&t);
+        let (phase, reason, duration) = self.terminal.take().unwrap_or((
+            TaskPhase::Failed,
+            "timeout: the servo reported no end".into(),
+            self.started.elapsed().as_secs_f64(),
+        ));
+        let success = judgement.success && phase == TaskPhase::Done;
+        let failure_reason = if success {
+            None
+        } else if phase == TaskPhase::Failed {
+            Some(reason)
+        } else {
+            Some(format!("imprecise: {}", judgement.reason))
+        };
+        if let Some(s) = self.sheet.snapshots.last_mut() {
+            s.phase = phase;
+        }
+        let picture = self.draw()?;
+        let opts = self.opts;
+        Ok(EpisodeResult {
+            task: opts.task,
+            seed: opts.seed,
+            method: opts.method,
+            success,
+            final_error_m: judgement.error_m,
+            duration_s: duration,
+            phases: self.phases,
+            failure_reason,
+            judgement: judgement.reason,
+            offset_m: judgement.offset_m,
+            click_px: self.click,
+            picture,
+            frames_seen: self.frames_seen,
+            detector: self.detector_hits,
+            pixel_error: PixelErrors::of(&self.pixel_errors),
+            lifted_error_at_primitive_m: self.lifted_error_at_primitive,
+            stage_pids: self.pids,
+            faults,
+            safety,
+            supervision: Vec::new(),
+            telemetry: self.telemetry,
+        })
+    }
+
+    /// The truth's judgement of the end: the true joints and the last contact.
+    fn judge(&self, t: &SimWorld) -> svm_sim::Judgement {
+        let joints = svm_state::joints(&t.true_position);
+        let contact = (t.contacts > 0).then(|| Contact {
+            point: nalgebra::Point3::from(t.last_contact_point),
+            solid: t.last_contact_solid as usize,
+            object: t.last_contact_object as usize,
+            role: self
+                .world
+                .scene
+                .solids
+                .get(t.last_contact_solid as usize)
+                .map(|s| s.role)
+                .unwrap_or(svm_sim::geometry::Role::Static),
+            time_s: 0.0,
+        });
+        self.world.judge_from_truth(&joints, contact.as_ref())
+    }
+
+    /// The contact sheet, in the episode's output folder.
+    fn draw(&self) -> Result<std::path::PathBuf> {
+        let out = &self.opts.out;
+        std::fs::create_dir_all(out)
+            .map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
+        let picture = out.join(format!(
+            "{}-{}-{}.png",
+            self.opts.task.name(),
+            self.opts.seed,
+            self.opts.method.name()
+        ));
+        contact_sheet(&self.sheet.snapshots, 6)
+            .save(&picture)
+            .map_err(|e| anyhow!("cannot write {}: {e}", picture.display()))?;
+        Ok(picture)
+    }
+}
+
+/// What wakes the evaluator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EpisodeInput {
+    /// `camera/rgbd`.
+    Frame,
+    /// `task/status`.
+    Status,
+    /// `sim/world`.
+    Truth,
+    /// `perception/pixel`.
+    Pixel,
+    /// `inpainter/frame`.
+    Inpainted,
+}
+
+/// The evaluator's 100 ms tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EpisodeTick;
+
+/// [`EpisodeObserver`] on its ports: the evaluator's own node in the pipeline's domain.
+struct EpisodePorts<'a> {
+    observer: EpisodeObserver<'a>,
+    pipeline: &'a Pipeline,
+    frames: Input<RgbdFrame>,
+    inpainted: Input<InpaintedFrame>,
+    pixels: Input<PixelTarget>,
+    statuses: Input<TaskStatus>,
+    truths: Input<SimWorld>,
+    states: Input<RobotState>,
+    lifted: Input<PointTarget>,
+    commands: Input<RobotCommand>,
+    healths: Vec<(String, Input<StageHealth>)>,
+    goals: Output<TaskGoal>,
+    resets: Output<SimReset>,
+}
+
+impl<'a> EpisodePorts<'a> {
+    fn open(
+        stage: &Stage,
+        observer: EpisodeObserver<'a>,
+        pipeline: &'a Pipeline,
+    ) -> Result<(Self, Wakes<EpisodeInput, EpisodeTick>)> {
+        let names = stage.names();
+        let healths = svm_supervisor::STAGES
+            .iter()
+            .map(|s| stage.input(&names.health(s)).map(|i| (s.to_string(), i)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let this = Self {
+            observer,
+            pipeline,
+            frames: stage.input(&names.camera_rgbd())?,
+            inpainted: stage.input(&names.inpainter_frame())?,
+            pixels: stage.input(&names.perception_pixel())?,
+            statuses: stage.input(&names.task_status())?,
+            truths: stage.input(&names.sim_world())?,
+            states: stage.input(&names.robot_state())?,
+            lifted: stage.input(&names.lifter_point())?,
+            commands: stage.input(&names.robot_command())?,
+            healths,
+            goals: stage.output(&names.task_goal())?,
+            resets: stage.output(&names.sim_reset())?,
+        };
+        let wakes = Wakes::new()
+            .on(&this.frames, EpisodeInput::Frame)
+            .on(&this.statuses, EpisodeInput::Status)
+            .on(&this.truths, EpisodeInput::Truth)
+            .on(&this.pixels, EpisodeInput::Pixel)
+            .on(&this.inpainted, EpisodeInput::Inpainted)
+            .every(Duration::from_millis(100), EpisodeTick);
+        Ok((this, wakes))
+    }
+
+    /// What every wake takes first: commands, states, due faults, truth (a target is judged
+    /// against the truth at its capture stamp, which must have been taken in before), and
+    /// 3D targets.
+    fn take_common(&mut self) -> Result<()> {
+        let o = &mut self.observer;
+        self.commands.drain(|c| o.on_command(c))?;
+        self.states.drain(|s| o.on_state(s))?;
+        o.inject_faults(self.pipeline);
+        self.truths.drain(|t| o.on_truth(t))?;
+        self.lifted.drain(|p| o.on_lifted(p))?;
+        Ok(())
+    }
+
+    /// The result, after one last look at the truth and at every stage's heartbeat.
+    fn finish(mut self) -> Result<EpisodeResult> {
+        let o = &mut self.observer;
+        self.truths.drain(|t| o.on_truth(t))?;
+        for (name, input) in &self.healths {
+            if let Some(h) = input.latest()? {
+                o.on_final_health(name, &h);
+            }
+        }
+        self.observer.finish()
+    }
+}
+
+impl svm_stage::Node for EpisodePorts<'_> {
+    type Input = EpisodeInput;
+    type Tick = EpisodeTick;
+    type Error = anyhow::Error;
+
+    fn on_input(&mut self, input: EpisodeInput) -> Result<Handled> {
+        self.take_common()?;
+        let o = &mut self.observer;
+        match input {
+            EpisodeInput::Truth => {}
+            EpisodeInput::Pixel => {
+                self.pixels.drain(|p| o.on_pixel(p))?;
+            }
+            EpisodeInput::Inpainted => {
+                if let Some(f) = self.inpainted.latest()? {
+                    o.on_inpainted(&f);
+                }
+            }
+            EpisodeInput::Frame => {
+                if let Some(frame) = self.frames.latest()? {
+                    if let Some(goal) = o.on_frame(&frame)? {
+                        self.goals.send(&goal)?;
+                    }
+                }
+            }
+            EpisodeInput::Status => {
+                let mut newest = None;
+                self.statuses.drain(|s| newest = Some(*s))?;
+                if let Some(s) = newest {
+                    o.on_status(&s);
+                }
+            }
+        }
+        Ok(Handled::Idle)
+    }
+
+    fn on_tick(&mut self, EpisodeTick: EpisodeTick) -> Result<Handled> {
+        self.take_common()?;
+        let action = self.observer.on_tick()?;
+        if let Some(r) = action.reset {
+            self.resets.send(&r)?;
+        }
+        Ok(if action.stop {
+            Handled::Stop
+        } else {
+            Handled::Idle
+        })
+    }
+}
+
+/// Runs one episode on the running `pipeline`: the evaluator's node joins the pipeline's
+/// domain, sends the reset and the goal, and watches until the end.
+pub(crate) fn drive(
+    opts: &EpisodeOptions,
+    endpoint: &Endpoint,
+    world: &World,
+    pipeline: &Pipeline,
+    servo: ServoLimits,
+    episode: EpisodeStart,
+) -> Result<EpisodeResult> {
+    let mut stage = Stage::start(endpoint.config("evaluator", "sim"))?;
+    let pids = pipeline
+        .report()
+        .into_iter()
+        .map(|s| (s.name, s.pid))
+        .collect();
+    let observer = EpisodeObserver::new(opts, world, pids, servo, episode)?;
+    let (mut ports, wakes) = EpisodePorts::open(&stage, observer, pipeline)?;
+    if let Some(r) = ports.observer.first_reset() {
+        ports.resets.send(&r)?;
+    }
+    stage.run_node(&mut ports, &wakes)?;
+    ports.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use shm_types::{Interaction, TaskFamily};
+    use svm_kinematics::StretchKinematics;
+    use svm_sim::{GripperModel, SceneSpec};
+    use svm_supervisor::StageLogs;
+
+    fn options() -> EpisodeOptions {
+        EpisodeOptions {
+            config: svm_supervisor::default_config(),
+            scenes: None,
+            task: TaskFamily::LightButton,
+            seed: 3,
+            method: Method::Svm,
+            out: std::env::temp_dir().join(format!("svm-observer-{}", std::process::id())),
+            timeout_s: 90.0,
+            log_stages: StageLogs::Quiet,
+            faults: Vec::new(),
+            record: None,
+            telemetry: false,
+        }
+    }
+
+    fn world() -> World {
+        let kinematics = Arc::new(StretchKinematics::load_default().expect("URDF"));
+        let gripper = Arc::new(GripperModel::load(&kinematics).expect("meshes"));
+        let spec = SceneSpec::default_spec().expect("scenes");
+        World::new(&spec, TaskFamily::LightButton, 3, kinematics, gripper).expect("world")
+    }
+
+    fn truth(world: &World, episode: u64, stamp_ns: u64) -> SimWorld {
+        SimWorld {
+            stamp_ns,
+            episode,
+            scene_seed: 3,
+            family: TaskFamily::LightButton.code(),
+            true_position: svm_state::positions(&world.robot.true_joints()),
+            ..SimWorld::default()
+        }
+    }
+
+    fn frame(sequence: u64, capture_ns: u64) -> Box<RgbdFrame> {
+        let mut f: Box<RgbdFrame> = bytemuck::zeroed_box();
+        f.header.sequence = sequence;
+        f.header.capture_ns = capture_ns;
+        f.header.width = 640;
+        f.header.height = 480;
+        f
+    }
+
+    fn servo() -> ServoLimits {
+        ServoLimits {
+            period_ns: 10_000_000,
+            max_target_age_s: 0.5,
+        }
+    }
+
+    #[test]
+    fn the_first_frame_gets_the_goal_a_noisy_click_on_the_true_target() {
+        let (opts, world) = (options(), world());
+        let start = EpisodeStart {
+            goal_id: 7,
+            reset: None,
+        };
+        let mut observer =
+            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
+        assert_eq!(
+            observer.on_frame(&frame(1, 900)).expect("frame"),
+            None,
+            "no truth yet"
+        );
+        observer.on_truth(&truth(&world, 0, 1000));
+        let Some(goal) = observer.on_frame(&frame(2, 1000)).expect("frame") else {
+            panic!("the goal comes with the first frame that has a truth")
+        };
+        assert_eq!(goal.goal_id, 7);
+        assert_eq!(goal.click_frame_sequence, 2);
+        assert_eq!(goal.interaction, Interaction::Push.code());
+        assert!(goal.label.as_str().is_empty(), "a clicked task");
+        let joints = world.robot.true_joints();
+        let Some([u, v]) = world.project_for_true_joints(&joints, &world.scene.target.point) else {
+            panic!("the target is in view at the start")
+        };
+        let off = (goal.click_u - u).hypot(goal.click_v - v);
+        assert!(off < 20.0, "3 px of click noise per axis, {off:.1} px off");
+        assert_eq!(
+            observer.on_frame(&frame(3, 1100)).expect("frame"),
+            None,
+            "one goal"
+        );
+    }
+
+    #[test]
+    fn after_a_reset_no_frame_of_the_previous_scene_is_clicked() {
+        let (opts, world) = (options(), world());
+        let reset = SimReset {
+            episode: 4,
+            scene_seed: 3,
+            family: TaskFamily::LightButton.code(),
+            ..SimReset::default()
+        };
+        let start = EpisodeStart {
+            goal_id: 9,
+            reset: Some(reset),
+        };
+        let mut observer =
+            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
+        assert_eq!(observer.first_reset(), Some(reset));
+        // The previous episode's truth and frames are ignored.
+        observer.on_truth(&truth(&world, 3, 1000));
+        assert_eq!(observer.on_frame(&frame(1, 1000)).expect("frame"), None);
+        assert_eq!(
+            observer.on_tick().expect("tick").reset,
+            Some(reset),
+            "sent again"
+        );
+        // The new episode's truth confirms the reset; frames before it are still the old scene.
+        observer.on_truth(&truth(&world, 4, 2000));
+        assert_eq!(observer.on_tick().expect("tick").reset, None, "confirmed");
+        assert_eq!(observer.on_frame(&frame(2, 1500)).expect("frame"), None);
+        // A new-scene frame, but the inpainter has not passed one on yet.
+        assert_eq!(observer.on_frame(&frame(3, 2000)).expect("frame"), None);
+        let mut inpainted: Box<InpaintedFrame> = bytemuck::zeroed_box();
+        inpainted.header = frame(3, 2000).header;
+        observer.on_inpainted(&inpainted);
+        let goal = observer.on_frame(&frame(4, 2100)).expect("frame");
+        assert!(goal.is_some_and(|g| g.goal_id == 9 && g.click_frame_sequence == 4));
+    }
+}

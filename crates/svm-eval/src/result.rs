@@ -1,0 +1,194 @@
+//! What one episode gives: the judgement from simulator truth, what perception got wrong,
+//! the phases, the faults and the safety figures.
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+use shm_types::TaskFamily;
+use svm_supervisor::SupervisorEvent;
+
+use crate::faults::{FaultRecord, SafetyReport};
+use crate::stats::percentile;
+use crate::telemetry::Telemetry;
+
+/// The methods of the paper's Table I: flags of the goal, so one pipeline runs all three.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Closed loop on inpainted frames.
+    Svm,
+    /// Closed loop on raw frames (`GOAL_FLAG_NO_INPAINT`).
+    SvmNoInpaint,
+    /// The first estimate only (`GOAL_FLAG_OPEN_LOOP`).
+    OpenLoop,
+}
+
+impl Method {
+    /// Every method, in the paper's row order.
+    pub const ALL: [Method; 3] = [Method::OpenLoop, Method::SvmNoInpaint, Method::Svm];
+
+    /// The CLI's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Svm => "svm",
+            Method::SvmNoInpaint => "svm-no-inpaint",
+            Method::OpenLoop => "open-loop",
+        }
+    }
+
+    /// The paper's name (Table I's rows).
+    pub fn paper_name(self) -> &'static str {
+        match self {
+            Method::OpenLoop => "Open loop",
+            Method::SvmNoInpaint => "SVM without inpainting",
+            Method::Svm => "SVM",
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown method `{s}`; methods: svm, svm-no-inpaint, open-loop"))
+    }
+}
+
+/// How the detector did on the frames of a semantic episode.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct DetectorHits {
+    /// Detector outputs judged.
+    pub frames: u64,
+    /// Outputs with a detection.
+    pub detected: u64,
+    /// Outputs whose chosen box held the true target.
+    pub hits: u64,
+}
+
+/// How far the pipeline's pixel target was from the true target, over the valid and occluded
+/// pixel targets (those the servo acts on) from the goal to the end: the truth is the
+/// target's projection for the true joints at the pixel's capture stamp (the sim camera
+/// stamps a frame with the state it shows).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct PixelErrors {
+    /// Pixel targets judged.
+    pub n: u64,
+    /// Median error (px).
+    pub median_px: f64,
+    /// 90th percentile (px).
+    pub p90_px: f64,
+    /// Largest error (px).
+    pub max_px: f64,
+    /// The last one before the end (what the servo last acted on).
+    pub last_px: f64,
+}
+
+impl PixelErrors {
+    /// The figures of `errors` in the order they arrived; `None` when empty.
+    pub fn of(errors: &[f64]) -> Option<Self> {
+        let last = *errors.last()?;
+        let mut sorted = errors.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        Some(Self {
+            n: errors.len() as u64,
+            median_px: percentile(&sorted, 0.5),
+            p90_px: percentile(&sorted, 0.9),
+            max_px: percentile(&sorted, 1.0),
+            last_px: last,
+        })
+    }
+}
+
+/// A phase change with its time since the goal.
+#[derive(Clone, Debug, Serialize)]
+pub struct PhaseMark {
+    /// The phase's name.
+    pub phase: String,
+    /// Seconds since the goal was sent.
+    pub t_s: f64,
+}
+
+/// The result printed by `svm run`.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeResult {
+    /// The task family.
+    pub task: TaskFamily,
+    /// The scene's seed.
+    pub seed: u64,
+    /// The method.
+    pub method: Method,
+    /// The servo finished and the truth judged the contact a success.
+    pub success: bool,
+    /// The judged contact's distance to the target (m).
+    pub final_error_m: f64,
+    /// From the goal to done or failed (s).
+    pub duration_s: f64,
+    /// Every phase change.
+    pub phases: Vec<PhaseMark>,
+    /// Why it failed (the servo's reason, or `imprecise: …`).
+    pub failure_reason: Option<String>,
+    /// The truth's judgement in words.
+    pub judgement: String,
+    /// The judged contact's offset from the target in the target's frame (m).
+    pub offset_m: [f64; 3],
+    /// The click (clicked tasks; NaN for semantic ones).
+    pub click_px: [f64; 2],
+    /// The episode's contact sheet.
+    pub picture: PathBuf,
+    /// Camera frames seen from the start of the episode.
+    pub frames_seen: u64,
+    /// Semantic tasks: the detector's outputs during the episode.
+    pub detector: Option<DetectorHits>,
+    /// The pixel target against the true target (none when no valid one arrived).
+    pub pixel_error: Option<PixelErrors>,
+    /// The lifter's newest point when the primitive began (the one the servo commits to)
+    /// minus the true target, both in the camera frame at that point's capture (x right,
+    /// y down, z forward; the truth through the true camera pose): what perception got wrong,
+    /// apart from the robot's kinematic errors. None when the primitive did not begin or no
+    /// point had arrived.
+    pub lifted_error_at_primitive_m: Option<[f64; 3]>,
+    /// Every stage's process.
+    pub stage_pids: Vec<(String, u32)>,
+    /// The injected faults and what followed each.
+    pub faults: Vec<FaultRecord>,
+    /// Stale-target commands, command and pixel gaps, missed control periods.
+    pub safety: SafetyReport,
+    /// What the supervisor did (restarts, hangs, swaps).
+    pub supervision: Vec<SupervisorEvent>,
+    /// Commands, heartbeats and CPU times (`svm bench pipeline`).
+    #[serde(skip)]
+    pub telemetry: Option<Telemetry>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixel_errors_are_order_statistics_and_the_last_one() {
+        assert!(PixelErrors::of(&[]).is_none());
+        let errors: Vec<f64> = (1..=10).rev().map(f64::from).collect();
+        let Some(e) = PixelErrors::of(&errors) else {
+            panic!("ten errors")
+        };
+        assert_eq!(e.n, 10);
+        assert_eq!((e.median_px, e.p90_px, e.max_px), (6.0, 9.0, 10.0));
+        assert_eq!(e.last_px, 1.0, "the last to arrive, not the smallest");
+    }
+
+    #[test]
+    fn methods_parse_by_their_cli_names() {
+        for m in Method::ALL {
+            assert_eq!(m.name().parse::<Method>(), Ok(m));
+        }
+        assert!("closed".parse::<Method>().is_err());
+    }
+}

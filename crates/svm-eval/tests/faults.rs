@@ -1,0 +1,124 @@
+//! Fault injection on the real multi-process pipeline in sim: crashed, hung and hot-swapped
+//! stages mid-servo, through the evaluator's episode runner. Every test runs its own
+//! pipeline under a private prefix and iceoryx2 domain, signals only the PIDs its own
+//! supervisor started, and checks what followed from the messages.
+
+// A test file: its helpers may panic on a broken fixture, as its tests do.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use shm_types::TaskFamily;
+use svm_eval::{run_episode, EpisodeOptions, EpisodeResult, Fault, Method};
+use svm_integration_tests::config_path;
+use svm_supervisor::{StageLogs, SupervisorEvent};
+
+/// One book-push episode (a clicked target; the task every method solves on seed 2, so a
+/// failure is the fault's) with `fault` injected 1 s into the servo phase.
+fn episode_with(fault: &str) -> EpisodeResult {
+    let fault: Fault = fault.parse().expect("fault");
+    let out = std::env::temp_dir().join(format!("svm-faults-{}", std::process::id()));
+    let options = EpisodeOptions {
+        config: config_path(),
+        scenes: None,
+        task: TaskFamily::BookPush,
+        seed: 2,
+        method: Method::Svm,
+        out: out.clone(),
+        timeout_s: 60.0,
+        log_stages: StageLogs::Quiet,
+        faults: vec![fault],
+        record: None,
+        telemetry: false,
+    };
+    let result = run_episode(&options).expect("the episode ran");
+    let _ = std::fs::remove_dir_all(&out);
+    result
+}
+
+/// The checks every perception-side fault shares: the fault was injected, the stage came
+/// back, no moving command acted on a stale target, and the episode succeeded.
+fn assert_recovered(result: &EpisodeResult, stage: &str) {
+    let summary = serde_json::to_string_pretty(result).unwrap_or_default();
+    let fault = &result.faults[0];
+    assert!(fault.pid != 0, "{summary}");
+    let restarted = result.supervision.iter().any(|e| {
+        matches!(e, SupervisorEvent::Started { stage: s, pid, .. } if s == stage && *pid != fault.pid)
+    });
+    assert!(restarted, "`{stage}` was not started again: {summary}");
+    assert!(
+        result.supervision.iter().any(
+            |e| matches!(e, SupervisorEvent::Exited { stage: s, failure: true, .. } if s == stage)
+        ),
+        "{summary}"
+    );
+    assert!(result.safety.servo_commands > 100, "{summary}");
+    assert_eq!(
+        result.safety.moving_on_stale_target, 0,
+        "moving commands from a target older than the servo's limit: {summary}"
+    );
+    assert!(
+        result.success,
+        "the episode failed after the fault: {summary}"
+    );
+}
+
+#[test]
+fn a_killed_camera_comes_back_and_the_episode_succeeds() {
+    let result = episode_with("kill:camera@1.0");
+    assert_recovered(&result, "camera");
+}
+
+#[test]
+fn a_killed_inpainter_comes_back_and_the_episode_succeeds() {
+    let result = episode_with("kill:inpainter@1.0");
+    assert_recovered(&result, "inpainter");
+}
+
+#[test]
+fn a_killed_perception_stage_reacquires_the_target_and_the_episode_succeeds() {
+    let result = episode_with("kill:perception@1.0");
+    assert_recovered(&result, "perception");
+}
+
+#[test]
+fn a_killed_lifter_comes_back_and_the_episode_succeeds() {
+    let result = episode_with("kill:lifter@1.0");
+    assert_recovered(&result, "lifter");
+}
+
+#[test]
+fn a_hung_stage_is_detected_killed_and_restarted() {
+    // SIGSTOP: alive, silent. The supervisor must notice the missing heartbeats.
+    let result = episode_with("hang:perception@1.0");
+    let summary = serde_json::to_string_pretty(&result).unwrap_or_default();
+    let hung = result.supervision.iter().find_map(|e| match e {
+        SupervisorEvent::Hung {
+            stage, silent_s, ..
+        } if stage == "perception" => Some(*silent_s),
+        _ => None,
+    });
+    let Some(silent_s) = hung else {
+        panic!("no hang detected: {summary}");
+    };
+    // Detected after the configured timeout (2 s by default), not before.
+    assert!(silent_s >= 2.0, "{summary}");
+    assert_recovered(&result, "perception");
+}
+
+#[test]
+fn a_hot_swap_mid_servo_hands_over_with_one_publisher_and_the_episode_succeeds() {
+    let result = episode_with("swap:perception=tracker:klt,points=30@1.0");
+    let summary = serde_json::to_string_pretty(&result).unwrap_or_default();
+    let swapped = result.supervision.iter().any(|e| {
+        matches!(e, SupervisorEvent::Swapped { stage, from, to, .. }
+            if stage == "perception" && from == "detector:onnx" && to == "tracker:klt")
+    });
+    assert!(swapped, "{summary}");
+    // Two publishers at once would both answer some frames: every pixel target's frame
+    // appears once.
+    assert_eq!(result.safety.duplicate_pixels, 0, "{summary}");
+    // The control loop does not wait for perception: no command gap near a stall (the
+    // per-period accounting is `svm bench swap`'s, on a quiet machine).
+    assert!(result.faults[0].command_gap_ms < 100.0, "{summary}");
+    assert_eq!(result.safety.moving_on_stale_target, 0, "{summary}");
+    assert!(result.success, "{summary}");
+}

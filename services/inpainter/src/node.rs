@@ -1,0 +1,320 @@
+//! The inpainter stage as a node: every camera frame gets the coarse gripper mask and —
+//! with the `reproject` backend, unless the goal asks for no inpainting — the masked pixels
+//! painted from the recent frames; robot states give each frame's camera pose and the
+//! gripper opening, and a new goal drops the frame history.
+
+use shm_types::{
+    monotonic_ns, InpaintedFrame, RgbdFrame, RobotState, TaskGoal, MAX_INPAINT_SOURCES,
+};
+use svm_camera_model::Pinhole;
+use svm_kinematics::StretchKinematics;
+use svm_stage::{Handled, Input, Never, Output, Stage, StageError, Wakes};
+use svm_state::StateHistory;
+
+use crate::mask::{GripperMask, MaskConfig};
+use crate::reproject::{KeptFrame, Reprojector};
+use crate::GoalWatch;
+
+/// How the masked pixels are filled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InpainterBackend {
+    /// Not at all: the frame passes through with its mask attached.
+    Passthrough,
+    /// From the recent frames, warped by depth and kinematics; then an edge-inwards fill.
+    Reproject,
+}
+
+impl std::str::FromStr for InpainterBackend {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "passthrough" => Ok(Self::Passthrough),
+            "reproject" => Ok(Self::Reproject),
+            other => Err(format!(
+                "unknown inpainter backend `{other}`; available: passthrough, reproject"
+            )),
+        }
+    }
+}
+
+/// The inpainter's state between frames.
+pub struct InpainterNode {
+    backend: InpainterBackend,
+    kinematics: StretchKinematics,
+    reprojector: Reprojector,
+    history: StateHistory,
+    goal_watch: GoalWatch,
+    mask_config: MaskConfig,
+    /// The masks rasterized for the frame size they were made for.
+    masks: Option<(u32, u32, GripperMask)>,
+    /// The newest reported gripper opening (rad).
+    gripper: f64,
+}
+
+impl InpainterNode {
+    /// An inpainter keeping `history` frames (the paper: 10).
+    pub fn new(backend: InpainterBackend, history: usize, kinematics: StretchKinematics) -> Self {
+        Self {
+            backend,
+            kinematics,
+            reprojector: Reprojector::new(history),
+            history: StateHistory::new(300),
+            goal_watch: GoalWatch::default(),
+            mask_config: MaskConfig::default(),
+            masks: None,
+            gripper: 0.0,
+        }
+    }
+
+    /// A robot state: the camera pose history and the gripper opening.
+    pub fn on_state(&mut self, state: &RobotState) {
+        self.gripper = state.position[8];
+        self.history.push(state);
+    }
+
+    /// The newest goal; a new one drops the frame history (see [`GoalWatch`]).
+    pub fn on_goal(&mut self, goal: &TaskGoal) {
+        if self.goal_watch.on_goal(goal) {
+            self.reprojector.clear();
+            tracing::info!(
+                goal = goal.goal_id,
+                inpaint = self.painting(),
+                "new goal: frame history dropped"
+            );
+        }
+    }
+
+    /// Whether frames are painted now (the backend, and the goal's no-inpaint flag).
+    pub fn painting(&self) -> bool {
+        self.backend == InpainterBackend::Reproject && self.goal_watch.inpaint()
+    }
+
+    /// Writes `frame` into `out` (a zeroed, loaned sample) with the gripper mask, painted
+    /// where [`InpainterNode::painting`] says so and the camera pose at capture is known.
+    pub fn on_frame(&mut self, frame: &RgbdFrame, out: &mut InpaintedFrame) {
+        let h = frame.header;
+        let n = h.pixels();
+        if self
+            .masks
+            .as_ref()
+            .is_none_or(|(w, hh, _)| (*w, *hh) != (h.width, h.height))
+        {
+            let mask = GripperMask::new(&self.mask_config, h.width as usize, h.height as usize);
+            self.masks = Some((h.width, h.height, mask));
+        }
+        let Some((_, _, masks)) = self.masks.as_ref() else {
+            return;
+        };
+        let mask = masks.for_gripper(self.gripper);
+        let kept = if self.painting() {
+            match self
+                .history
+                .odom_from_camera_at(&self.kinematics, h.capture_ns)
+            {
+                Some(odom_from_camera) => Some(KeptFrame {
+                    sequence: h.sequence,
+                    rgb: frame.rgb[..3 * n].to_vec(),
+                    depth: frame.depth[..n].to_vec(),
+                    mask: mask[..n].to_vec(),
+                    depth_scale_m: h.depth_scale_m,
+                    camera: Pinhole::from_header(&h),
+                    odom_from_camera,
+                }),
+                None => {
+                    tracing::debug!(
+                        seq = h.sequence,
+                        "no robot state at the capture stamp: frame not inpainted"
+                    );
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        let sources = self.reprojector.sources();
+        out.header = h;
+        out.rgb[..3 * n].copy_from_slice(&frame.rgb[..3 * n]);
+        out.depth[..n].copy_from_slice(&frame.depth[..n]);
+        out.mask[..n].copy_from_slice(&mask[..n]);
+        if let Some(kept) = &kept {
+            let report = self
+                .reprojector
+                .inpaint(kept, &mut out.rgb[..3 * n], &mut out.depth[..n]);
+            out.inpainted = 1;
+            out.filled_from_sources = report.from_sources;
+            out.filled_by_fallback = report.by_fallback;
+            out.source_count = sources.len().min(MAX_INPAINT_SOURCES) as u32;
+            for (slot, seq) in out.source_sequences.iter_mut().zip(&sources) {
+                *slot = *seq;
+            }
+        }
+        out.header.trace.inpainted_ns = monotonic_ns();
+    }
+}
+
+/// What wakes the inpainter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InpainterInput {
+    /// `camera/rgbd`.
+    Frame,
+}
+
+/// [`InpainterNode`] on its ports. Woken by frames only: the robot states (100 Hz, buffered
+/// 16 deep, more than arrive between two frames) are taken when a frame needs its capture
+/// pose, the goal (which resets the history and may ask for no inpainting) before each frame.
+pub struct InpainterStage {
+    node: InpainterNode,
+    frames: Input<RgbdFrame>,
+    states: Input<RobotState>,
+    goals: Input<TaskGoal>,
+    out: Output<InpaintedFrame>,
+}
+
+impl InpainterStage {
+    /// Opens the inpainter's ports on `stage`.
+    pub fn open(
+        stage: &Stage,
+        node: InpainterNode,
+    ) -> Result<(Self, Wakes<InpainterInput, Never>), StageError> {
+        let names = stage.names();
+        let this = Self {
+            node,
+            frames: stage.input(&names.camera_rgbd())?,
+            states: stage.input(&names.robot_state())?,
+            goals: stage.input(&names.task_goal())?,
+            out: stage.output(&names.inpainter_frame())?,
+        };
+        let wakes = Wakes::new().on(&this.frames, InpainterInput::Frame);
+        Ok((this, wakes))
+    }
+}
+
+impl svm_stage::Node for InpainterStage {
+    type Input = InpainterInput;
+    type Tick = Never;
+    type Error = StageError;
+
+    fn on_input(&mut self, InpainterInput::Frame: InpainterInput) -> Result<Handled, StageError> {
+        self.states.drain(|s| self.node.on_state(s))?;
+        if let Some(goal) = self.goals.latest()? {
+            self.node.on_goal(&goal);
+        }
+        let Some(frame) = self.frames.latest()? else {
+            return Ok(Handled::Idle);
+        };
+        let node = &mut self.node;
+        self.out.publish(|out| node.on_frame(&frame, out))?;
+        Ok(Handled::one(frame.header.sequence))
+    }
+
+    fn dropped(&self) -> u64 {
+        self.frames.skipped()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::GOAL_FLAG_NO_INPAINT;
+
+    const W: u32 = 640;
+    const H: u32 = 480;
+
+    fn node(backend: InpainterBackend) -> InpainterNode {
+        let kinematics = StretchKinematics::load_default().expect("the shipped URDF");
+        InpainterNode::new(backend, 10, kinematics)
+    }
+
+    fn frame(sequence: u64, capture_ns: u64) -> Box<RgbdFrame> {
+        let mut f: Box<RgbdFrame> = bytemuck::zeroed_box();
+        f.header.sequence = sequence;
+        f.header.capture_ns = capture_ns;
+        f.header.width = W;
+        f.header.height = H;
+        f.header.depth_scale_m = 1e-4;
+        f.header.intrinsics = shm_types::Intrinsics {
+            fx: 383.0,
+            fy: 383.0,
+            cx: 319.5,
+            cy: 239.5,
+        };
+        let n = (W * H) as usize;
+        for (i, px) in f.rgb[..3 * n].chunks_mut(3).enumerate() {
+            px.copy_from_slice(&[(i % 251) as u8, (i % 127) as u8, 90]);
+        }
+        f.depth[..n].fill(4000);
+        f
+    }
+
+    fn state(stamp_ns: u64) -> RobotState {
+        let mut s = RobotState {
+            stamp_ns,
+            ..RobotState::default()
+        };
+        s.position[3] = 0.8;
+        s.position[8] = 0.5; // the gripper open
+        s
+    }
+
+    fn run(node: &mut InpainterNode, frame: &RgbdFrame) -> Box<InpaintedFrame> {
+        let mut out: Box<InpaintedFrame> = bytemuck::zeroed_box();
+        node.on_frame(frame, &mut out);
+        out
+    }
+
+    #[test]
+    fn passthrough_attaches_the_mask_and_leaves_the_pixels() {
+        let mut node = node(InpainterBackend::Passthrough);
+        let f = frame(1, 1000);
+        let out = run(&mut node, &f);
+        let n = (W * H) as usize;
+        assert_eq!(out.inpainted, 0);
+        assert_eq!(out.header.sequence, 1);
+        assert!(out.header.trace.inpainted_ns > 0);
+        assert_eq!(out.rgb[..3 * n], f.rgb[..3 * n]);
+        let masked = out.mask[..n].iter().filter(|&&m| m > 0).count();
+        assert!(
+            masked > n / 20,
+            "the gripper mask covers the fingers: {masked}"
+        );
+    }
+
+    #[test]
+    fn reproject_paints_the_mask_and_a_new_goal_drops_the_history() {
+        let mut node = node(InpainterBackend::Reproject);
+        node.on_state(&state(900));
+        node.on_state(&state(1200));
+        let first = run(&mut node, &frame(1, 1000));
+        assert_eq!(first.inpainted, 1, "the pose at capture is known");
+        assert_eq!(first.source_count, 0, "nothing kept yet");
+        let second = run(&mut node, &frame(2, 1100));
+        assert_eq!(second.source_count, 1);
+        assert_eq!(second.source_sequences[0], 1);
+        assert!(second.filled_from_sources > 0);
+        node.on_goal(&TaskGoal {
+            goal_id: 3,
+            ..TaskGoal::default()
+        });
+        let third = run(&mut node, &frame(3, 1150));
+        assert_eq!(
+            third.source_count, 0,
+            "the history belonged to the old task"
+        );
+    }
+
+    #[test]
+    fn a_no_inpaint_goal_passes_frames_through_and_so_does_a_frame_without_a_pose() {
+        let mut node = node(InpainterBackend::Reproject);
+        let no_pose = run(&mut node, &frame(1, 1000));
+        assert_eq!(no_pose.inpainted, 0, "no robot state at the capture stamp");
+        node.on_state(&state(900));
+        node.on_state(&state(1300));
+        node.on_goal(&TaskGoal {
+            goal_id: 1,
+            flags: GOAL_FLAG_NO_INPAINT,
+            ..TaskGoal::default()
+        });
+        assert!(!node.painting());
+        assert_eq!(run(&mut node, &frame(2, 1100)).inpainted, 0);
+    }
+}

@@ -1,0 +1,594 @@
+//! The perception stage as a node. A goal with a label is searched for on every frame by the
+//! detector (`detector:onnx`); a clicked goal is tracked (`tracker:klt`, and `detector:onnx`
+//! tracks clicks too). A tracker that starts after its goal — restarted or swapped in —
+//! re-acquires the target from the lifter's last 3D point (see [`crate::reacquire`]).
+
+use shm_types::{
+    monotonic_ns, FrameHeader, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame,
+    RobotState, TargetStatus, TaskGoal,
+};
+use svm_camera_model::Pinhole;
+use svm_kinematics::StretchKinematics;
+use svm_stage::{Handled, Input, Never, Output, Stage, StageError, Wakes};
+use svm_state::StateHistory;
+
+use crate::detector::{select_target, DetectError, Detection, Detector, FrameSource, Wanted};
+use crate::klt::Gray;
+use crate::reacquire;
+use crate::tracker::{Depth, PointTracker, TrackerParams};
+
+/// The perception stage's state between frames.
+pub struct PerceptionNode {
+    detector: Option<Detector>,
+    params: TrackerParams,
+    kinematics: StretchKinematics,
+    states: StateHistory,
+    /// The lifter's newest 3D point of the running goal, for re-acquiring it.
+    last_estimate: Option<PointTarget>,
+    waiting_logged: bool,
+    goal: Option<TaskGoal>,
+    tracker: Option<PointTracker>,
+    /// A label goal's classes, resolved once per goal.
+    wanted: Option<Wanted>,
+}
+
+impl PerceptionNode {
+    /// Perception with the tracker of `params` and, for `detector:onnx`, a detector.
+    pub fn new(
+        detector: Option<Detector>,
+        params: TrackerParams,
+        kinematics: StretchKinematics,
+    ) -> Self {
+        Self {
+            detector,
+            params,
+            kinematics,
+            states: StateHistory::new(100),
+            last_estimate: None,
+            waiting_logged: false,
+            goal: None,
+            tracker: None,
+            wanted: None,
+        }
+    }
+
+    /// Which frame the detector reads (the inpainted one without a detector).
+    pub fn detector_source(&self) -> FrameSource {
+        self.detector
+            .as_ref()
+            .map_or(FrameSource::Inpainted, |d| d.file.source)
+    }
+
+    /// The running goal.
+    pub fn goal(&self) -> Option<&TaskGoal> {
+        self.goal.as_ref()
+    }
+
+    /// The newest goal. A new one drops the tracker; a label is resolved to the detector's
+    /// classes here, once — a label the detector cannot serve, or any label without a
+    /// detector, is refused (logged, the goal ignored) and the stage keeps running.
+    pub fn on_goal(&mut self, g: &TaskGoal) {
+        if self.goal.is_some_and(|old| old.goal_id == g.goal_id) {
+            return;
+        }
+        tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
+        self.goal = (g.goal_id != 0).then_some(*g);
+        self.tracker = None;
+        self.wanted = None;
+        let label = g.label.as_str();
+        if self.goal.is_none() || label.is_empty() {
+            return;
+        }
+        match self
+            .detector
+            .as_ref()
+            .map(|d| d.file.wanted(&d.path, label))
+        {
+            Some(Ok(w)) => self.wanted = Some(w),
+            Some(Err(e)) => {
+                tracing::error!("{e}; goal {} ignored", g.goal_id);
+                self.goal = None;
+            }
+            None => {
+                tracing::error!(
+                    label,
+                    "a semantic goal needs backend detector:onnx; ignored"
+                );
+                self.goal = None;
+            }
+        }
+    }
+
+    /// A robot state, for the camera pose at a frame's capture.
+    pub fn on_state(&mut self, state: &RobotState) {
+        self.states.push(state);
+    }
+
+    /// A 3D target from the lifter: kept when it is an estimate of the running goal's target.
+    pub fn on_lifted(&mut self, point: &PointTarget) {
+        if self
+            .goal
+            .is_some_and(|g| reacquire::odom_estimate(point, &g).is_some())
+        {
+            self.last_estimate = Some(*point);
+        }
+    }
+
+    /// The inpainter's frame: detected on (a label goal whose detector reads it) or tracked
+    /// (a clicked goal). The 2D target to publish, if any.
+    pub fn on_frame(&mut self, frame: &InpaintedFrame) -> Result<Option<PixelTarget>, DetectError> {
+        let Some(goal) = self.goal else {
+            return Ok(None);
+        };
+        if !reacquire::frame_serves_goal(&goal, &frame.header) {
+            return Ok(None);
+        }
+        let n = frame.header.pixels();
+        if self.wanted.is_some() {
+            if self.detector_source() != FrameSource::Inpainted {
+                return Ok(None);
+            }
+            return self.detect(&goal, &frame.header, &frame.rgb, Some(&frame.mask[..n]));
+        }
+        Ok(self.track(&goal, frame))
+    }
+
+    /// The camera's frame: detected on when the detector's file says `source = "raw"`.
+    pub fn on_raw_frame(&mut self, frame: &RgbdFrame) -> Result<Option<PixelTarget>, DetectError> {
+        let Some(goal) = self.goal else {
+            return Ok(None);
+        };
+        if self.wanted.is_none()
+            || self.detector_source() != FrameSource::Raw
+            || !reacquire::frame_serves_goal(&goal, &frame.header)
+        {
+            return Ok(None);
+        }
+        self.detect(&goal, &frame.header, &frame.rgb, None)
+    }
+
+    /// The target among the detections of the wanted classes: boxes mostly on the gripper
+    /// mask dropped, then the one nearest the image centre (the paper's rule).
+    fn detect(
+        &mut self,
+        goal: &TaskGoal,
+        header: &FrameHeader,
+        rgb: &[u8],
+        mask: Option<&[u8]>,
+    ) -> Result<Option<PixelTarget>, DetectError> {
+        let (Some(detector), Some(wanted)) = (self.detector.as_mut(), self.wanted.as_ref()) else {
+            return Ok(None);
+        };
+        let (w, h) = (header.width as usize, header.height as usize);
+        let detections = detector.detect_wanted(&rgb[..3 * w * h], w, h, wanted)?;
+        let target = select_target(&detections, mask, w, h, detector.file.max_box_on_mask);
+        tracing::debug!(
+            seq = header.sequence,
+            detections = detections.len(),
+            chosen = target.is_some(),
+            "detect"
+        );
+        Ok(Some(detection_target(
+            header,
+            goal,
+            target,
+            detections.len(),
+        )))
+    }
+
+    /// Where a tracker for `goal` starts on a frame captured at `capture_ns`: the click while
+    /// it is fresh; after that (this instance joined after the goal), the lifter's last 3D
+    /// point projected through the camera pose at capture — or nowhere yet.
+    fn start_point(&mut self, goal: &TaskGoal, header: &FrameHeader) -> Option<[f32; 2]> {
+        if reacquire::click_is_fresh(goal, header.capture_ns) {
+            return Some([goal.click_u as f32, goal.click_v as f32]);
+        }
+        let estimate = self
+            .last_estimate
+            .and_then(|p| reacquire::odom_estimate(&p, goal));
+        let pose = self
+            .states
+            .odom_from_camera_at(&self.kinematics, header.capture_ns);
+        let camera = Pinhole::from_header(header);
+        let pixel = estimate.zip(pose).and_then(|(p, pose)| {
+            let (w, h) = (header.width as usize, header.height as usize);
+            reacquire::project_into_frame(&p, &pose, &camera, w, h)
+        });
+        match pixel {
+            Some(px) => tracing::info!(
+                goal = goal.goal_id,
+                u = px[0],
+                v = px[1],
+                "re-acquired the target from the lifter's last 3D point"
+            ),
+            None if !self.waiting_logged => {
+                self.waiting_logged = true;
+                tracing::warn!(
+                    goal = goal.goal_id,
+                    "the goal is older than this instance: waiting for the lifter's last 3D point to re-acquire the target"
+                );
+            }
+            None => {}
+        }
+        pixel
+    }
+
+    /// The clicked target in `frame`: a new tracker at its start point, or the running one
+    /// moved on. Nothing while there is nothing to start from (the servo holds).
+    fn track(&mut self, goal: &TaskGoal, frame: &InpaintedFrame) -> Option<PixelTarget> {
+        let h = frame.header;
+        let n = h.pixels();
+        let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
+        let mask = &frame.mask[..n];
+        let depth = Some(Depth {
+            depth: &frame.depth[..n],
+            scale_m: h.depth_scale_m,
+            camera: Pinhole::from_header(&h),
+        });
+        let mut scene = (0, false);
+        let (target, inliers, lost, occluded) = match self.tracker.as_mut() {
+            None => {
+                let click = self.start_point(goal, &h)?;
+                self.tracker = Some(PointTracker::new(
+                    gray,
+                    click,
+                    self.params,
+                    goal.goal_id,
+                    Some(mask),
+                    depth,
+                ));
+                (click, self.params.points as u32 + 1, false, false)
+            }
+            Some(t) => {
+                let u = t.update(gray, Some(mask), depth);
+                scene = (u.scene_inliers, u.from_scene_motion);
+                (u.target, u.inliers as u32, u.lost, u.occluded)
+            }
+        };
+        tracing::debug!(
+            seq = h.sequence,
+            u = target[0],
+            v = target[1],
+            inliers,
+            lost,
+            occluded,
+            scene_inliers = scene.0,
+            from_scene_motion = scene.1,
+            "track"
+        );
+        let status = if lost {
+            TargetStatus::Lost
+        } else if occluded {
+            TargetStatus::Occluded
+        } else {
+            TargetStatus::Valid
+        };
+        let mut trace = h.trace;
+        trace.localized_ns = monotonic_ns();
+        Some(PixelTarget {
+            frame_sequence: h.sequence,
+            capture_ns: h.capture_ns,
+            goal_id: goal.goal_id,
+            u: target[0] as f64,
+            v: target[1] as f64,
+            score: 1.0,
+            source: PixelSource::Tracker.code(),
+            status: status.code(),
+            inliers,
+            trace,
+            ..PixelTarget::default()
+        })
+    }
+}
+
+/// A detector's answer for one frame: the chosen detection, or lost.
+fn detection_target(
+    header: &FrameHeader,
+    goal: &TaskGoal,
+    target: Option<Detection>,
+    count: usize,
+) -> PixelTarget {
+    let mut trace = header.trace;
+    trace.localized_ns = monotonic_ns();
+    let mut p = PixelTarget {
+        frame_sequence: header.sequence,
+        capture_ns: header.capture_ns,
+        goal_id: goal.goal_id,
+        source: PixelSource::Detector.code(),
+        inliers: count as u32,
+        trace,
+        ..PixelTarget::default()
+    };
+    match target {
+        Some(d) => {
+            p.u = d.point[0] as f64;
+            p.v = d.point[1] as f64;
+            p.score = d.score;
+            p.bbox = d.bbox;
+            p.status = TargetStatus::Valid.code();
+        }
+        None => {
+            p.u = f64::NAN;
+            p.v = f64::NAN;
+            p.status = TargetStatus::Lost.code();
+        }
+    }
+    p
+}
+
+/// Why the perception stage stopped.
+#[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
+pub enum PerceptionError {
+    /// The stage runtime failed.
+    #[error(transparent)]
+    Stage(#[from] StageError),
+    /// The detector failed on a frame.
+    #[error(transparent)]
+    Detect(#[from] DetectError),
+}
+
+/// What wakes perception.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PerceptionInput {
+    /// `inpainter/frame`.
+    Frame,
+    /// `task/goal`.
+    Goal,
+    /// `camera/rgbd`, for a detector that reads the raw frame.
+    RawFrame,
+}
+
+/// [`PerceptionNode`] on its ports.
+pub struct PerceptionStage {
+    node: PerceptionNode,
+    frames: Input<InpaintedFrame>,
+    raw_frames: Option<Input<RgbdFrame>>,
+    goals: Input<TaskGoal>,
+    lifted: Input<PointTarget>,
+    states: Input<RobotState>,
+    pixels: Output<PixelTarget>,
+    dropped: u64,
+}
+
+impl PerceptionStage {
+    /// Opens perception's ports on `stage`: the inpainter's frames and goals wake it, and the
+    /// camera's frames when the detector reads them.
+    pub fn open(
+        stage: &Stage,
+        node: PerceptionNode,
+    ) -> Result<(Self, Wakes<PerceptionInput, Never>), StageError> {
+        let names = stage.names();
+        let raw_frames = match node.detector_source() {
+            FrameSource::Raw => Some(stage.input(&names.camera_rgbd())?),
+            FrameSource::Inpainted => None,
+        };
+        let this = Self {
+            node,
+            frames: stage.input(&names.inpainter_frame())?,
+            raw_frames,
+            goals: stage.input(&names.task_goal())?,
+            lifted: stage.input(&names.lifter_point())?,
+            states: stage.input(&names.robot_state())?,
+            pixels: stage.output(&names.perception_pixel())?,
+            dropped: 0,
+        };
+        let mut wakes = Wakes::new()
+            .on(&this.frames, PerceptionInput::Frame)
+            .on(&this.goals, PerceptionInput::Goal);
+        if let Some(raw) = &this.raw_frames {
+            wakes = wakes.on(raw, PerceptionInput::RawFrame);
+        }
+        Ok((this, wakes))
+    }
+
+    fn publish(&mut self, target: Option<PixelTarget>) -> Result<Handled, StageError> {
+        Ok(match target {
+            Some(p) => {
+                self.pixels.send(&p)?;
+                Handled::one(p.frame_sequence)
+            }
+            None => Handled::Idle,
+        })
+    }
+}
+
+impl svm_stage::Node for PerceptionStage {
+    type Input = PerceptionInput;
+    type Tick = Never;
+    type Error = PerceptionError;
+
+    fn on_input(&mut self, input: PerceptionInput) -> Result<Handled, PerceptionError> {
+        // Goals are read on every wake, not only on their own notification: a restarted or
+        // swapped-in instance gets the current goal from the topic's history, which iceoryx2
+        // delivers without a notification.
+        if let Some(g) = self.goals.latest()? {
+            self.node.on_goal(&g);
+        }
+        // Without a goal nothing is read: frames, states and the lifter's points stay queued
+        // until one comes. A restarted tracker may see its first frames before the goal's
+        // history arrives, and the lifter's last point — the one it re-acquires from, sent
+        // once, as history — must still be there then.
+        if self.node.goal().is_none() {
+            return Ok(Handled::Idle);
+        }
+        match input {
+            PerceptionInput::Goal => Ok(Handled::Idle),
+            PerceptionInput::Frame => {
+                let Some(frame) = self.frames.latest()? else {
+                    return Ok(Handled::Idle);
+                };
+                self.states.drain(|s| self.node.on_state(s))?;
+                self.lifted.drain(|p| self.node.on_lifted(p))?;
+                let target = self.node.on_frame(&frame)?;
+                if target.is_some() {
+                    self.dropped = self.frames.skipped();
+                }
+                Ok(self.publish(target)?)
+            }
+            PerceptionInput::RawFrame => {
+                let Some(raw) = &self.raw_frames else {
+                    return Ok(Handled::Idle);
+                };
+                let Some(frame) = raw.latest()? else {
+                    return Ok(Handled::Idle);
+                };
+                let target = self.node.on_raw_frame(&frame)?;
+                if target.is_some() {
+                    self.dropped = raw.skipped();
+                }
+                Ok(self.publish(target)?)
+            }
+        }
+    }
+
+    fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+    use shm_types::Text64;
+
+    const W: u32 = 320;
+    const H: u32 = 240;
+    const SECOND: u64 = 1_000_000_000;
+
+    fn node() -> PerceptionNode {
+        let kinematics = StretchKinematics::load_default().expect("the shipped URDF");
+        PerceptionNode::new(None, TrackerParams::default(), kinematics)
+    }
+
+    fn frame(sequence: u64, capture_ns: u64) -> Box<InpaintedFrame> {
+        let mut f: Box<InpaintedFrame> = bytemuck::zeroed_box();
+        f.header.sequence = sequence;
+        f.header.capture_ns = capture_ns;
+        f.header.width = W;
+        f.header.height = H;
+        f.header.depth_scale_m = 1e-4;
+        f.header.intrinsics = shm_types::Intrinsics {
+            fx: 190.0,
+            fy: 190.0,
+            cx: 159.5,
+            cy: 119.5,
+        };
+        let n = (W * H) as usize;
+        for i in 0..n {
+            let (x, y) = (i % W as usize, i / W as usize);
+            let c = ((x * 7 + y * 13) % 97 * 2 + (x / 9 + y / 7) % 2 * 50) as u8;
+            f.rgb[3 * i..3 * i + 3].copy_from_slice(&[c, c, c]);
+        }
+        f.depth[..n].fill(4000);
+        f
+    }
+
+    fn click_goal(goal_id: u64, stamp_ns: u64, click: [f64; 2], on_frame: u64) -> TaskGoal {
+        TaskGoal {
+            goal_id,
+            stamp_ns,
+            click_u: click[0],
+            click_v: click[1],
+            click_frame_sequence: on_frame,
+            ..TaskGoal::default()
+        }
+    }
+
+    #[test]
+    fn a_fresh_click_starts_the_tracker_at_the_click() {
+        let mut node = node();
+        node.on_goal(&click_goal(1, SECOND, [150.0, 100.0], 10));
+        assert!(
+            node.on_frame(&frame(9, SECOND))
+                .expect("no detector")
+                .is_none(),
+            "a frame before the clicked one is not tracked"
+        );
+        let Some(p) = node.on_frame(&frame(10, SECOND + 1)).expect("no detector") else {
+            panic!("the click starts the track")
+        };
+        assert_eq!((p.u, p.v), (150.0, 100.0));
+        assert_eq!(p.status, TargetStatus::Valid.code());
+        assert_eq!(p.source, PixelSource::Tracker.code());
+        assert_eq!((p.goal_id, p.frame_sequence), (1, 10));
+        assert!(p.trace.localized_ns > 0);
+    }
+
+    #[test]
+    fn a_late_tracker_waits_then_reacquires_from_the_lifters_point() {
+        let mut node = node();
+        // The goal was sent long before this instance's first frame: the click is stale.
+        let goal = click_goal(2, SECOND, [150.0, 100.0], 1);
+        node.on_goal(&goal);
+        let late = 10 * SECOND;
+        assert!(
+            node.on_frame(&frame(50, late))
+                .expect("no detector")
+                .is_none(),
+            "nothing to start from: publish nothing, the servo holds"
+        );
+        // The robot's state at the capture, and the lifter's last point ahead of the camera.
+        let mut state = RobotState {
+            stamp_ns: late - 5_000_000,
+            ..RobotState::default()
+        };
+        state.position[3] = 0.8;
+        node.on_state(&state);
+        state.stamp_ns = late + 5_000_000;
+        node.on_state(&state);
+        let joints = svm_state::joints(&state.position);
+        let odom_from_camera = node
+            .kinematics
+            .odom_from_link(&joints, node.kinematics.links.camera);
+        let in_camera = Point3::new(0.02, -0.01, 0.4);
+        let target = odom_from_camera * in_camera;
+        node.on_lifted(&PointTarget {
+            goal_id: 2,
+            status: TargetStatus::Valid.code(),
+            point_odom: target.coords.into(),
+            ..PointTarget::default()
+        });
+        let f = frame(51, late);
+        let Some(p) = node.on_frame(&f).expect("no detector") else {
+            panic!("re-acquired")
+        };
+        let Some([u, v]) = Pinhole::from_header(&f.header).project(&in_camera) else {
+            panic!("in front of the camera")
+        };
+        assert!(
+            (p.u - u).abs() < 1e-3 && (p.v - v).abs() < 1e-3,
+            "{p:?} vs ({u}, {v})"
+        );
+    }
+
+    #[test]
+    fn a_lifted_point_of_another_goal_is_not_used() {
+        let mut node = node();
+        node.on_goal(&click_goal(3, SECOND, [150.0, 100.0], 1));
+        node.on_lifted(&PointTarget {
+            goal_id: 99,
+            status: TargetStatus::Valid.code(),
+            point_odom: [1.0, 0.0, 0.8],
+            ..PointTarget::default()
+        });
+        assert!(node.last_estimate.is_none());
+    }
+
+    #[test]
+    fn a_label_goal_without_a_detector_is_refused() {
+        let mut node = node();
+        node.on_goal(&TaskGoal {
+            goal_id: 4,
+            stamp_ns: SECOND,
+            label: Text64::new("knob"),
+            ..TaskGoal::default()
+        });
+        assert!(node.goal().is_none(), "refused, the stage keeps running");
+        assert!(node
+            .on_frame(&frame(1, 2 * SECOND))
+            .expect("no detector")
+            .is_none());
+    }
+}

@@ -1,0 +1,207 @@
+//! The command line of `svm`.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// `svm`: operate, evaluate and look at the SVM pipeline.
+#[derive(Parser)]
+#[command(
+    name = "svm",
+    version,
+    about = "Servoing with Vision Models on a Stretch RE2"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Start every stage of a pipeline config as child processes; Ctrl-C or `svm down` stops them.
+    Up {
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Scene of the simulated robot.
+        #[arg(long, default_value = "light-button")]
+        task: String,
+        /// Seed of the scene.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Stop a pipeline started by `svm up` (asks its supervisor over iceoryx2).
+    Down {
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Per stage: name, backend, pid, state, restarts, the supervisor's last event, message
+    /// rate and processing time.
+    Status {
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// One JSON list instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Hot-swap a stage of a running pipeline, make-before-break: the new instance warms up
+    /// on live inputs without publishing, then takes over; if it fails, the old one keeps
+    /// running.
+    Swap {
+        /// camera, inpainter, perception or lifter.
+        stage: String,
+        /// The new backend, e.g. `passthrough` or `tracker:klt`.
+        backend: String,
+        /// `key=value`: the stage's `--key value` (replaced or added), or one of its `files`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        settings: Vec<String>,
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Record an episode: every camera frame (PNG, 16-bit PNG depth) and robot state with
+    /// its stamps and intrinsics, for the camera's `replay` backend.
+    Record {
+        #[command(flatten)]
+        episode: EpisodeArgs,
+        /// The recording folder (the episode picture goes there too).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// One episode end to end; prints a JSON result and writes a picture of the episode.
+    Run {
+        #[command(flatten)]
+        episode: EpisodeArgs,
+        /// Where the episode's picture goes.
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+    },
+    /// Tasks × methods × N seeded episodes through the real pipeline: the paper's Table I in
+    /// table.md and on stdout, results.json (one entry per episode), a picture of every failed
+    /// episode in pictures/.
+    Eval(EvalArgs),
+    /// Look at the simulated world.
+    #[command(subcommand)]
+    Sim(SimCommand),
+    /// Benchmarks that print numbers and ratios (`svm bench --help`; run by `svm-bench`).
+    #[command(disable_help_flag = true)]
+    Bench {
+        /// The benchmark and its options, handed to `svm-bench`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+}
+
+/// What one episode runs (`svm run`, `svm record`).
+#[derive(clap::Args)]
+pub struct EpisodeArgs {
+    /// Pipeline config (TOML); default: config/sim.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Task family.
+    #[arg(long)]
+    pub task: String,
+    /// Scene seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// svm, svm-no-inpaint or open-loop.
+    #[arg(long, default_value = "svm")]
+    pub method: String,
+    /// Scene-distribution spec (TOML).
+    #[arg(long)]
+    pub scenes: Option<PathBuf>,
+    /// The episode's time limit (s).
+    #[arg(long, default_value_t = 90.0)]
+    pub timeout_s: f64,
+    /// Forward the stages' and the supervisor's logs to stderr.
+    #[arg(long)]
+    pub verbose: bool,
+    /// Inject a fault during the servo phase (repeatable): kill:STAGE@SECONDS (SIGKILL),
+    /// hang:STAGE@SECONDS (SIGSTOP) or swap:STAGE=BACKEND[,key=value…]@SECONDS, seconds after
+    /// the servo phase began. The result's `faults` and `safety` say what followed.
+    #[arg(long = "fault", value_name = "FAULT")]
+    pub faults: Vec<svm_eval::Fault>,
+}
+
+/// What `svm eval` runs.
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// Pipeline config (TOML); default: config/sim.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Comma-separated families, or `all`.
+    #[arg(long, default_value = "all")]
+    pub tasks: String,
+    /// Comma-separated methods (svm, svm-no-inpaint, open-loop), or `all`.
+    #[arg(long, default_value = "all")]
+    pub methods: String,
+    /// Episodes per task and method.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: u64,
+    /// Episode i of every cell uses seed S + i.
+    #[arg(long, default_value_t = 100)]
+    pub seed: u64,
+    /// Scene-distribution spec (TOML) for held-out distributions.
+    #[arg(long)]
+    pub scenes: Option<PathBuf>,
+    /// Each episode's time limit (s).
+    #[arg(long, default_value_t = 90.0)]
+    pub timeout_s: f64,
+    /// Where table.md, results.json and pictures/ go.
+    #[arg(long, default_value = "out/eval")]
+    pub out: PathBuf,
+}
+
+#[derive(Subcommand)]
+pub enum SimCommand {
+    /// Render the wrist camera of a scene: rgb.png, depth.png (16-bit), mask.png, meta.json.
+    Render {
+        /// Task family (knob-cabinet, knob-drawer, handle-cabinet, light-button, book-push,
+        /// toggle-switch) or `all` for one sub-folder per family plus overview.png.
+        #[arg(long)]
+        task: String,
+        /// Scene seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Joint values as JSON (inline, or a file path): URDF joint names, `wrist_extension`,
+        /// `base_x`, `base_y`, `base_theta`. Joints not given keep the family's start pose.
+        #[arg(long)]
+        joints: Option<String>,
+        /// Scene-distribution spec (TOML); default: the shipped config/scenes/default.toml.
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// The output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Labelled detector training images of all six families from varied viewpoints, rendered
+    /// without the gripper: images/*.png, labels/*.txt (YOLO), classes.txt, index.json.
+    Dataset {
+        /// Number of images (the families take turns).
+        #[arg(long, default_value_t = 2000)]
+        n: usize,
+        /// First scene seed; the default keeps training scenes apart from evaluation seeds.
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+        /// Labels to box, comma-separated, in class-id order.
+        #[arg(long, default_value = "knob,handle")]
+        classes: String,
+        /// Scene-distribution spec (TOML).
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// The output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Forward kinematics of any URDF link: prints {"frame", "base_from_frame"}.
+    Fk {
+        /// URDF joint names to values as JSON (inline or a file path); missing joints are 0.
+        #[arg(long, default_value = "{}")]
+        joints: String,
+        /// URDF link name, e.g. gripper_camera_color_optical_frame.
+        #[arg(long)]
+        frame: String,
+    },
+}

@@ -1,0 +1,86 @@
+//! `svm run`, `svm record`, `svm eval`: episodes through the real pipeline, judged from
+//! simulator truth.
+
+use std::path::PathBuf;
+
+use anyhow::{anyhow, bail, Result};
+use shm_types::TaskFamily;
+use svm_eval::table::EvalOptions;
+use svm_eval::{run_episode, EpisodeOptions, Method};
+use svm_sim::SceneSpec;
+use svm_supervisor::StageLogs;
+
+use crate::cli::{EpisodeArgs, EvalArgs};
+use crate::operate::pipeline_config;
+
+/// `svm run` (and `svm record`, which records into `record`).
+pub fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()> {
+    let (config, _) = pipeline_config(episode.config)?;
+    let options = EpisodeOptions {
+        config,
+        scenes: episode.scenes,
+        task: episode.task.parse()?,
+        seed: episode.seed,
+        method: episode.method.parse().map_err(|e: String| anyhow!(e))?,
+        out,
+        timeout_s: episode.timeout_s,
+        log_stages: if episode.verbose {
+            StageLogs::Forward
+        } else {
+            StageLogs::Quiet
+        },
+        faults: episode.faults,
+        record,
+        telemetry: false,
+    };
+    let result = run_episode(&options)?;
+    println!("{}", serde_json::to_string_pretty(&result)?);
+    eprintln!("picture: {}", result.picture.display());
+    Ok(())
+}
+
+/// `all`, or a comma-separated list of names.
+fn list<T>(text: &str, all: &[T]) -> Result<Vec<T>>
+where
+    T: std::str::FromStr + Clone,
+    T::Err: std::fmt::Display,
+{
+    if text == "all" {
+        return Ok(all.to_vec());
+    }
+    text.split(',')
+        .map(|t| t.trim().parse::<T>().map_err(|e| anyhow!("{e}")))
+        .collect()
+}
+
+/// `svm eval`: Table I.
+pub fn eval(args: EvalArgs) -> Result<()> {
+    let tasks = list::<TaskFamily>(&args.tasks, &TaskFamily::ALL)?;
+    let methods = list::<Method>(&args.methods, &Method::ALL)?;
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (config, _) = pipeline_config(args.config)?;
+    if let Some(p) = &args.scenes {
+        SceneSpec::load(p)?;
+    }
+    let opts = EvalOptions {
+        config,
+        scenes: args.scenes,
+        tasks,
+        methods,
+        episodes: args.episodes,
+        seed: args.seed,
+        out: args.out.clone(),
+        timeout_s: args.timeout_s,
+    };
+    let report = svm_eval::table::run(&opts)?;
+    svm_eval::table::write(&report, &args.out)?;
+    print!("{}", svm_eval::table::markdown(&report));
+    println!(
+        "wrote {} and {}",
+        args.out.join("table.md").display(),
+        args.out.join("results.json").display()
+    );
+    Ok(())
+}
