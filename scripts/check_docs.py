@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
-"""Checks the repository's Markdown: every link stays inside the repository and resolves
-(files, folders and `#anchors` of Markdown headings), nothing links to the web, and the
+"""Checks the repository's Markdown: every link stays inside the repository — it resolves
+(files, folders and `#anchors` of Markdown headings) and never climbs out of its own folder
+with `..` — nothing links to the web, and the
 README stays a front door (at most 200 lines). Run by scripts/test.sh; prints one line per
 problem and exits non-zero if there is any."""
 
@@ -50,6 +51,9 @@ def check(path: Path) -> list[str]:
             problems.append(f"{rel}: `{target}` leaves the repository (a web link)")
             continue
         file_part, _, anchor = target.partition("#")
+        if ".." in Path(file_part).parts:
+            problems.append(f"{rel}: `{target}` climbs out of its folder (name the file in code instead)")
+            continue
         resolved = (path.parent / file_part).resolve() if file_part else path
         if ROOT != resolved and ROOT not in resolved.parents:
             problems.append(f"{rel}: `{target}` leaves the repository")

@@ -8,16 +8,15 @@
 //! Also the detector's inference time per frame.
 
 use std::path::Path;
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
 use svm_inpainter::mask::{GripperMask, MaskConfig};
 use svm_inpainter::reproject::{KeptFrame, Reprojector};
-use svm_kinematics::{StretchJoints, StretchKinematics};
+use svm_kinematics::StretchJoints;
 use svm_perception::detector::{masked_fraction, select_target, Detector};
-use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World};
+use svm_sim::{Frame, SceneSpec, TaskFamily, World};
 
 /// What to measure.
 pub struct DetectorBenchOptions<'a> {
@@ -202,12 +201,8 @@ fn contains(bbox: [f32; 4], [u, v]: [f64; 2]) -> bool {
 /// Runs the benchmark.
 pub fn run(opts: &DetectorBenchOptions<'_>) -> Result<DetectorBench> {
     let mut detector = Detector::load(opts.detector)?;
-    let spec = match opts.scenes {
-        Some(p) => SceneSpec::load(p)?,
-        None => SceneSpec::default_spec()?,
-    };
-    let kinematics = Arc::new(StretchKinematics::load_default()?);
-    let gripper = Arc::new(GripperModel::load(&kinematics)?);
+    let spec = SceneSpec::load_or_default(opts.scenes)?;
+    let (kinematics, gripper) = svm_sim::shipped_robot()?;
     let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
     let masks = GripperMask::new(&MaskConfig::default(), w, h);
     let mut raw = Frame::new(

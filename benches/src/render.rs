@@ -2,15 +2,13 @@
 //! against the 33.3 ms budget of a 30 fps camera.
 
 use std::path::Path;
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use shm_types::TaskFamily;
 use svm_eval::stats::percentile;
-use svm_kinematics::StretchKinematics;
-use svm_sim::{Frame, GripperModel, SceneSpec, World};
+use svm_sim::{Frame, SceneSpec, World};
 
 /// The frame budget of a 30 fps camera (ms).
 pub const BUDGET_MS: f64 = 1000.0 / 30.0;
@@ -39,8 +37,7 @@ pub fn run(frames: usize, seed: u64, out: Option<&Path>) -> Result<Vec<RenderRow
         bail!("--frames must be at least 1");
     }
     let spec = SceneSpec::default_spec()?;
-    let kinematics = Arc::new(StretchKinematics::load_default()?);
-    let gripper = Arc::new(GripperModel::load(&kinematics)?);
+    let (kinematics, gripper) = svm_sim::shipped_robot()?;
     println!(
         "wrist camera render, {}x{}, {} rayon threads, {frames} frames per family",
         spec.camera.width,

@@ -124,8 +124,8 @@ impl SceneReset {
 struct Sheet {
     snapshots: Vec<Snapshot>,
     last: Instant,
-    /// The newest inpainted frame of this episode: sequence, RGB and mask.
-    latest_inpainted: Option<(u64, Vec<u8>, Vec<u8>)>,
+    /// The newest inpainted frame of this episode: RGB and mask.
+    latest_inpainted: Option<(Vec<u8>, Vec<u8>)>,
 }
 
 /// What the goal asks for.
@@ -330,11 +330,7 @@ impl<'a> EpisodeObserver<'a> {
         }
         self.scene.inpainter_caught_up = true;
         let n = f.header.pixels();
-        self.sheet.latest_inpainted = Some((
-            f.header.sequence,
-            f.rgb[..3 * n].to_vec(),
-            f.mask[..n].to_vec(),
-        ));
+        self.sheet.latest_inpainted = Some((f.rgb[..3 * n].to_vec(), f.mask[..n].to_vec()));
     }
 
     /// A camera frame of this episode: recorded, the detector's newest box judged, the goal
@@ -437,10 +433,7 @@ impl<'a> EpisodeObserver<'a> {
             Interaction::Push => self.world.push_tip_for_true_joints(joints),
             Interaction::Grasp => self.world.grasp_center_for_true_joints(joints),
         };
-        let (inpainted, mask) = match &self.sheet.latest_inpainted {
-            Some((_, rgb, mask)) => (Some(rgb.clone()), Some(mask.clone())),
-            None => (None, None),
-        };
+        let (inpainted, mask) = self.sheet.latest_inpainted.clone().unzip();
         self.sheet.snapshots.push(Snapshot {
             t_s: self.started.elapsed().as_secs_f64(),
             width: h.width,

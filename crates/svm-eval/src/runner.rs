@@ -107,12 +107,8 @@ impl EpisodeRunner {
     /// runs.
     pub fn start(options: &RunnerOptions) -> Result<Self> {
         let config = PipelineConfig::load(&options.config)?;
-        let spec = match &options.scenes {
-            Some(p) => SceneSpec::load(p)?,
-            None => SceneSpec::default_spec()?,
-        };
-        let kinematics = Arc::new(StretchKinematics::load_default()?);
-        let gripper = Arc::new(GripperModel::load(&kinematics)?);
+        let spec = SceneSpec::load_or_default(options.scenes.as_deref())?;
+        let (kinematics, gripper) = svm_sim::shipped_robot()?;
         // A private prefix and domain per runner: runs never see each other, and cleaning up
         // never touches another pipeline.
         let tag = format!(

@@ -22,4 +22,6 @@ pub use robot::{Imperfections, SimRobot, VelocityCommand};
 pub use scene::{Interaction, Scene, TargetTruth, TaskFamily, UnknownFamily};
 pub use spec::{LoadSpecError, SceneSpec};
 pub use svm_camera_model::Pinhole;
-pub use world::{Contact, GripperModel, Judgement, World, WorldError};
+pub use world::{
+    shipped_robot, Contact, GripperModel, Judgement, LoadRobotError, World, WorldError,
+};

@@ -249,6 +249,14 @@ impl SceneSpec {
         Self::from_toml_str(DEFAULT_SPEC_TOML, Path::new("config/scenes/default.toml"))
     }
 
+    /// The spec at `path` (`--scenes FILE`), or the shipped default.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, LoadSpecError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Self::default_spec(),
+        }
+    }
+
     /// Loads and validates a spec file.
     pub fn load(path: &Path) -> Result<Self, LoadSpecError> {
         let text = std::fs::read_to_string(path).map_err(|source| LoadSpecError::Read {

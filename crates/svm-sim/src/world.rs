@@ -143,6 +143,24 @@ fn load_stl(path: &std::path::Path) -> Result<Vec<stl_io::Triangle>, LoadMeshErr
     })
 }
 
+/// Why the shipped robot model could not be loaded.
+#[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
+pub enum LoadRobotError {
+    #[error(transparent)]
+    Kinematics(#[from] svm_kinematics::LoadStretchError),
+    #[error(transparent)]
+    Gripper(#[from] LoadMeshError),
+}
+
+/// The shipped Stretch: its kinematics from the URDF and the gripper's meshes, shared by every
+/// world an episode or a stage builds.
+pub fn shipped_robot() -> Result<(Arc<StretchKinematics>, Arc<GripperModel>), LoadRobotError> {
+    let kinematics = Arc::new(StretchKinematics::load_default()?);
+    let gripper = Arc::new(GripperModel::load(&kinematics)?);
+    Ok((kinematics, gripper))
+}
+
 impl GripperModel {
     /// Loads the gripper meshes named by the URDF's visuals.
     pub fn load(kinematics: &StretchKinematics) -> Result<Self, LoadMeshError> {

@@ -216,8 +216,9 @@ impl Stage {
         let control_guard = waitset
             .attach_notification(&*control)
             .map_err(attach_error)?;
-        // A command sent before the WaitSet existed (history 1) is applied now.
-        crate::stage::apply_control(&self.control, &self.active, &self.config.stage)?;
+        // A command sent before the WaitSet existed (history 1) is applied now, and the first
+        // heartbeat goes out.
+        self.on_control()?;
         self.heartbeat()?;
 
         let mut stopped = false;

@@ -18,50 +18,21 @@ use crate::{clean_dead_nodes, iceoryx_config, StageConfig, StageError, StartMode
 
 /// A running stage: node, names, heartbeat, the supervisor's control input.
 pub struct Stage {
-    pub(crate) config: StageConfig,
+    config: StageConfig,
     iceoryx: Config,
     node: Node<ipc::Service>,
     names: ServiceNames,
     health: Output<StageHealth>,
-    pub(crate) control: Input<StageControl>,
+    control: Input<StageControl>,
     /// False in standby; every output of this stage reads it.
-    pub(crate) active: Rc<Cell<bool>>,
+    active: Rc<Cell<bool>>,
     /// Every publisher of the stage. iceoryx2 delivers a topic's history to a new subscriber
     /// only when the publisher next sends or updates its connections; a restarted stage must
     /// get the last goal or target even when nothing new is sent, so each heartbeat updates
     /// them all.
-    pub(crate) publishers: RefCell<Vec<Rc<dyn UpdateConnections>>>,
+    publishers: RefCell<Vec<Rc<dyn UpdateConnections>>>,
     /// Processing statistics of the heartbeat; the runtime records every handler's time.
     pub(crate) stats: HealthStats,
-}
-
-/// Applies the supervisor's commands for this instance; true when the mode changed.
-pub(crate) fn apply_control(
-    control: &Input<StageControl>,
-    active: &Cell<bool>,
-    stage: &str,
-) -> Result<bool, StageError> {
-    let pid = std::process::id();
-    let before = active.get();
-    control.drain(|c| {
-        if c.pid != pid {
-            return;
-        }
-        match StageCommand::try_from(c.command) {
-            Ok(StageCommand::Activate) => active.set(true),
-            Ok(StageCommand::Standby) => active.set(false),
-            Err(e) => tracing::warn!(stage, "control command ignored: {e}"),
-        }
-    })?;
-    let changed = active.get() != before;
-    if changed {
-        if active.get() {
-            tracing::info!(stage, "activated: publishing");
-        } else {
-            tracing::info!(stage, "standby: publishing nothing");
-        }
-    }
-    Ok(changed)
 }
 
 impl Stage {
@@ -212,23 +183,57 @@ impl Stage {
         })
     }
 
-    /// Publishes one heartbeat now.
+    /// Publishes one heartbeat now: what the statistics say, and the mode (standby shows as
+    /// such).
     pub fn heartbeat(&mut self) -> Result<(), StageError> {
-        publish_heartbeat(
-            &mut self.health,
-            &self.stats,
-            &self.config,
-            self.active.get(),
-        )
+        let (p50, p99) = self.stats.percentiles();
+        let state = if self.active.get() {
+            StageState::Running
+        } else {
+            StageState::Standby
+        };
+        let (stats, config) = (&self.stats, &self.config);
+        self.health.publish(|h| {
+            h.stamp_ns = monotonic_ns();
+            h.stage = Text64::new(&config.stage);
+            h.backend = Text64::new(&config.backend);
+            h.pid = std::process::id();
+            h.state = state.code();
+            h.last_sequence = stats.last_sequence;
+            h.processed = stats.processed;
+            h.dropped = stats.dropped;
+            h.processing_p50_us = p50;
+            h.processing_p99_us = p99;
+            h.wakes = stats.wakes;
+        })
     }
 
-    /// Applies the supervisor's pending commands; on a change of mode the heartbeat that
-    /// shows it goes out at once (the supervisor waits for it).
+    /// Applies the supervisor's pending commands for this instance (addressed by pid); on a
+    /// change of mode the heartbeat that shows it goes out at once (the supervisor waits for
+    /// it).
     pub(crate) fn on_control(&mut self) -> Result<(), StageError> {
-        if apply_control(&self.control, &self.active, &self.config.stage)? {
-            self.heartbeat()?;
+        let pid = std::process::id();
+        let (active, stage) = (&self.active, self.config.stage.as_str());
+        let before = active.get();
+        self.control.drain(|c| {
+            if c.pid != pid {
+                return;
+            }
+            match StageCommand::try_from(c.command) {
+                Ok(StageCommand::Activate) => active.set(true),
+                Ok(StageCommand::Standby) => active.set(false),
+                Err(e) => tracing::warn!(stage, "control command ignored: {e}"),
+            }
+        })?;
+        if active.get() == before {
+            return Ok(());
         }
-        Ok(())
+        if active.get() {
+            tracing::info!(stage, "activated: publishing");
+        } else {
+            tracing::info!(stage, "standby: publishing nothing");
+        }
+        self.heartbeat()
     }
 
     /// The control input's listener, which the run loop waits on.
@@ -244,32 +249,4 @@ impl Stage {
         }
         self.heartbeat()
     }
-}
-
-/// Sends one heartbeat: what the statistics say, and the mode (standby shows as such).
-pub(crate) fn publish_heartbeat(
-    health: &mut Output<StageHealth>,
-    stats: &HealthStats,
-    config: &StageConfig,
-    active: bool,
-) -> Result<(), StageError> {
-    let (p50, p99) = stats.percentiles();
-    let state = if active {
-        StageState::Running
-    } else {
-        StageState::Standby
-    };
-    health.publish(|h| {
-        h.stamp_ns = monotonic_ns();
-        h.stage = Text64::new(&config.stage);
-        h.backend = Text64::new(&config.backend);
-        h.pid = std::process::id();
-        h.state = state.code();
-        h.last_sequence = stats.last_sequence;
-        h.processed = stats.processed;
-        h.dropped = stats.dropped;
-        h.processing_p50_us = p50;
-        h.processing_p99_us = p99;
-        h.wakes = stats.wakes;
-    })
 }

@@ -2,15 +2,13 @@
 //! `replay` (a recorded episode, see `svm record`).
 
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use svm_camera::node::{ReplayStage, SimCameraStage};
 use svm_camera::SimCamera;
-use svm_kinematics::StretchKinematics;
-use svm_sim::{GripperModel, SceneSpec};
+use svm_sim::SceneSpec;
 use svm_stage::{Stage, StageArgs};
 
 #[derive(Parser)]
@@ -43,16 +41,12 @@ fn run(args: Args) -> Result<()> {
     let config = args.stage.config("camera", &args.backend);
     match args.backend.as_str() {
         "sim" => {
-            let spec = match &args.scenes {
-                Some(p) => SceneSpec::load(p)?,
-                None => SceneSpec::default_spec()?,
-            };
+            let spec = SceneSpec::load_or_default(args.scenes.as_deref())?;
             let fps = args.fps.unwrap_or(spec.camera.fps);
             if !(fps > 0.0 && fps <= 60.0) {
                 bail!("--fps {fps} must lie in (0, 60]");
             }
-            let kinematics = Arc::new(StretchKinematics::load_default()?);
-            let gripper = Arc::new(GripperModel::load(&kinematics)?);
+            let (kinematics, gripper) = svm_sim::shipped_robot()?;
             let camera = SimCamera::new(spec, kinematics, gripper);
             let mut stage = Stage::start(config).context("camera stage")?;
             let period = Duration::from_secs_f64(1.0 / fps);

@@ -7,7 +7,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use shm_types::TaskFamily;
-use svm_robot::node::{load_spec, SimRobotNode, SimRobotStage};
+use svm_robot::node::{SimRobotNode, SimRobotStage};
+use svm_sim::SceneSpec;
 use svm_stage::{Stage, StageArgs};
 
 #[derive(Parser)]
@@ -44,7 +45,7 @@ fn run(args: Args) -> Result<()> {
         bail!("--rate-hz {} must lie in [100, 1000]", args.rate_hz);
     }
     let family: TaskFamily = args.task.parse()?;
-    let spec = load_spec(args.scenes.as_deref())?;
+    let spec = SceneSpec::load_or_default(args.scenes.as_deref())?;
     let node = SimRobotNode::new(spec, family, args.seed, args.rate_hz)?;
     let mut stage =
         Stage::start(args.stage.config("robot", &args.backend)).context("robot stage")?;

@@ -2,7 +2,6 @@
 //! deadline, a `sim/reset` starts the next episode's scene, and every control period steps
 //! the simulated Stretch and reports its state (and, for the sim camera, its truth).
 
-use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -42,8 +41,7 @@ impl SimRobotNode {
         seed: u64,
         rate_hz: f64,
     ) -> Result<Self, RobotStartError> {
-        let kinematics = Arc::new(StretchKinematics::load_default()?);
-        let gripper = Arc::new(GripperModel::load(&kinematics)?);
+        let (kinematics, gripper) = svm_sim::shipped_robot()?;
         let world = World::new(&spec, family, seed, kinematics.clone(), gripper.clone())?;
         tracing::info!(scene = %world.scene.id, pid = std::process::id(), "robot sim running");
         Ok(Self {
@@ -125,12 +123,9 @@ impl SimRobotNode {
 #[derive(Debug, thiserror::Error)]
 #[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum RobotStartError {
-    /// The URDF could not be loaded.
+    /// The URDF or the gripper meshes could not be loaded.
     #[error(transparent)]
-    Kinematics(#[from] svm_kinematics::LoadStretchError),
-    /// The gripper meshes could not be loaded.
-    #[error(transparent)]
-    Gripper(#[from] svm_sim::world::LoadMeshError),
+    Robot(#[from] svm_sim::LoadRobotError),
     /// The start scene could not be built.
     #[error(transparent)]
     World(#[from] WorldError),
@@ -206,14 +201,6 @@ impl svm_stage::Node for SimRobotStage {
         self.states.send(&tick.state)?;
         self.truth.send(&tick.truth)?;
         Ok(Handled::one(tick.state.sequence))
-    }
-}
-
-/// The scene spec of `--scenes`, or the shipped default.
-pub fn load_spec(path: Option<&Path>) -> Result<SceneSpec, svm_sim::LoadSpecError> {
-    match path {
-        Some(p) => SceneSpec::load(p),
-        None => SceneSpec::default_spec(),
     }
 }
 

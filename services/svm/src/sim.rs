@@ -3,26 +3,12 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use shm_types::TaskFamily;
 use svm_kinematics::StretchKinematics;
 use svm_sim::export;
-use svm_sim::{Frame, GripperModel, SceneSpec, World};
-
-fn load_spec(path: Option<&Path>) -> Result<SceneSpec> {
-    Ok(match path {
-        Some(p) => SceneSpec::load(p)?,
-        None => SceneSpec::default_spec()?,
-    })
-}
-
-fn load_robot() -> Result<(Arc<StretchKinematics>, Arc<GripperModel>)> {
-    let kinematics = Arc::new(StretchKinematics::load_default()?);
-    let gripper = Arc::new(GripperModel::load(&kinematics)?);
-    Ok((kinematics, gripper))
-}
+use svm_sim::{Frame, SceneSpec, World};
 
 /// Parses `--joints`: inline JSON if it starts with `{`, else a JSON file.
 fn parse_joints(arg: &str) -> Result<BTreeMap<String, f64>> {
@@ -51,9 +37,9 @@ pub fn render(
     out: &Path,
 ) -> Result<()> {
     let families = families(task)?;
-    let spec = load_spec(scenes)?;
+    let spec = SceneSpec::load_or_default(scenes)?;
     let joint_values = joints.map(parse_joints).transpose()?;
-    let (kinematics, gripper) = load_robot()?;
+    let (kinematics, gripper) = svm_sim::shipped_robot()?;
     let mut tiles = Vec::new();
     for family in &families {
         let mut world = World::new(&spec, *family, seed, kinematics.clone(), gripper.clone())?;
@@ -109,8 +95,8 @@ pub fn dataset(
     if classes.is_empty() || images == 0 {
         bail!("--classes needs at least one label and --n at least one image");
     }
-    let spec = load_spec(scenes)?;
-    let (kinematics, gripper) = load_robot()?;
+    let spec = SceneSpec::load_or_default(scenes)?;
+    let (kinematics, gripper) = svm_sim::shipped_robot()?;
     let opts = svm_sim::dataset::DatasetOptions {
         images,
         seed,
