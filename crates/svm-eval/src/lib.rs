@@ -7,6 +7,7 @@
 //! Only this crate (and the simulator's stages) read simulator truth; the pipeline's stages
 //! never do.
 
+pub mod budget;
 pub mod faults;
 pub mod observer;
 pub mod picture;

@@ -301,6 +301,37 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
     })
 }
 
+/// Successes and trials of some entries.
+pub fn tally<'a>(entries: impl Iterator<Item = &'a EvalEntry>) -> (usize, usize) {
+    entries.fold((0, 0), |(ok, n), e| (ok + usize::from(e.success), n + 1))
+}
+
+/// `a/b (p %, 95 % CI lo–hi %)`, the Wilson score interval.
+pub fn rate_with_interval(successes: usize, trials: usize) -> String {
+    let (lo, hi) = crate::stats::wilson_95(successes, trials);
+    let pct = 100.0 * successes as f64 / trials.max(1) as f64;
+    format!(
+        "{successes}/{trials} ({pct:.0} %, 95 % CI {:.0}–{:.0} %)",
+        100.0 * lo,
+        100.0 * hi
+    )
+}
+
+/// The median final error (mm) of some entries; NaN when none has one.
+pub fn median_error_mm<'a>(entries: impl Iterator<Item = &'a EvalEntry>) -> f64 {
+    let errors: Vec<f64> = entries.map(|e| 1e3 * e.final_error_m).collect();
+    crate::stats::percentile(&crate::stats::sorted_finite(&errors), 0.5)
+}
+
+/// A millimetre figure for a table, `—` when there is none.
+pub fn format_mm(mm: f64) -> String {
+    if mm.is_finite() {
+        format!("{mm:.1}")
+    } else {
+        "—".into()
+    }
+}
+
 fn clock(s: f64) -> String {
     let s = s.max(0.0).round() as u64;
     format!("{}:{:02}", s / 60, s % 60)
@@ -323,18 +354,39 @@ pub fn markdown(report: &EvalReport) -> String {
         s.push_str(&format!("| {} |", m.paper_name()));
         let mut all = (0, 0);
         for &t in &report.tasks {
-            let cell: Vec<&EvalEntry> = report
-                .entries
-                .iter()
-                .filter(|e| e.task == t && e.method == m)
-                .collect();
-            let ok = cell.iter().filter(|e| e.success).count();
+            let (ok, n) = tally(
+                report
+                    .entries
+                    .iter()
+                    .filter(|e| e.task == t && e.method == m),
+            );
             all.0 += ok;
-            all.1 += cell.len();
-            s.push_str(&format!(" {ok}/{} |", cell.len()));
+            all.1 += n;
+            s.push_str(&format!(" {ok}/{n} |"));
         }
-        let pct = 100.0 * all.0 as f64 / all.1.max(1) as f64;
-        s.push_str(&format!(" **{}/{} ({pct:.0} %)** |\n", all.0, all.1));
+        s.push_str(&format!(" **{}** |\n", rate_with_interval(all.0, all.1)));
+    }
+    s.push_str("\nMedian final error (mm) per cell — the judged contact or grasp centre to the target point:\n\n| method |");
+    for t in &report.tasks {
+        s.push_str(&format!(" {t} |"));
+    }
+    s.push_str("\n|---|");
+    for _ in &report.tasks {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    for &m in &report.methods {
+        s.push_str(&format!("| {} |", m.paper_name()));
+        for &t in &report.tasks {
+            let median = median_error_mm(
+                report
+                    .entries
+                    .iter()
+                    .filter(|e| e.task == t && e.method == m),
+            );
+            s.push_str(&format!(" {} |", format_mm(median)));
+        }
+        s.push('\n');
     }
     s.push_str("\nFailures by cause:\n\n| method | group | cause | count |\n|---|---|---|---|\n");
     let mut any = false;

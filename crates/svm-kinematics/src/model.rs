@@ -280,6 +280,11 @@ impl RobotModel {
         })
     }
 
+    /// How many links the model has (ids are `0..link_count()`).
+    pub fn link_count(&self) -> usize {
+        self.links.len()
+    }
+
     /// The link no joint moves.
     pub fn root(&self) -> LinkId {
         self.root

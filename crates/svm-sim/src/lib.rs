@@ -20,7 +20,7 @@ pub mod world;
 pub use render::{camera_of, Frame, Renderer};
 pub use robot::{Imperfections, SimRobot, VelocityCommand};
 pub use scene::{Interaction, Scene, TargetTruth, TaskFamily, UnknownFamily};
-pub use spec::{LoadSpecError, SceneSpec};
+pub use spec::{ImperfectionOverrides, LoadSpecError, SceneSpec};
 pub use svm_camera_model::Pinhole;
 pub use world::{
     shipped_robot, Contact, GripperModel, Judgement, LoadRobotError, World, WorldError,

@@ -11,7 +11,8 @@ use rayon::prelude::*;
 use svm_camera_model::{Pinhole, PinholeF32};
 
 use crate::geometry::TriangleSoup;
-use crate::material::{hash32, Material};
+use crate::material::{hash32, Material, MaterialKind};
+use crate::robot::{DepthModel, DARK_ALBEDO};
 use crate::spec::CameraSpec;
 
 /// The simulated camera of a scene spec.
@@ -98,6 +99,8 @@ pub struct RenderRequest<'a> {
     pub intrinsics: Pinhole,
     /// The camera's sensor model.
     pub camera: &'a CameraSpec,
+    /// This episode's depth noise, scale bias and material dropout.
+    pub depth: DepthModel,
     /// The true camera pose.
     pub odom_from_camera: Isometry3<f64>,
     /// Scene triangles in odom; `owner` is the solid index.
@@ -227,6 +230,10 @@ impl Renderer {
             .collect();
         let gamma = gamma_table();
         let normal = normal_table();
+        let depth_model = req.depth;
+        let base_dropout = cam.depth_dropout as f32;
+        let metal_dropout = depth_model.metal_dropout as f32;
+        let dark_dropout = depth_model.dark_dropout as f32;
         out.rgb
             .par_chunks_mut(3 * w)
             .zip(out.depth.par_chunks_mut(w))
@@ -238,9 +245,9 @@ impl Renderer {
                 for x in 0..w {
                     let frag = fragments[y * w + x];
                     let pixel = (y * w + x) as u32;
-                    let (color, z) = if frag.tri == u32::MAX {
+                    let (color, z, dropout_p) = if frag.tri == u32::MAX {
                         owner[x] = NO_OWNER;
-                        ([0.02f32, 0.02, 0.02], 0.0f32)
+                        ([0.02f32, 0.02, 0.02], 0.0f32, base_dropout)
                     } else {
                         let tri = &triangles[frag.tri as usize];
                         owner[x] = tri.owner;
@@ -273,6 +280,14 @@ impl Renderer {
                         let half = (light_cam + view).normalize();
                         let specular = ks * n.dot(&half).max(0.0).powi(exponent) * intensity;
                         let shade = ambient + intensity * diffuse;
+                        // Stereo loses more on metal (specular) and dark (textureless) surfaces.
+                        let mut dropout_p = base_dropout;
+                        if material.kind == MaterialKind::Metal {
+                            dropout_p = dropout_p.max(metal_dropout);
+                        }
+                        if (albedo[0] + albedo[1] + albedo[2]) / 3.0 < DARK_ALBEDO {
+                            dropout_p = dropout_p.max(dark_dropout);
+                        }
                         (
                             [
                                 albedo[0] * shade + specular,
@@ -280,6 +295,7 @@ impl Renderer {
                                 albedo[2] * shade + specular,
                             ],
                             frag.z,
+                            dropout_p,
                         )
                     };
                     mask[x] = if owner[x] != NO_OWNER && owner[x] >= ROBOT_OWNER_BASE {
@@ -315,14 +331,15 @@ impl Renderer {
                     depth[x] = 0;
                     let zf = z as f64;
                     if zf >= cam.depth_min_m && zf <= cam.depth_max_m {
-                        let dropout = (hc & 0xffff) as f32 / 65536.0 < cam.depth_dropout as f32;
+                        let dropout = (hc & 0xffff) as f32 / 65536.0 < dropout_p;
                         let edge = !dropout
                             && ((hc >> 16) as f32 / 65536.0) < cam.edge_dropout as f32
                             && is_depth_edge(fragments, x, y, w, h, z);
                         if !dropout && !edge {
                             let sigma =
-                                cam.depth_noise_base_m + cam.depth_noise_quadratic * zf * zf;
-                            let noisy = zf + sigma * normal[((hb >> 12) & 0xfff) as usize] as f64;
+                                depth_model.noise_base_m + depth_model.noise_quadratic * zf * zf;
+                            let noisy = zf * depth_model.scale
+                                + sigma * normal[((hb >> 12) & 0xfff) as usize] as f64;
                             let units = (noisy / cam.depth_scale_m + 0.5).floor();
                             if units >= 1.0 && units <= u16::MAX as f64 {
                                 depth[x] = units as u16;

@@ -13,7 +13,9 @@ use svm_kinematics::{StretchJoints, StretchKinematics};
 
 use crate::geometry::{Role, Shape, Solid};
 use crate::material::{palette, Material, MaterialKind};
-use crate::spec::{ButtonShape, Count, HandleStyle, KnobShape, Orientation, SceneSpec, Span};
+use crate::spec::{
+    ButtonShape, Count, Draw, FamilyStart, HandleStyle, KnobShape, Orientation, SceneSpec, Span,
+};
 
 pub use shm_types::{Interaction, TaskFamily, UnknownFamily};
 
@@ -60,6 +62,155 @@ impl TargetRegion {
     }
 }
 
+/// How far the open SG3's fingertips sweep to either side of the grasp centre as they close
+/// (m): a handle bar anywhere in that sweep ends up between them.
+pub const SG3_SWEEP_HALF_M: f64 = 0.03;
+
+/// How the end of an episode is judged (docs/simulation.md). Each family's rule is built next to
+/// its generator, in the frame of the target's [`TargetRegion`], where its tolerances are
+/// documented.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum SuccessRule {
+    /// A push: the tool axis' hit point on the target object, inside the region (laterally
+    /// and within its depth band).
+    Push,
+    /// A knob: the grasp centre within `0.6 · radius` of the region centre across the
+    /// fingers' closing direction and within `radius` along it, and the fingertips at least
+    /// `tips_behind_m` behind the knob's front face (past its widest part).
+    Knob {
+        /// The knob's radius (half its width for a square knob), m.
+        radius: f64,
+        /// How far behind the front face the fingertips must reach, m.
+        tips_behind_m: f64,
+    },
+    /// A handle: the bar (the region's `u` axis through its centre, within `half_u`) crossed
+    /// by the fingertips' sweep (±[`SG3_SWEEP_HALF_M`] along the closing direction), with the
+    /// fingertips past the bar's back.
+    Handle {
+        /// The bar's radius, m.
+        bar_radius: f64,
+    },
+}
+
+/// The gripper as judged for a grasp: where the grasp centre is, which way the fingers close
+/// and point, and how far the fingertips reach past the centre (all true, odom).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GraspPose {
+    /// `link_grasp_center`'s origin.
+    pub center: Point3<f64>,
+    /// Unit vector from the right fingertip to the left one.
+    pub closing: Vector3<f64>,
+    /// Unit vector along which the fingers point.
+    pub pointing: Vector3<f64>,
+    /// How far the fingertips reach past the grasp centre along `pointing`, m.
+    pub tip_reach_m: f64,
+}
+
+/// A success judgement from simulator truth.
+#[derive(Clone, Debug, Serialize)]
+pub struct Judgement {
+    /// Judged a success.
+    pub success: bool,
+    /// Offsets of the judged point from the target region centre (u, v, normal), m.
+    pub offset_m: [f64; 3],
+    /// Distance from the judged point to the target point, m.
+    pub error_m: f64,
+    /// Why, in words.
+    pub reason: String,
+}
+
+impl TargetTruth {
+    /// Judges a push whose tool axis met a surface of `object` at `point` (odom, true).
+    pub fn judge_push(&self, point: &Point3<f64>, object: usize, role: Role) -> Judgement {
+        let region = &self.region;
+        let offset_m = region.local(point);
+        let error_m = (point - self.point).norm();
+        let (success, reason) = if object != self.object {
+            (false, format!("pushed a {role:?} object, not the target"))
+        } else if !region.contains(point) {
+            (
+                false,
+                "touched the target outside its success region".into(),
+            )
+        } else {
+            (true, "pushed the target inside its success region".into())
+        };
+        Judgement {
+            success,
+            offset_m,
+            error_m,
+            reason,
+        }
+    }
+
+    /// Judges a grasp by this target's rule.
+    pub fn judge_grasp(&self, grasp: &GraspPose) -> Judgement {
+        let region = &self.region;
+        let offset_m = region.local(&grasp.center);
+        let error_m = (grasp.center - self.point).norm();
+        let verdict = |success: bool, reason: &str| Judgement {
+            success,
+            offset_m,
+            error_m,
+            reason: reason.to_string(),
+        };
+        let n = region.normal;
+        let in_plane = grasp.closing - n * grasp.closing.dot(&n);
+        let Some(closing) = in_plane.try_normalize(1e-6) else {
+            return verdict(false, "the fingers close along the surface normal");
+        };
+        let across = n.cross(&closing);
+        let e = grasp.center - region.center;
+        let tip = grasp.center + grasp.pointing * grasp.tip_reach_m;
+        let tip_depth = -(tip - region.center).dot(&n);
+        match self.rule {
+            SuccessRule::Push => verdict(false, "a push target cannot be grasped"),
+            SuccessRule::Knob {
+                radius,
+                tips_behind_m,
+            } => {
+                if e.dot(&across).abs() > 0.6 * radius {
+                    verdict(
+                        false,
+                        "grasp centre beside the knob across the fingers: the pull slips off",
+                    )
+                } else if e.dot(&closing).abs() > radius {
+                    verdict(false, "grasp centre beside the knob along the fingers")
+                } else if tip_depth < tips_behind_m {
+                    verdict(
+                        false,
+                        "fingertips close in front of the knob's widest part: the pull slips off",
+                    )
+                } else {
+                    verdict(true, "the fingertips close behind the knob")
+                }
+            }
+            SuccessRule::Handle { bar_radius } => {
+                let (u, v) = (region.u, region.v);
+                let closing_across_bar = closing.dot(&v);
+                if closing_across_bar.abs() < 0.2 {
+                    return verdict(false, "the fingers close along the bar");
+                }
+                // Where the fingertips' sweep line crosses the bar's line.
+                let t = -e.dot(&v) / closing_across_bar;
+                let along = e.dot(&u) + t * closing.dot(&u);
+                if t.abs() > SG3_SWEEP_HALF_M {
+                    verdict(false, "the bar is outside the fingertips' sweep")
+                } else if along.abs() > region.half_u {
+                    verdict(false, "the fingers close beyond the bar's grip")
+                } else if tip_depth < bar_radius {
+                    verdict(
+                        false,
+                        "fingertips in front of the bar's back: they close in front of it",
+                    )
+                } else {
+                    verdict(true, "the bar lies between the fingertips")
+                }
+            }
+        }
+    }
+}
+
 /// Ground truth of the target, for evaluation only: no pipeline stage may read it.
 #[derive(Clone, Debug, Serialize)]
 pub struct TargetTruth {
@@ -72,8 +223,10 @@ pub struct TargetTruth {
     pub tolerance_m: f64,
     /// Grasp or push.
     pub interaction: Interaction,
-    /// Where a push contact (push tasks) or the grasp centre (grasp tasks) must end up.
+    /// The target's frame and, for a push, where the contact must end up.
     pub region: TargetRegion,
+    /// How the end is judged.
+    pub rule: SuccessRule,
     /// Object id of the target (see [`Solid::object`]).
     pub object: usize,
     /// A short description of the instance, e.g. "mushroom knob 32 mm, brass".
@@ -270,6 +423,44 @@ fn uniform(rng: &mut ChaCha8Rng, s: Span) -> f64 {
     }
 }
 
+/// One draw of a start offset (see [`Draw`]).
+fn draw(rng: &mut ChaCha8Rng, d: Draw) -> f64 {
+    match d {
+        Draw::Uniform(s) => uniform(rng, s),
+        Draw::Shaped(shape) => {
+            let magnitude = shape.abs_min.zip(shape.abs_max);
+            let Some(sigma) = shape.sigma.filter(|s| *s > 0.0) else {
+                // Uniform magnitude, random side.
+                let (lo, hi) = magnitude.unwrap_or((0.0, 0.0));
+                let m = uniform(rng, Span(lo, hi));
+                return if rng.random_bool(0.5) { m } else { -m };
+            };
+            let gauss = |rng: &mut ChaCha8Rng| -> f64 {
+                rand_distr::Distribution::<f64>::sample(&rand_distr::StandardNormal, rng)
+            };
+            match magnitude {
+                Some((lo, hi)) => {
+                    // Redrawn until the magnitude lands (the spec refuses ranges that rarely do).
+                    for _ in 0..10_000 {
+                        let x: f64 = sigma * gauss(rng);
+                        if (lo..=hi).contains(&x.abs()) {
+                            return x;
+                        }
+                    }
+                    lo
+                }
+                None => {
+                    let x: f64 = sigma * gauss(rng);
+                    match shape.clip {
+                        Some(c) => x.clamp(-c, c),
+                        None => x,
+                    }
+                }
+            }
+        }
+    }
+}
+
 fn count(rng: &mut ChaCha8Rng, c: Count) -> u32 {
     rng.random_range(c.0..=c.1)
 }
@@ -331,6 +522,7 @@ fn pick_material(rng: &mut ChaCha8Rng, kinds: &[MaterialKind]) -> Material {
 struct LocalTarget {
     point: Point3<f64>,
     region: TargetRegion,
+    rule: SuccessRule,
     object: usize,
     description: String,
 }
@@ -409,7 +601,21 @@ fn knob(
     object
 }
 
-/// Grasp region around a knob whose front face centre is at `front`.
+/// The knob's success rule: the fingertips must reach 3 mm past the widest part — the front
+/// face of a cylinder or square knob, a mushroom cap's equator — or to 3 mm from the surface
+/// where that comes first (a cap flush with the door leaves no room behind it).
+fn knob_rule(shape: KnobShape, radius: f64, protrusion: f64) -> SuccessRule {
+    let widest = match shape {
+        KnobShape::Cylinder | KnobShape::Square => 0.0,
+        KnobShape::Mushroom => radius.min(protrusion),
+    };
+    SuccessRule::Knob {
+        radius,
+        tips_behind_m: (widest + 0.003).min(protrusion - 0.003),
+    }
+}
+
+/// The frame around a knob whose front face centre is at `front`.
 fn knob_region(front: Point3<f64>, radius: f64, protrusion: f64) -> TargetRegion {
     TargetRegion {
         center: front,
@@ -555,6 +761,7 @@ fn knob_cabinet(
     LocalTarget {
         point: Point3::new(0.0, 0.0, protrusion),
         region: knob_region(Point3::new(0.0, 0.0, protrusion), radius, protrusion),
+        rule: knob_rule(shape, radius, protrusion),
         object: target,
         description: format!(
             "{shape:?} knob {:.0} mm on a {front_kind:?} door",
@@ -625,6 +832,7 @@ fn knob_drawer(b: &mut Builder, rng: &mut ChaCha8Rng, spec: &SceneSpec, floor: f
     LocalTarget {
         point: Point3::new(0.0, 0.0, protrusion),
         region: knob_region(Point3::new(0.0, 0.0, protrusion), radius, protrusion),
+        rule: knob_rule(shape, radius, protrusion),
         object: target,
         description: format!(
             "{shape:?} knob {:.0} mm on a {front_kind:?} drawer",
@@ -826,6 +1034,8 @@ fn handle_cabinet(
             behind: standoff,
             front: grip_front - standoff + 0.015,
         },
+        // The bar between the fingertips anywhere the open SG3 sweeps, the tips past its back.
+        rule: SuccessRule::Handle { bar_radius: radius },
         object: target,
         description: format!("{style:?} handle {:.0} mm {orientation:?}", 1000.0 * length),
     }
@@ -905,12 +1115,15 @@ fn light_button(
             normal: Vector3::z(),
             u: Vector3::x(),
             v: Vector3::y(),
-            half_u: r,
-            half_v: r,
+            // Success: the push contact within 0.75 of the button's radius (half its side for
+            // a square one) from its centre.
+            half_u: 0.75 * r,
+            half_v: 0.75 * r,
             round: shape == ButtonShape::Round,
             behind: 0.01,
             front: 0.01,
         },
+        rule: SuccessRule::Push,
         object: target,
         description: format!(
             "{shape:?} button {:.0} mm, {n} on a {plate_kind:?} plate",
@@ -918,6 +1131,9 @@ fn light_button(
         ),
     }
 }
+
+/// How far inside a spine's edges a push must land (m).
+pub const BOOK_EDGE_MARGIN_M: f64 = 0.003;
 
 fn book_push(b: &mut Builder, rng: &mut ChaCha8Rng, spec: &SceneSpec, floor: f64) -> LocalTarget {
     let s = &spec.book_push;
@@ -1014,12 +1230,14 @@ fn book_push(b: &mut Builder, rng: &mut ChaCha8Rng, spec: &SceneSpec, floor: f64
             normal: Vector3::z(),
             u: Vector3::y(),
             v: Vector3::x(),
-            half_u: 0.5 * target_h,
-            half_v: 0.5 * target_w,
+            // Success: on the target spine, at least 3 mm inside its edges.
+            half_u: 0.5 * target_h - BOOK_EDGE_MARGIN_M,
+            half_v: 0.5 * target_w - BOOK_EDGE_MARGIN_M,
             round: false,
             behind: 0.01,
             front: 0.01,
         },
+        rule: SuccessRule::Push,
         object: target,
         description: format!(
             "book {:.0} mm wide, {:.0} mm out of the shelf",
@@ -1109,17 +1327,20 @@ fn toggle_switch(
     let face = Point3::new(0.0, 0.0, half_center.z);
     LocalTarget {
         point: face,
+        // Success: on the half to push, at least a quarter of that half away from the pivot:
+        // from h/8 to h/2 along the paddle, i.e. centred h/16 beyond the half's centre.
         region: TargetRegion {
-            center: face,
+            center: face + v * (sign * paddle_h / 16.0),
             normal,
             u: Vector3::x(),
             v,
             half_u: 0.5 * paddle_w,
-            half_v: 0.25 * paddle_h,
+            half_v: 3.0 / 16.0 * paddle_h,
             round: false,
             behind: 0.01,
             front: 0.01,
         },
+        rule: SuccessRule::Push,
         object: target,
         description: format!(
             "rocker {:.0}x{:.0} mm, push the {} half, {gangs} gang(s)",
@@ -1132,56 +1353,120 @@ fn toggle_switch(
 
 impl Scene {
     /// Generates the scene of `family` for `seed`: same inputs, same scene.
+    ///
+    /// A semantic goal names a label, and the paper's localizer takes the detection nearest
+    /// the image centre; a navigation step to "the knob" leaves the robot facing that knob
+    /// more than any other. So a draw whose start shows another object of the target's label
+    /// nearer the image centre is redrawn (a semantic task with two equally valid answers is
+    /// not a task); draws that pass are the first attempt's, unchanged.
     pub fn generate(
         spec: &SceneSpec,
         family: TaskFamily,
         seed: u64,
         kinematics: &StretchKinematics,
     ) -> Result<Scene, GenerateSceneError> {
+        let mut attempt = 0;
+        loop {
+            let scene = Self::generate_attempt(spec, family, seed, attempt, kinematics)?;
+            if !family.semantic()
+                || attempt >= 31
+                || scene.target_is_nearest_of_its_label(spec, kinematics)
+            {
+                return Ok(scene);
+            }
+            attempt += 1;
+        }
+    }
+
+    /// Whether, in the start view (nominal camera), no other object of the target's label
+    /// projects nearer the image centre than the target.
+    pub fn target_is_nearest_of_its_label(
+        &self,
+        spec: &SceneSpec,
+        kinematics: &StretchKinematics,
+    ) -> bool {
+        let camera = crate::render::camera_of(&spec.camera);
+        let camera_from_odom = kinematics
+            .odom_from_link(&self.start, kinematics.links.camera)
+            .inverse();
+        let off_centre = |object: usize| {
+            let (sum, n) = self
+                .solids
+                .iter()
+                .filter(|s| s.object == object)
+                .fold((Vector3::zeros(), 0.0), |(sum, n), s| {
+                    (sum + s.odom_from_solid.translation.vector, n + 1.0)
+                });
+            if n == 0.0 {
+                return f64::INFINITY;
+            }
+            camera
+                .project(&(camera_from_odom * Point3::from(sum / n)))
+                .map_or(f64::INFINITY, |[u, v]| (u - camera.cx).hypot(v - camera.cy))
+        };
+        let Some(label) = self
+            .objects
+            .iter()
+            .find(|o| o.id == self.target.object)
+            .map(|o| o.label)
+        else {
+            return true;
+        };
+        let target = off_centre(self.target.object);
+        self.objects
+            .iter()
+            .filter(|o| o.id != self.target.object && o.label == label)
+            .all(|o| off_centre(o.id) >= target)
+    }
+
+    fn generate_attempt(
+        spec: &SceneSpec,
+        family: TaskFamily,
+        seed: u64,
+        attempt: u64,
+        kinematics: &StretchKinematics,
+    ) -> Result<Scene, GenerateSceneError> {
         // Distinct streams per family so that seed N of two families are unrelated.
         let stream = u64::from(family.code());
-        let mut rng =
-            ChaCha8Rng::seed_from_u64(seed ^ (stream.wrapping_mul(0x9e37_79b9_7f4a_7c15)));
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            seed ^ (stream.wrapping_mul(0x9e37_79b9_7f4a_7c15))
+                ^ attempt.wrapping_mul(0xd1b5_4a32_d192_ed03),
+        );
 
-        let (distance_span, height_span, pitch_span) = match family {
-            TaskFamily::KnobCabinet => (
-                spec.knob_cabinet.distance_m,
-                spec.knob_cabinet.target_height_m,
-                spec.knob_cabinet.wrist_pitch_rad,
-            ),
-            TaskFamily::KnobDrawer => (
-                spec.knob_drawer.distance_m,
-                spec.knob_drawer.target_height_m,
-                spec.knob_drawer.wrist_pitch_rad,
-            ),
-            TaskFamily::HandleCabinet => (
-                spec.handle_cabinet.distance_m,
-                spec.handle_cabinet.target_height_m,
-                spec.handle_cabinet.wrist_pitch_rad,
-            ),
-            TaskFamily::LightButton => (
-                spec.light_button.distance_m,
-                spec.light_button.target_height_m,
-                spec.light_button.wrist_pitch_rad,
-            ),
-            TaskFamily::BookPush => (
-                spec.book_push.distance_m,
-                spec.book_push.target_height_m,
-                spec.book_push.wrist_pitch_rad,
-            ),
-            TaskFamily::ToggleSwitch => (
-                spec.toggle_switch.distance_m,
-                spec.toggle_switch.target_height_m,
-                spec.toggle_switch.wrist_pitch_rad,
-            ),
-        };
+        let (distance_span, height_span, pitch_span, start_draws): (_, _, _, &FamilyStart) =
+            match family {
+                TaskFamily::KnobCabinet => {
+                    let f = &spec.knob_cabinet;
+                    (f.distance_m, f.target_height_m, f.wrist_pitch_rad, &f.start)
+                }
+                TaskFamily::KnobDrawer => {
+                    let f = &spec.knob_drawer;
+                    (f.distance_m, f.target_height_m, f.wrist_pitch_rad, &f.start)
+                }
+                TaskFamily::HandleCabinet => {
+                    let f = &spec.handle_cabinet;
+                    (f.distance_m, f.target_height_m, f.wrist_pitch_rad, &f.start)
+                }
+                TaskFamily::LightButton => {
+                    let f = &spec.light_button;
+                    (f.distance_m, f.target_height_m, f.wrist_pitch_rad, &f.start)
+                }
+                TaskFamily::BookPush => {
+                    let f = &spec.book_push;
+                    (f.distance_m, f.target_height_m, f.wrist_pitch_rad, &f.start)
+                }
+                TaskFamily::ToggleSwitch => {
+                    let f = &spec.toggle_switch;
+                    (f.distance_m, f.target_height_m, f.wrist_pitch_rad, &f.start)
+                }
+            };
         let distance = uniform(&mut rng, distance_span);
         let want_height = uniform(&mut rng, height_span);
         let lateral = [
-            uniform(&mut rng, spec.start.lateral_m),
-            uniform(&mut rng, spec.start.vertical_m),
+            draw(&mut rng, start_draws.lateral_m),
+            draw(&mut rng, start_draws.vertical_m),
         ];
-        let surface_yaw = uniform(&mut rng, spec.start.surface_yaw_deg).to_radians();
+        let surface_yaw = draw(&mut rng, start_draws.surface_yaw_deg).to_radians();
         let arm = uniform(&mut rng, spec.start.arm_m);
         let pitch = uniform(&mut rng, pitch_span);
         let gripper = match family.interaction() {
@@ -1203,8 +1488,20 @@ impl Scene {
             let cam = kinematics.odom_from_link(joints, kinematics.links.camera);
             cam * Point3::new(lateral[0], lateral[1], distance)
         };
-        let at_zero = target_at(&start);
         let limits = kinematics.limits();
+        // A start the arm can reach from: the extension still needed to bring the tool to the
+        // target (along the arm, base −y) must fit under the arm's limit, with 5 cm to spare.
+        let grasp = kinematics.odom_from_link(&start, kinematics.links.grasp_center);
+        let tool = match family.interaction() {
+            Interaction::Grasp => grasp * Point3::origin(),
+            Interaction::Push => grasp * Point3::new(crate::world::PUSH_TOOL_REACH_M, 0.0, 0.0),
+        };
+        let still_needed = (target_at(&start) - tool).dot(&-Vector3::y());
+        start.arm = start
+            .arm
+            .min(limits.arm.max - 0.05 - still_needed)
+            .max(limits.arm.min);
+        let at_zero = target_at(&start);
         let lift = want_height - at_zero.z;
         if !(lift >= limits.lift.min + 0.02 && lift <= limits.lift.max - 0.02) {
             let clamped = lift.clamp(limits.lift.min + 0.02, limits.lift.max - 0.02);
@@ -1280,6 +1577,7 @@ impl Scene {
                 tolerance_m: region.half_u.min(region.half_v),
                 interaction: family.interaction(),
                 region,
+                rule: local.rule,
                 object: local.object,
                 description: local.description,
             },
@@ -1292,6 +1590,184 @@ impl Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn frame(center: Point3<f64>, half_u: f64, half_v: f64, round: bool) -> TargetRegion {
+        TargetRegion {
+            center,
+            normal: Vector3::z(),
+            u: Vector3::x(),
+            v: Vector3::y(),
+            half_u,
+            half_v,
+            round,
+            behind: 0.01,
+            front: 0.01,
+        }
+    }
+
+    fn truth(region: TargetRegion, rule: SuccessRule, interaction: Interaction) -> TargetTruth {
+        TargetTruth {
+            point: region.center,
+            normal: region.normal,
+            tolerance_m: region.half_u.min(region.half_v),
+            interaction,
+            region,
+            rule,
+            object: 7,
+            description: String::new(),
+        }
+    }
+
+    const EPS: f64 = 0.0005;
+
+    fn pushed(t: &TargetTruth, p: Point3<f64>) -> bool {
+        t.judge_push(&p, 7, Role::Target).success
+    }
+
+    #[test]
+    fn light_button_rule_is_three_quarters_of_its_radius() {
+        let r = 0.01;
+        let t = truth(
+            frame(Point3::origin(), 0.75 * r, 0.75 * r, true),
+            SuccessRule::Push,
+            Interaction::Push,
+        );
+        let diagonal = Vector3::new(1.0, 1.0, 0.0).normalize();
+        assert!(pushed(&t, Point3::from(diagonal * (0.75 * r - EPS))));
+        assert!(!pushed(&t, Point3::from(diagonal * (0.75 * r + EPS))));
+        // On the button but on another object id (a neighbour button): not the target.
+        assert!(!t.judge_push(&Point3::origin(), 8, Role::Distractor).success);
+    }
+
+    #[test]
+    fn toggle_rule_is_the_outer_three_quarters_of_the_half() {
+        // A paddle 60 mm tall, upper half to push: its face centre (the target point) at
+        // h/4 above the pivot; the rule spans h/8 .. h/2 above the pivot.
+        let h = 0.06;
+        let pivot = Point3::new(0.0, -0.25 * h, 0.0);
+        let face = Point3::origin();
+        let v = Vector3::y();
+        let region = TargetRegion {
+            center: face + v * (h / 16.0),
+            half_v: 3.0 / 16.0 * h,
+            ..frame(face, 0.015, 0.0, false)
+        };
+        let t = truth(region, SuccessRule::Push, Interaction::Push);
+        let at = |from_pivot: f64| pivot + v * from_pivot;
+        assert!(pushed(&t, at(h / 8.0 + EPS)));
+        assert!(!pushed(&t, at(h / 8.0 - EPS)), "too near the pivot");
+        assert!(pushed(&t, at(h / 2.0 - EPS)));
+        assert!(!pushed(&t, at(h / 2.0 + EPS)), "off the paddle");
+        assert!(!pushed(&t, at(-h / 4.0)), "the other half");
+    }
+
+    #[test]
+    fn book_rule_keeps_three_millimetres_inside_the_spine() {
+        let (w, h) = (0.03, 0.2);
+        let t = truth(
+            TargetRegion {
+                u: Vector3::y(),
+                v: Vector3::x(),
+                ..frame(
+                    Point3::origin(),
+                    0.5 * h - BOOK_EDGE_MARGIN_M,
+                    0.5 * w - BOOK_EDGE_MARGIN_M,
+                    false,
+                )
+            },
+            SuccessRule::Push,
+            Interaction::Push,
+        );
+        let edge = 0.5 * w;
+        assert!(pushed(&t, Point3::new(edge - 0.003 - EPS, 0.0, 0.0)));
+        assert!(!pushed(&t, Point3::new(edge - 0.003 + EPS, 0.0, 0.0)));
+        assert!(!pushed(&t, Point3::new(0.0, 0.5 * h - 0.003 + EPS, 0.0)));
+        assert!(pushed(&t, Point3::new(0.0, 0.5 * h - 0.003 - EPS, 0.0)));
+    }
+
+    /// A grasp pose with the fingers closing along x, pointing into the surface (−z), the
+    /// tips `reach` past the centre, the centre at `center`.
+    fn grasp(center: Point3<f64>) -> GraspPose {
+        GraspPose {
+            center,
+            closing: Vector3::x(),
+            pointing: -Vector3::z(),
+            tip_reach_m: 0.02,
+        }
+    }
+
+    #[test]
+    fn knob_rule_is_tighter_across_the_fingers_and_wants_the_tips_behind() {
+        let (r, protrusion) = (0.015, 0.03);
+        let rule = knob_rule(KnobShape::Cylinder, r, protrusion);
+        let SuccessRule::Knob { tips_behind_m, .. } = rule else {
+            panic!("{rule:?}")
+        };
+        assert_eq!(tips_behind_m, 0.003, "3 mm past a cylinder's face");
+        let t = truth(
+            frame(Point3::origin(), r, r, true),
+            rule,
+            Interaction::Grasp,
+        );
+        // Tips 3 mm + EPS behind the face: the centre 20 mm − 3 mm in front of it.
+        let depth = 0.02 - tips_behind_m - EPS;
+        let ok = |x: f64, y: f64, z: f64| t.judge_grasp(&grasp(Point3::new(x, y, z))).success;
+        assert!(ok(0.0, 0.0, depth));
+        assert!(
+            !ok(0.0, 0.0, depth + 2.0 * EPS),
+            "tips in front of the widest part"
+        );
+        assert!(ok(0.0, 0.6 * r - EPS, depth), "across the fingers: 0.6 r");
+        assert!(!ok(0.0, 0.6 * r + EPS, depth));
+        assert!(ok(r - EPS, 0.0, depth), "along the fingers: r");
+        assert!(!ok(r + EPS, 0.0, depth));
+        // A mushroom knob: the tips must pass the cap's equator, r behind its face.
+        let rule = knob_rule(KnobShape::Mushroom, 0.01, 0.03);
+        let SuccessRule::Knob { tips_behind_m, .. } = rule else {
+            panic!("{rule:?}")
+        };
+        assert!((tips_behind_m - 0.013).abs() < 1e-12, "{tips_behind_m}");
+        // A cap flush with the door: the tips must get to 3 mm from the surface.
+        let rule = knob_rule(KnobShape::Mushroom, 0.02, 0.02);
+        let SuccessRule::Knob { tips_behind_m, .. } = rule else {
+            panic!("{rule:?}")
+        };
+        assert!((tips_behind_m - 0.017).abs() < 1e-12);
+    }
+
+    #[test]
+    fn handle_rule_takes_the_bar_anywhere_in_the_fingers_sweep() {
+        // A vertical bar (u = y) of radius 8 mm, 10 cm of grip; fingers closing along x.
+        let bar = 0.008;
+        let t = truth(
+            TargetRegion {
+                u: Vector3::y(),
+                v: Vector3::x(),
+                ..frame(Point3::origin(), 0.05, 0.01, false)
+            },
+            SuccessRule::Handle { bar_radius: bar },
+            Interaction::Grasp,
+        );
+        let depth = 0.02 - bar - EPS;
+        let ok = |g: GraspPose| t.judge_grasp(&g).success;
+        assert!(ok(grasp(Point3::new(0.0, 0.0, depth))));
+        assert!(ok(grasp(Point3::new(SG3_SWEEP_HALF_M - EPS, 0.0, depth))));
+        assert!(!ok(grasp(Point3::new(SG3_SWEEP_HALF_M + EPS, 0.0, depth))));
+        assert!(ok(grasp(Point3::new(0.0, 0.05 - EPS, depth))));
+        assert!(
+            !ok(grasp(Point3::new(0.0, 0.05 + EPS, depth))),
+            "past the grip"
+        );
+        assert!(
+            !ok(grasp(Point3::new(0.0, 0.0, depth + 2.0 * EPS))),
+            "tips in front of the bar's back"
+        );
+        let along_bar = GraspPose {
+            closing: Vector3::y(),
+            ..grasp(Point3::new(0.0, 0.0, depth))
+        };
+        assert!(!ok(along_bar), "fingers closing along the bar");
+    }
 
     #[test]
     fn a_family_index_is_its_place_in_all() {

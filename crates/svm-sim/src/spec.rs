@@ -36,8 +36,6 @@ pub struct CameraSpec {
     pub depth_scale_m: f64,
     pub depth_min_m: f64,
     pub depth_max_m: f64,
-    pub depth_noise_base_m: f64,
-    pub depth_noise_quadratic: f64,
     pub depth_dropout: f64,
     pub edge_dropout: f64,
     pub rgb_noise: f64,
@@ -49,21 +47,312 @@ pub struct CameraSpec {
 pub struct ImperfectionSpec {
     pub camera_rotation_deg: f64,
     pub camera_translation_m: f64,
+    pub grasp_center_offset_m: f64,
+    pub push_tool_offset_m: f64,
+    pub push_tool_tilt_deg: f64,
+    pub depth_noise_base_m: f64,
+    pub depth_noise_quadratic: f64,
+    pub depth_scale_bias: f64,
+    pub metal_depth_dropout: f64,
+    pub dark_depth_dropout: f64,
     pub base_translation_scale: f64,
+    pub base_translation_dead_band_m: f64,
+    pub base_rotation_scale: f64,
+    pub base_rotation_dead_band_deg: f64,
+    pub base_turn_slip_m_per_10deg: f64,
     pub heading_drift_deg_per_10cm: f64,
     pub lift_backlash_m: f64,
+    pub lift_scale: f64,
+    pub arm_backlash_m: f64,
+    pub arm_scale: f64,
     pub arm_sag_per_m: f64,
     pub wrist_encoder_offset_deg: f64,
+    pub wrist_backlash_deg: f64,
     pub click_noise_px: f64,
+}
+
+impl ImperfectionSpec {
+    /// Every key with its value, in file order (`--imperfection KEY=VALUE` names these).
+    pub fn entries(&self) -> [(&'static str, f64); 24] {
+        [
+            ("camera_rotation_deg", self.camera_rotation_deg),
+            ("camera_translation_m", self.camera_translation_m),
+            ("grasp_center_offset_m", self.grasp_center_offset_m),
+            ("push_tool_offset_m", self.push_tool_offset_m),
+            ("push_tool_tilt_deg", self.push_tool_tilt_deg),
+            ("depth_noise_base_m", self.depth_noise_base_m),
+            ("depth_noise_quadratic", self.depth_noise_quadratic),
+            ("depth_scale_bias", self.depth_scale_bias),
+            ("metal_depth_dropout", self.metal_depth_dropout),
+            ("dark_depth_dropout", self.dark_depth_dropout),
+            ("base_translation_scale", self.base_translation_scale),
+            (
+                "base_translation_dead_band_m",
+                self.base_translation_dead_band_m,
+            ),
+            ("base_rotation_scale", self.base_rotation_scale),
+            (
+                "base_rotation_dead_band_deg",
+                self.base_rotation_dead_band_deg,
+            ),
+            (
+                "base_turn_slip_m_per_10deg",
+                self.base_turn_slip_m_per_10deg,
+            ),
+            (
+                "heading_drift_deg_per_10cm",
+                self.heading_drift_deg_per_10cm,
+            ),
+            ("lift_backlash_m", self.lift_backlash_m),
+            ("lift_scale", self.lift_scale),
+            ("arm_backlash_m", self.arm_backlash_m),
+            ("arm_scale", self.arm_scale),
+            ("arm_sag_per_m", self.arm_sag_per_m),
+            ("wrist_encoder_offset_deg", self.wrist_encoder_offset_deg),
+            ("wrist_backlash_deg", self.wrist_backlash_deg),
+            ("click_noise_px", self.click_noise_px),
+        ]
+    }
+
+    fn slot(&mut self, key: &str) -> Option<&mut f64> {
+        Some(match key {
+            "camera_rotation_deg" => &mut self.camera_rotation_deg,
+            "camera_translation_m" => &mut self.camera_translation_m,
+            "grasp_center_offset_m" => &mut self.grasp_center_offset_m,
+            "push_tool_offset_m" => &mut self.push_tool_offset_m,
+            "push_tool_tilt_deg" => &mut self.push_tool_tilt_deg,
+            "depth_noise_base_m" => &mut self.depth_noise_base_m,
+            "depth_noise_quadratic" => &mut self.depth_noise_quadratic,
+            "depth_scale_bias" => &mut self.depth_scale_bias,
+            "metal_depth_dropout" => &mut self.metal_depth_dropout,
+            "dark_depth_dropout" => &mut self.dark_depth_dropout,
+            "base_translation_scale" => &mut self.base_translation_scale,
+            "base_translation_dead_band_m" => &mut self.base_translation_dead_band_m,
+            "base_rotation_scale" => &mut self.base_rotation_scale,
+            "base_rotation_dead_band_deg" => &mut self.base_rotation_dead_band_deg,
+            "base_turn_slip_m_per_10deg" => &mut self.base_turn_slip_m_per_10deg,
+            "heading_drift_deg_per_10cm" => &mut self.heading_drift_deg_per_10cm,
+            "lift_backlash_m" => &mut self.lift_backlash_m,
+            "lift_scale" => &mut self.lift_scale,
+            "arm_backlash_m" => &mut self.arm_backlash_m,
+            "arm_scale" => &mut self.arm_scale,
+            "arm_sag_per_m" => &mut self.arm_sag_per_m,
+            "wrist_encoder_offset_deg" => &mut self.wrist_encoder_offset_deg,
+            "wrist_backlash_deg" => &mut self.wrist_backlash_deg,
+            "click_noise_px" => &mut self.click_noise_px,
+            _ => return None,
+        })
+    }
+
+    /// Sets one key (`--imperfection KEY=VALUE`); the error names the key or the value.
+    pub fn set(&mut self, key: &str, value: f64) -> Result<(), ImperfectionOverrideError> {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(ImperfectionOverrideError::BadValue {
+                key: key.to_string(),
+                value,
+            });
+        }
+        let slot = self
+            .slot(key)
+            .ok_or_else(|| ImperfectionOverrideError::UnknownKey(key.to_string()))?;
+        *slot = value;
+        Ok(())
+    }
+
+    /// Every imperfection off: a perfectly calibrated robot and an ideal depth sensor (the
+    /// camera's own random and edge dropout stay, as they are part of what a frame is).
+    pub fn none() -> Self {
+        Self {
+            camera_rotation_deg: 0.0,
+            camera_translation_m: 0.0,
+            grasp_center_offset_m: 0.0,
+            push_tool_offset_m: 0.0,
+            push_tool_tilt_deg: 0.0,
+            depth_noise_base_m: 0.0,
+            depth_noise_quadratic: 0.0,
+            depth_scale_bias: 0.0,
+            metal_depth_dropout: 0.0,
+            dark_depth_dropout: 0.0,
+            base_translation_scale: 0.0,
+            base_translation_dead_band_m: 0.0,
+            base_rotation_scale: 0.0,
+            base_rotation_dead_band_deg: 0.0,
+            base_turn_slip_m_per_10deg: 0.0,
+            heading_drift_deg_per_10cm: 0.0,
+            lift_backlash_m: 0.0,
+            lift_scale: 0.0,
+            arm_backlash_m: 0.0,
+            arm_scale: 0.0,
+            arm_sag_per_m: 0.0,
+            wrist_encoder_offset_deg: 0.0,
+            wrist_backlash_deg: 0.0,
+            click_noise_px: 0.0,
+        }
+    }
+
+    /// Only `key` as this spec has it, every other imperfection off (`svm eval budget`).
+    pub fn only(&self, key: &str) -> Result<Self, ImperfectionOverrideError> {
+        let value = self
+            .entries()
+            .into_iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, v)| v)
+            .ok_or_else(|| ImperfectionOverrideError::UnknownKey(key.to_string()))?;
+        let mut only = Self::none();
+        only.set(key, value)?;
+        Ok(only)
+    }
+}
+
+/// Imperfection overrides for diagnosis: all off, then single keys set.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImperfectionOverrides {
+    /// `--imperfections none`: every imperfection off first.
+    pub none: bool,
+    /// `--imperfection KEY=VALUE`, in order.
+    pub set: Vec<(String, f64)>,
+}
+
+impl ImperfectionOverrides {
+    /// No override: the scene file as it is.
+    pub fn is_empty(&self) -> bool {
+        !self.none && self.set.is_empty()
+    }
+
+    /// Parses `all`/`none` and the `KEY=VALUE` list of the command line.
+    pub fn parse(base: &str, set: &[String]) -> Result<Self, ImperfectionOverrideError> {
+        let none = match base {
+            "all" => false,
+            "none" => true,
+            other => {
+                return Err(ImperfectionOverrideError::Syntax(format!(
+                    "--imperfections {other} (all or none)"
+                )))
+            }
+        };
+        let mut pairs = Vec::new();
+        for item in set {
+            let (key, value) = item
+                .split_once('=')
+                .ok_or_else(|| ImperfectionOverrideError::Syntax(item.clone()))?;
+            let value: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| ImperfectionOverrideError::Syntax(item.clone()))?;
+            let key = key.trim();
+            // Checked here, so that a typo fails before any process starts.
+            ImperfectionSpec::none().set(key, value.abs())?;
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ImperfectionOverrideError::BadValue {
+                    key: key.to_string(),
+                    value,
+                });
+            }
+            pairs.push((key.to_string(), value));
+        }
+        Ok(Self { none, set: pairs })
+    }
+}
+
+/// Why an `--imperfection KEY=VALUE` was refused.
+#[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
+pub enum ImperfectionOverrideError {
+    #[error("unknown imperfection `{0}`; the keys are those of [imperfections] in config/scenes/default.toml")]
+    UnknownKey(String),
+    #[error("imperfection `{key}`: {value} must be zero or positive")]
+    BadValue { key: String, value: f64 },
+    #[error("`{0}` is not KEY=VALUE")]
+    Syntax(String),
+}
+
+/// A per-episode random draw: `[a, b]` is uniform; a table is a Gaussian (`sigma`), clipped
+/// to `±clip` or redrawn until its magnitude lies in `[abs_min, abs_max]`; a table with
+/// only `abs_min`/`abs_max` is a uniform magnitude with a random sign.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Draw {
+    Uniform(Span),
+    Shaped(ShapedDraw),
+}
+
+/// The table form of [`Draw`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShapedDraw {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub abs_min: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub abs_max: Option<f64>,
+}
+
+impl Draw {
+    /// The largest magnitude this draw can give.
+    pub fn max_abs(&self) -> f64 {
+        match self {
+            Draw::Uniform(s) => s.0.abs().max(s.1.abs()),
+            Draw::Shaped(d) => match (d.clip, d.abs_max, d.sigma) {
+                (Some(c), _, _) => c,
+                (None, Some(m), _) => m,
+                (None, None, Some(s)) => 4.0 * s,
+                _ => 0.0,
+            },
+        }
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let finite = |v: Option<f64>| v.is_none_or(|v| v.is_finite() && v >= 0.0);
+        match self {
+            Draw::Uniform(s) => {
+                if !(s.0.is_finite() && s.1.is_finite()) || s.0 > s.1 {
+                    return Err(format!("[{}, {}] is not an ordered range", s.0, s.1));
+                }
+            }
+            Draw::Shaped(d) => {
+                if !(finite(d.sigma) && finite(d.clip) && finite(d.abs_min) && finite(d.abs_max)) {
+                    return Err("sigma, clip, abs_min and abs_max must be zero or positive".into());
+                }
+                let range = match (d.abs_min, d.abs_max) {
+                    (Some(a), Some(b)) if a <= b => true,
+                    (None, None) => false,
+                    _ => return Err("abs_min and abs_max come together, abs_min <= abs_max".into()),
+                };
+                if d.sigma.is_none() && !range {
+                    return Err("a table needs `sigma` or `abs_min`/`abs_max`".into());
+                }
+                if range && d.clip.is_some() {
+                    return Err("`clip` and `abs_min`/`abs_max` exclude each other".into());
+                }
+                if let (Some(s), Some(a), Some(b)) = (d.sigma, d.abs_min, d.abs_max) {
+                    if s <= 0.0 || a > 3.0 * s || b <= a {
+                        return Err(format!(
+                            "a Gaussian of sigma {s} redrawn into [{a}, {b}] would rarely land"
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StartSpec {
     pub arm_m: Span,
-    pub lateral_m: Span,
-    pub vertical_m: Span,
-    pub surface_yaw_deg: Span,
+}
+
+/// Where a family's target starts in the wrist camera's view (`[<family>.start]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FamilyStart {
+    pub lateral_m: Draw,
+    pub vertical_m: Draw,
+    pub surface_yaw_deg: Draw,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -110,6 +399,7 @@ pub struct KnobCabinetSpec {
     pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
+    pub start: FamilyStart,
     pub knob_diameter_m: Span,
     pub knob_protrusion_m: Span,
     pub knob_shapes: Vec<KnobShape>,
@@ -127,6 +417,7 @@ pub struct KnobDrawerSpec {
     pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
+    pub start: FamilyStart,
     pub knob_diameter_m: Span,
     pub knob_protrusion_m: Span,
     pub knob_shapes: Vec<KnobShape>,
@@ -143,6 +434,7 @@ pub struct HandleCabinetSpec {
     pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
+    pub start: FamilyStart,
     pub handle_length_m: Span,
     pub bar_radius_m: Span,
     pub standoff_m: Span,
@@ -162,6 +454,7 @@ pub struct LightButtonSpec {
     pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
+    pub start: FamilyStart,
     pub plate_size_m: Span,
     pub button_diameter_m: Span,
     pub button_protrusion_m: Span,
@@ -177,6 +470,7 @@ pub struct BookPushSpec {
     pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
+    pub start: FamilyStart,
     pub book_width_m: Span,
     pub book_height_m: Span,
     pub book_depth_m: Span,
@@ -191,6 +485,7 @@ pub struct ToggleSwitchSpec {
     pub distance_m: Span,
     pub target_height_m: Span,
     pub wrist_pitch_rad: Span,
+    pub start: FamilyStart,
     pub plate_width_m: Span,
     pub plate_height_m: Span,
     pub paddle_width_m: Span,
@@ -255,6 +550,26 @@ impl SceneSpec {
             Some(p) => Self::load(p),
             None => Self::default_spec(),
         }
+    }
+
+    /// The spec as scene-file text (what `--imperfection` overrides are written into, so that
+    /// every stage reads the same world).
+    pub fn to_toml_string(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+
+    /// Applies `--imperfections none` and `--imperfection KEY=VALUE` overrides, in that order.
+    pub fn with_overrides(
+        mut self,
+        overrides: &ImperfectionOverrides,
+    ) -> Result<Self, ImperfectionOverrideError> {
+        if overrides.none {
+            self.imperfections = ImperfectionSpec::none();
+        }
+        for (key, value) in &overrides.set {
+            self.imperfections.set(key, *value)?;
+        }
+        Ok(self)
     }
 
     /// Loads and validates a spec file.
@@ -357,39 +672,57 @@ impl SceneSpec {
                 return Err(invalid(key, format!("{v} must lie in [0, 1]")));
             }
         }
-        let i = &self.imperfections;
-        for (key, v) in [
-            ("imperfections.camera_rotation_deg", i.camera_rotation_deg),
-            ("imperfections.camera_translation_m", i.camera_translation_m),
-            (
-                "imperfections.base_translation_scale",
-                i.base_translation_scale,
-            ),
-            (
-                "imperfections.heading_drift_deg_per_10cm",
-                i.heading_drift_deg_per_10cm,
-            ),
-            ("imperfections.lift_backlash_m", i.lift_backlash_m),
-            ("imperfections.arm_sag_per_m", i.arm_sag_per_m),
-            (
-                "imperfections.wrist_encoder_offset_deg",
-                i.wrist_encoder_offset_deg,
-            ),
-            ("imperfections.click_noise_px", i.click_noise_px),
-        ] {
+        for (key, v) in self.imperfections.entries() {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(invalid(key, format!("{v} must be zero or positive")));
+                return Err(invalid(
+                    &format!("imperfections.{key}"),
+                    format!("{v} must be zero or positive"),
+                ));
+            }
+        }
+        for (key, v) in [
+            (
+                "imperfections.metal_depth_dropout",
+                self.imperfections.metal_depth_dropout,
+            ),
+            (
+                "imperfections.dark_depth_dropout",
+                self.imperfections.dark_depth_dropout,
+            ),
+            (
+                "imperfections.depth_scale_bias",
+                self.imperfections.depth_scale_bias,
+            ),
+        ] {
+            if v > 0.5 {
+                return Err(invalid(key, format!("{v} must lie in [0, 0.5]")));
             }
         }
         span("start.arm_m", self.start.arm_m, 0.0, 0.52)?;
-        span("start.lateral_m", self.start.lateral_m, -0.2, 0.2)?;
-        span("start.vertical_m", self.start.vertical_m, -0.2, 0.2)?;
-        span(
-            "start.surface_yaw_deg",
-            self.start.surface_yaw_deg,
-            -60.0,
-            60.0,
-        )?;
+        let starts = [
+            ("knob-cabinet", &self.knob_cabinet.start),
+            ("knob-drawer", &self.knob_drawer.start),
+            ("handle-cabinet", &self.handle_cabinet.start),
+            ("light-button", &self.light_button.start),
+            ("book-push", &self.book_push.start),
+            ("toggle-switch", &self.toggle_switch.start),
+        ];
+        for (family, start) in starts {
+            for (key, draw, limit) in [
+                ("lateral_m", start.lateral_m, 0.2),
+                ("vertical_m", start.vertical_m, 0.2),
+                ("surface_yaw_deg", start.surface_yaw_deg, 60.0),
+            ] {
+                let key = format!("{family}.start.{key}");
+                draw.check().map_err(|problem| invalid(&key, problem))?;
+                if draw.max_abs() > limit {
+                    return Err(invalid(
+                        &key,
+                        format!("can reach {}, beyond ±{limit}", draw.max_abs()),
+                    ));
+                }
+            }
+        }
         span("lighting.intensity", self.lighting.intensity, 0.0, 10.0)?;
         span("lighting.ambient", self.lighting.ambient, 0.0, 2.0)?;
         span(
@@ -632,14 +965,127 @@ mod tests {
     fn design_imperfection_defaults() {
         let i = SceneSpec::default_spec().map(|s| s.imperfections);
         let Ok(i) = i else { panic!("default spec") };
-        assert_eq!(i.camera_rotation_deg, 1.0);
-        assert_eq!(i.camera_translation_m, 0.002);
-        assert_eq!(i.base_translation_scale, 0.03);
-        assert_eq!(i.heading_drift_deg_per_10cm, 0.5);
-        assert_eq!(i.lift_backlash_m, 0.002);
-        assert_eq!(i.arm_sag_per_m, 0.015);
-        assert_eq!(i.wrist_encoder_offset_deg, 0.5);
-        assert_eq!(i.click_noise_px, 3.0);
+        // Version 2 of the world (docs/simulation.md): these numbers are part of the benchmark.
+        let expected = [
+            ("camera_rotation_deg", 1.0),
+            ("camera_translation_m", 0.003),
+            ("grasp_center_offset_m", 0.002),
+            ("push_tool_offset_m", 0.003),
+            ("push_tool_tilt_deg", 2.0),
+            ("depth_noise_base_m", 0.0005),
+            ("depth_noise_quadratic", 0.012),
+            ("depth_scale_bias", 0.01),
+            ("metal_depth_dropout", 0.05),
+            ("dark_depth_dropout", 0.015),
+            ("base_translation_scale", 0.04),
+            ("base_translation_dead_band_m", 0.003),
+            ("base_rotation_scale", 0.05),
+            ("base_rotation_dead_band_deg", 0.5),
+            ("base_turn_slip_m_per_10deg", 0.002),
+            ("heading_drift_deg_per_10cm", 0.5),
+            ("lift_backlash_m", 0.002),
+            ("lift_scale", 0.003),
+            ("arm_backlash_m", 0.003),
+            ("arm_scale", 0.005),
+            ("arm_sag_per_m", 0.03),
+            ("wrist_encoder_offset_deg", 0.5),
+            ("wrist_backlash_deg", 0.25),
+            ("click_noise_px", 3.0),
+        ];
+        assert_eq!(i.entries().to_vec(), expected.to_vec());
+    }
+
+    #[test]
+    fn overrides_set_one_key_and_name_bad_ones() {
+        let Ok(spec) = SceneSpec::default_spec() else {
+            panic!("default spec")
+        };
+        let mut i = spec.imperfections.clone();
+        assert!(i.set("camera_translation_m", 0.0).is_ok());
+        assert_eq!(i.camera_translation_m, 0.0);
+        assert_eq!(i.arm_sag_per_m, 0.03);
+        let err = i.set("camera_shift", 0.0).err().map(|e| e.to_string());
+        assert!(err.is_some_and(|e| e.contains("camera_shift")));
+        let err = i.set("arm_scale", -1.0).err().map(|e| e.to_string());
+        assert!(err.is_some_and(|e| e.contains("arm_scale")));
+        let only = spec.imperfections.only("arm_sag_per_m").ok();
+        let only = only.map(|o| o.entries().into_iter().filter(|(_, v)| *v != 0.0).count());
+        assert_eq!(only, Some(1));
+        assert!(ImperfectionSpec::none()
+            .entries()
+            .iter()
+            .all(|(_, v)| *v == 0.0));
+    }
+
+    #[test]
+    fn overrides_round_trip_through_a_scene_file() {
+        let Ok(spec) = SceneSpec::default_spec() else {
+            panic!("default spec")
+        };
+        let overrides =
+            ImperfectionOverrides::parse("none", &["arm_sag_per_m=0.03".to_string()]).ok();
+        let Some(overrides) = overrides else {
+            panic!("parse")
+        };
+        let Ok(changed) = spec.clone().with_overrides(&overrides) else {
+            panic!("apply")
+        };
+        assert_eq!(changed.imperfections.arm_sag_per_m, 0.03);
+        assert_eq!(changed.imperfections.camera_translation_m, 0.0);
+        let text = changed.to_toml_string().unwrap_or_default();
+        let back = SceneSpec::from_toml_str(&text, Path::new("resolved.toml")).ok();
+        assert_eq!(back, Some(changed));
+        for bad in [["typo=1"], ["arm_scale"], ["arm_scale=-2"], ["arm_scale=x"]] {
+            let bad: Vec<String> = bad.iter().map(|s| s.to_string()).collect();
+            assert!(
+                ImperfectionOverrides::parse("all", &bad).is_err(),
+                "{bad:?}"
+            );
+        }
+        assert!(ImperfectionOverrides::parse("some", &[]).is_err());
+    }
+
+    #[test]
+    fn every_shipped_scene_file_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenes");
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            panic!("{}", dir.display())
+        };
+        let mut n = 0;
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let loaded = SceneSpec::load(&path);
+                assert!(loaded.is_ok(), "{loaded:?}");
+                n += 1;
+            }
+        }
+        assert!(n >= 3, "{n} scene files");
+    }
+
+    #[test]
+    fn v1_spec_is_valid_and_keeps_the_first_magnitudes() {
+        let text = include_str!("../../../config/scenes/v1.toml");
+        let spec = SceneSpec::from_toml_str(text, Path::new("v1.toml"));
+        let Ok(spec) = spec else { panic!("{spec:?}") };
+        assert_eq!(spec.imperfections.camera_translation_m, 0.002);
+        assert_eq!(spec.imperfections.base_translation_scale, 0.03);
+        assert_eq!(spec.imperfections.arm_backlash_m, 0.0);
+    }
+
+    #[test]
+    fn a_start_draw_must_be_well_formed() {
+        let broken = DEFAULT_SPEC_TOML.replacen(
+            "lateral_m = { sigma = 0.04, abs_min = 0.02, abs_max = 0.10 }",
+            "lateral_m = { abs_min = 0.02 }",
+            1,
+        );
+        assert_ne!(broken, DEFAULT_SPEC_TOML);
+        let err = SceneSpec::from_toml_str(&broken, Path::new("x.toml"))
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(err.contains("knob-cabinet.start.lateral_m"), "{err}");
     }
 
     #[test]

@@ -11,7 +11,8 @@ use crate::geometry::{Role, TriangleSoup};
 use crate::material::{Material, MaterialKind};
 use crate::render::{camera_of, Frame, Lighting, LinkMesh, RenderRequest, Renderer};
 use crate::robot::{Imperfections, SimRobot, SimRobotError, VelocityCommand};
-use crate::scene::{GenerateSceneError, Interaction, Scene, TaskFamily};
+pub use crate::scene::Judgement;
+use crate::scene::{GenerateSceneError, GraspPose, Interaction, Scene, TaskFamily};
 use crate::spec::SceneSpec;
 use svm_camera_model::Pinhole;
 
@@ -284,19 +285,6 @@ pub struct Contact {
     pub time_s: f64,
 }
 
-/// A success judgement from simulator truth.
-#[derive(Clone, Debug, Serialize)]
-pub struct Judgement {
-    /// Judged a success.
-    pub success: bool,
-    /// Offsets of the judged point from the target region centre (u, v, normal), m.
-    pub offset_m: [f64; 3],
-    /// Distance from the judged point to the target point, m.
-    pub error_m: f64,
-    /// Why, in words.
-    pub reason: String,
-}
-
 /// Whether a render draws the robot's own meshes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum RobotInView {
@@ -436,12 +424,12 @@ impl World {
             RobotInView::Hidden => Vec::new(),
         };
         if robot_in_view == RobotInView::Shown && self.holds_push_tool() {
-            let grasp = self.poses[self.robot.kinematics().links.grasp_center.0];
-            robot.push((grasp, &self.gripper.push_tool.mesh));
+            robot.push((self.true_push_tool_pose(), &self.gripper.push_tool.mesh));
         }
         let request = RenderRequest {
             intrinsics: self.intrinsics,
             camera: &self.spec.camera,
+            depth: self.robot.imperfections().depth,
             odom_from_camera,
             scene: &self.scene_soup,
             solid_from_odom: &self.solid_from_odom,
@@ -456,6 +444,13 @@ impl World {
         };
         self.renderer.render(&request, frame);
         self.frame_count += 1;
+    }
+
+    /// The push tool's true pose (`odom_from_tool`, in the grasp frame's axes) from the last
+    /// computed link poses: where the gripper really holds it this episode.
+    fn true_push_tool_pose(&self) -> Isometry3<f64> {
+        self.poses[self.robot.kinematics().links.grasp_center.0]
+            * self.robot.imperfections().push_tool_error()
     }
 
     /// Push tasks are done with the rigid push tool between the closed fingertips.
@@ -476,20 +471,22 @@ impl World {
     }
 
     /// Advances the robot `dt` seconds. A step that would push the gripper into a surface is
-    /// undone (the robot stops at the surface) and reported as a contact.
+    /// undone (the robot stops at the surface) and reported as a contact. With the push tool,
+    /// the contact's point is where the tool's axis meets the surface (docs/simulation.md), not the
+    /// rim sample that touched first.
     pub fn step(&mut self, command: &VelocityCommand, dt: f64) -> Option<Contact> {
         let snapshot = self.robot.snapshot();
         self.robot.step(command, dt);
         self.time_s += dt;
         self.robot.true_link_poses(&mut self.poses);
         let mut deepest: Option<(f64, Point3<f64>, usize)> = None;
-        let grasp = self.poses[self.robot.kinematics().links.grasp_center.0];
+        let tool = self.true_push_tool_pose();
         let tool_points = self
             .holds_push_tool()
             .then_some(&self.gripper.push_tool.contact_points)
             .into_iter()
             .flatten()
-            .map(|p| grasp * p);
+            .map(|p| tool * p);
         let finger_points = self
             .gripper
             .contact_points
@@ -501,7 +498,12 @@ impl World {
                 deepest = Some((d, world, solid));
             }
         }
-        let (_, point, solid) = deepest?;
+        let (_, mut point, mut solid) = deepest?;
+        if self.holds_push_tool() {
+            if let Some((hit, hit_solid)) = self.axis_hit(&tool) {
+                (point, solid) = (hit, hit_solid);
+            }
+        }
         self.robot.restore(&snapshot);
         let s = &self.scene.solids[solid];
         let contact = Contact {
@@ -515,6 +517,25 @@ impl World {
         Some(contact)
     }
 
+    /// Where the push tool's axis, from 3 cm behind its tip, first meets a scene surface
+    /// (sphere tracing the signed distance), and that solid.
+    fn axis_hit(&self, odom_from_tool: &Isometry3<f64>) -> Option<(Point3<f64>, usize)> {
+        let axis = odom_from_tool.rotation * nalgebra::Vector3::x();
+        let tip = odom_from_tool * self.gripper.push_tip_in_grasp;
+        let mut p = tip - axis * 0.03;
+        let mut travelled = 0.0;
+        while travelled < 0.06 {
+            let (d, solid) = self.scene.signed_distance(&p);
+            if d <= 1e-4 {
+                return Some((p, solid));
+            }
+            let step = d.max(1e-4);
+            p += axis * step;
+            travelled += step;
+        }
+        None
+    }
+
     /// True position of the grasp centre (`link_grasp_center`).
     pub fn true_grasp_center(&self) -> Point3<f64> {
         let mut poses = Vec::new();
@@ -524,9 +545,7 @@ impl World {
 
     /// The true push-tool tip (see [`GripperModel::push_tip_in_grasp`]).
     pub fn true_push_tip(&self) -> Point3<f64> {
-        let mut poses = Vec::new();
-        self.robot.true_link_poses(&mut poses);
-        poses[self.robot.kinematics().links.grasp_center.0] * self.gripper.push_tip_in_grasp
+        self.push_tip_for_true_joints(&self.robot.true_joints())
     }
 
     /// The gripper model.
@@ -534,41 +553,42 @@ impl World {
         &self.gripper
     }
 
-    /// Judges a push: the contact must be on the target object inside its success region.
+    /// Judges a push by its contact: where the tool's axis met the surface (docs/simulation.md).
     pub fn judge_push(&self, contact: &Contact) -> Judgement {
-        let region = &self.scene.target.region;
-        let offset_m = region.local(&contact.point);
-        let error_m = (contact.point - self.scene.target.point).norm();
-        let (success, reason) = if contact.object != self.scene.target.object {
-            (
-                false,
-                format!(
-                    "pushed {:?} solid {}, not the target",
-                    contact.role, contact.solid
-                ),
-            )
-        } else if !region.contains(&contact.point) {
-            (
-                false,
-                "touched the target outside its success region".to_string(),
-            )
-        } else {
-            (
-                true,
-                "pushed the target inside its success region".to_string(),
-            )
-        };
-        Judgement {
-            success,
-            offset_m,
-            error_m,
-            reason,
+        self.scene
+            .target
+            .judge_push(&contact.point, contact.object, contact.role)
+    }
+
+    /// Judges a grasp at the robot's current true state.
+    pub fn judge_grasp(&self) -> Judgement {
+        self.judge_grasp_for_true_joints(&self.robot.true_joints())
+    }
+
+    /// The gripper as a grasp is judged, for a true joint state.
+    pub fn grasp_pose_for_true_joints(&self, joints: &StretchJoints) -> GraspPose {
+        let mut poses = Vec::new();
+        self.robot.link_poses_for_true_joints(joints, &mut poses);
+        let links = &self.robot.kinematics().links;
+        let grasp = poses[links.grasp_center.0];
+        let left = poses[links.fingertip_left.0].translation.vector;
+        let right = poses[links.fingertip_right.0].translation.vector;
+        let pointing = grasp.rotation * nalgebra::Vector3::x();
+        GraspPose {
+            center: grasp * Point3::origin(),
+            closing: (left - right)
+                .try_normalize(1e-9)
+                .unwrap_or_else(|| grasp.rotation * nalgebra::Vector3::y()),
+            pointing,
+            tip_reach_m: self.gripper.fingertip_reach_in_grasp.x,
         }
     }
 
-    /// Judges a grasp: the grasp centre must be inside the target's capture region.
-    pub fn judge_grasp(&self) -> Judgement {
-        self.judge_grasp_point(&self.true_grasp_center())
+    /// Judges a grasp for a true joint state (the target's rule: knob or handle).
+    pub fn judge_grasp_for_true_joints(&self, joints: &StretchJoints) -> Judgement {
+        self.scene
+            .target
+            .judge_grasp(&self.grasp_pose_for_true_joints(joints))
     }
 
     /// The true grasp centre for a true joint state received from elsewhere.
@@ -595,11 +615,27 @@ impl World {
         self.intrinsics.project(&(camera_from_odom * point))
     }
 
+    /// A point of the push tool (given in the nominal tool's grasp-frame coordinates) where it
+    /// truly is, for a true joint state.
+    pub fn push_tool_point_for_true_joints(
+        &self,
+        joints: &StretchJoints,
+        point: &Point3<f64>,
+    ) -> Point3<f64> {
+        let mut poses = Vec::new();
+        self.robot.link_poses_for_true_joints(joints, &mut poses);
+        poses[self.robot.kinematics().links.grasp_center.0]
+            * self.robot.imperfections().push_tool_error()
+            * point
+    }
+
     /// The true push tip for a true joint state received from elsewhere.
     pub fn push_tip_for_true_joints(&self, joints: &StretchJoints) -> Point3<f64> {
         let mut poses = Vec::new();
         self.robot.link_poses_for_true_joints(joints, &mut poses);
-        poses[self.robot.kinematics().links.grasp_center.0] * self.gripper.push_tip_in_grasp
+        poses[self.robot.kinematics().links.grasp_center.0]
+            * self.robot.imperfections().push_tool_error()
+            * self.gripper.push_tip_in_grasp
     }
 
     /// Judges an episode from truth reported by the robot process: its final true joints and
@@ -610,9 +646,7 @@ impl World {
         last_contact: Option<&Contact>,
     ) -> Judgement {
         match self.scene.target.interaction {
-            Interaction::Grasp => {
-                self.judge_grasp_point(&self.grasp_center_for_true_joints(joints))
-            }
+            Interaction::Grasp => self.judge_grasp_for_true_joints(joints),
             Interaction::Push => match last_contact {
                 Some(c) => self.judge_push(c),
                 None => Judgement {
@@ -622,25 +656,6 @@ impl World {
                         .norm(),
                     reason: "the tool never touched anything".into(),
                 },
-            },
-        }
-    }
-
-    /// Judges a grasp centre at `g` (odom, true).
-    pub fn judge_grasp_point(&self, g: &Point3<f64>) -> Judgement {
-        let g = *g;
-        let region = &self.scene.target.region;
-        let offset_m = region.local(&g);
-        let error_m = (g - self.scene.target.point).norm();
-        let success = region.contains(&g);
-        Judgement {
-            success,
-            offset_m,
-            error_m,
-            reason: if success {
-                "grasp centre inside the capture region".into()
-            } else {
-                "grasp centre outside the capture region".into()
             },
         }
     }

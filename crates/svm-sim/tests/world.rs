@@ -10,6 +10,7 @@ use svm_kinematics::StretchKinematics;
 use svm_sim::geometry::{Role, Shape, Solid, TriangleSoup};
 use svm_sim::material::{Material, MaterialKind};
 use svm_sim::render::{Lighting, RenderRequest, NO_OWNER};
+use svm_sim::robot::DepthModel;
 use svm_sim::{
     camera_of, Frame, GripperModel, Imperfections, Renderer, Scene, SceneSpec, TaskFamily,
     VelocityCommand, World,
@@ -78,7 +79,17 @@ fn imperfections_follow_the_design_defaults() {
         check(
             "camera translation",
             draws.iter().map(|d| d.camera_translation_m[axis]).collect(),
+            0.003,
+        );
+        check(
+            "grasp centre",
+            draws.iter().map(|d| d.grasp_offset_m[axis]).collect(),
             0.002,
+        );
+        check(
+            "push tool",
+            draws.iter().map(|d| d.push_tool_offset_m[axis]).collect(),
+            0.003,
         );
         check(
             "wrist offset",
@@ -86,20 +97,70 @@ fn imperfections_follow_the_design_defaults() {
             0.5f64.to_radians(),
         );
     }
+    for axis in 0..2 {
+        check(
+            "push tool tilt",
+            draws.iter().map(|d| d.push_tool_tilt_rad[axis]).collect(),
+            2f64.to_radians(),
+        );
+    }
     check(
-        "base scale",
-        draws.iter().map(|d| d.base_scale).collect(),
-        0.03,
+        "depth scale",
+        draws.iter().map(|d| d.depth.scale - 1.0).collect(),
+        0.01,
     );
-    check(
-        "heading drift",
-        draws.iter().map(|d| d.heading_drift_per_m).collect(),
-        5f64.to_radians(),
+    for (name, xs, sigma) in [
+        (
+            "base scale",
+            draws.iter().map(|d| d.base_scale).collect::<Vec<_>>(),
+            0.04,
+        ),
+        (
+            "rotation scale",
+            draws.iter().map(|d| d.rotation_scale).collect(),
+            0.05,
+        ),
+        (
+            "lift scale",
+            draws.iter().map(|d| d.lift_scale).collect(),
+            0.003,
+        ),
+        (
+            "arm scale",
+            draws.iter().map(|d| d.arm_scale).collect(),
+            0.005,
+        ),
+        (
+            "heading drift",
+            draws.iter().map(|d| d.heading_drift_per_m).collect(),
+            5f64.to_radians(),
+        ),
+    ] {
+        check(name, xs, sigma);
+    }
+    let mean =
+        |f: &dyn Fn(&Imperfections) -> f64| std_dev(&draws.iter().map(f).collect::<Vec<_>>()).0;
+    let close = |name: &str, got: f64, want: f64| {
+        assert!((got / want - 1.0).abs() < 0.03, "{name}: {got} vs {want}");
+    };
+    close("lift backlash", mean(&|d| d.lift_backlash_m), 0.002);
+    close("arm backlash", mean(&|d| d.arm_backlash_m), 0.003);
+    close("arm sag", mean(&|d| d.arm_sag_per_m), 0.03);
+    close(
+        "wrist backlash",
+        mean(&|d| d.wrist_backlash_rad),
+        0.25f64.to_radians(),
     );
-    let (backlash, _) = std_dev(&draws.iter().map(|d| d.lift_backlash_m).collect::<Vec<_>>());
-    assert!((backlash - 0.002).abs() < 0.0001, "{backlash}");
-    let (sag, _) = std_dev(&draws.iter().map(|d| d.arm_sag_per_m).collect::<Vec<_>>());
-    assert!((sag - 0.015).abs() < 0.0005, "{sag}");
+    close(
+        "turn slip",
+        mean(&|d| d.turn_slip_per_rad.abs()),
+        0.002 / 10f64.to_radians(),
+    );
+    let first = &draws[0];
+    assert_eq!(first.base_dead_band_m, 0.003);
+    assert!((first.rotation_dead_band_rad - 0.5f64.to_radians()).abs() < 1e-12);
+    assert_eq!(first.depth.noise_quadratic, 0.012);
+    assert_eq!(first.depth.metal_dropout, 0.05);
     // Same seed, same draw; another seed, another draw.
     assert_eq!(
         Imperfections::sample(&spec, 5),
@@ -108,6 +169,283 @@ fn imperfections_follow_the_design_defaults() {
     assert_ne!(
         Imperfections::sample(&spec, 5),
         Imperfections::sample(&spec, 6)
+    );
+}
+
+/// A world of `family`/`seed` with exactly the given imperfections.
+fn world_with(family: TaskFamily, seed: u64, imperfections: Imperfections) -> World {
+    let spec = spec();
+    let (k, g) = robot();
+    let result = Scene::generate(&spec, family, seed, &k)
+        .map_err(svm_sim::world::WorldError::from)
+        .and_then(|scene| World::with_scene(&spec, scene, imperfections, k, g));
+    match result {
+        Ok(w) => w,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Runs `joint` at `speed` for `seconds`, then lets it stop; the world keeps no contact
+/// (the moves here are small and away from the scene).
+fn move_joint(w: &mut World, joint: usize, speed: f64, seconds: f64) {
+    let mut command = VelocityCommand::default();
+    command.joints[joint] = speed;
+    for _ in 0..(seconds / 0.01).round() as usize {
+        w.robot.step(&command, 0.01);
+    }
+    command.joints[joint] = 0.0;
+    for _ in 0..100 {
+        w.robot.step(&command, 0.01);
+    }
+}
+
+/// The same motion with and without one imperfection: the reported states agree, the truths
+/// differ. Returns (reported travel, true travel with, true travel without) of `measure`.
+fn with_and_without(
+    imperfect: Imperfections,
+    motion: &dyn Fn(&mut World),
+    measure: &dyn Fn(&svm_kinematics::StretchJoints) -> f64,
+) -> (f64, f64, f64) {
+    let mut on = world_with(TaskFamily::BookPush, 9, imperfect);
+    let mut off = world_with(TaskFamily::BookPush, 9, Imperfections::none());
+    let (t0_on, t0_off, r0) = (
+        on.robot.true_joints(),
+        off.robot.true_joints(),
+        off.robot.reported(),
+    );
+    motion(&mut on);
+    motion(&mut off);
+    assert_eq!(
+        on.robot.reported(),
+        off.robot.reported(),
+        "the reported state ignores the imperfection"
+    );
+    let reported = measure(&off.robot.reported()) - measure(&r0);
+    (
+        reported,
+        measure(&on.robot.true_joints()) - measure(&t0_on),
+        measure(&off.robot.true_joints()) - measure(&t0_off),
+    )
+}
+
+#[test]
+fn each_base_imperfection_acts_on_the_truth_only() {
+    let x = |j: &svm_kinematics::StretchJoints| j.base_x;
+    let theta = |j: &svm_kinematics::StretchJoints| j.base_theta;
+    let y = |j: &svm_kinematics::StretchJoints| j.base_y;
+    // Translation scale: 20 cm forward travel 4 % further.
+    let imp = Imperfections {
+        base_scale: 0.04,
+        ..Imperfections::none()
+    };
+    let (rep, on, off) = with_and_without(imp, &|w| move_joint(w, 0, 0.1, 2.0), &x);
+    assert!(rep > 0.19 && (off - rep).abs() < 1e-9, "{rep} {off}");
+    assert!((on - rep * 1.04).abs() < 1e-6, "{on} vs {rep}");
+    // Dead band: a 2 mm move is not executed, a 10 mm one is, in full.
+    let imp = Imperfections {
+        base_dead_band_m: 0.003,
+        ..Imperfections::none()
+    };
+    let (rep, on, _) = with_and_without(imp.clone(), &|w| move_joint(w, 0, 0.01, 0.15), &x);
+    assert!(rep > 0.001 && rep < 0.003, "{rep}");
+    assert_eq!(on, 0.0, "a {rep} m move is under the dead band");
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 0, 0.02, 0.5), &x);
+    assert!(rep > 0.008 && (on - rep).abs() < 1e-9, "{rep} vs {on}");
+    // Rotation scale: a 20° turn turns 5 % further.
+    let imp = Imperfections {
+        rotation_scale: 0.05,
+        ..Imperfections::none()
+    };
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 1, 0.2, 1.7), &theta);
+    assert!(rep > 0.3, "{rep}");
+    assert!((on - rep * 1.05).abs() < 1e-6, "{on} vs {rep}");
+    // Rotation dead band: a 0.3° turn is not executed.
+    let imp = Imperfections {
+        rotation_dead_band_rad: 0.5f64.to_radians(),
+        ..Imperfections::none()
+    };
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 1, 0.02, 0.2), &theta);
+    assert!(
+        rep > 0.2f64.to_radians() && rep < 0.5f64.to_radians(),
+        "{rep}"
+    );
+    assert_eq!(on, 0.0);
+    // Sideways slip: 2 mm per 10° turned (the base starts with heading 0, so y is sideways).
+    let slip = 0.002 / 10f64.to_radians();
+    let imp = Imperfections {
+        turn_slip_per_rad: slip,
+        ..Imperfections::none()
+    };
+    let (rep, on, off) = with_and_without(imp, &|w| move_joint(w, 1, 0.2, 1.7), &y);
+    assert_eq!((rep, off), (0.0, 0.0));
+    let turned = 0.2 * 1.7;
+    assert!(
+        (on.abs() - slip * turned).abs() < 0.2 * slip * turned,
+        "{on} vs {}",
+        slip * turned
+    );
+    // Heading drift: 0.5° per 10 cm.
+    let drift = 5f64.to_radians();
+    let imp = Imperfections {
+        heading_drift_per_m: drift,
+        ..Imperfections::none()
+    };
+    let (_, on, off) = with_and_without(imp, &|w| move_joint(w, 0, 0.1, 2.0), &theta);
+    assert_eq!(off, 0.0);
+    let travelled = 0.1 * 2.0;
+    assert!(
+        (on - drift * travelled).abs() < 0.02 * drift * travelled,
+        "{on}"
+    );
+}
+
+#[test]
+fn each_joint_imperfection_acts_on_the_truth_only() {
+    let lift = |j: &svm_kinematics::StretchJoints| j.lift;
+    let arm = |j: &svm_kinematics::StretchJoints| j.arm;
+    let pitch = |j: &svm_kinematics::StretchJoints| j.wrist_pitch;
+    // Scale errors: 0.3 % of lift travel, 0.5 % of arm travel.
+    let imp = Imperfections {
+        lift_scale: 0.003,
+        ..Imperfections::none()
+    };
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 2, -0.1, 1.0), &lift);
+    assert!((on - rep * 1.003).abs() < 1e-9, "{on} vs {rep}");
+    let imp = Imperfections {
+        arm_scale: 0.005,
+        ..Imperfections::none()
+    };
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 3, 0.1, 1.0), &arm);
+    assert!((on - rep * 1.005).abs() < 1e-9, "{on} vs {rep}");
+    // Arm backlash: the error's sign follows the last direction.
+    let imp = Imperfections {
+        arm_backlash_m: 0.003,
+        ..Imperfections::none()
+    };
+    let (rep, on, _) = with_and_without(imp.clone(), &|w| move_joint(w, 3, 0.1, 0.5), &arm);
+    assert!(
+        (rep - on - 0.0015).abs() < 1e-9,
+        "extending lags by half: {rep} vs {on}"
+    );
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 3, -0.1, 0.5), &arm);
+    assert!(
+        (on - rep - 0.0015).abs() < 1e-9,
+        "retracting lags the other way: {rep} vs {on}"
+    );
+    // Lift backlash likewise.
+    let imp = Imperfections {
+        lift_backlash_m: 0.002,
+        ..Imperfections::none()
+    };
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 2, 0.05, 0.5), &lift);
+    assert!((rep - on - 0.001).abs() < 1e-9, "{rep} vs {on}");
+    // Wrist: encoder offset and backlash.
+    let w_off = 0.5f64.to_radians();
+    let imp = Imperfections {
+        wrist_offsets_rad: [0.0, w_off, 0.0],
+        wrist_backlash_rad: 0.25f64.to_radians(),
+        ..Imperfections::none()
+    };
+    let w = world_with(TaskFamily::BookPush, 9, imp.clone());
+    assert!(
+        (w.robot.true_joints().wrist_pitch - w.robot.reported().wrist_pitch - w_off).abs() < 1e-12
+    );
+    let (rep, on, _) = with_and_without(imp, &|w| move_joint(w, 5, 0.2, 0.5), &pitch);
+    assert!(
+        (rep - on - 0.125f64.to_radians()).abs() < 1e-9,
+        "{rep} vs {on}"
+    );
+}
+
+#[test]
+fn arm_sag_grows_with_extension_and_tilts_the_wrist_more() {
+    let imp = Imperfections {
+        arm_sag_per_m: 0.03,
+        ..Imperfections::none()
+    };
+    let (drop_short, tilt_short) = imp.arm_sag(0.1);
+    let (drop_long, tilt_long) = imp.arm_sag(0.4);
+    assert!((drop_long - 0.012).abs() < 1e-12 && (drop_short - 0.003).abs() < 1e-12);
+    assert!(tilt_long > 2.0 * tilt_short, "{tilt_short} {tilt_long}");
+    // In the world: the camera drops by the sag and tilts down; the reported state is the same.
+    let (k, _) = robot();
+    for arm in [0.1, 0.4] {
+        let mut on = world_with(TaskFamily::BookPush, 9, imp.clone());
+        let mut off = world_with(TaskFamily::BookPush, 9, Imperfections::none());
+        let joints = svm_kinematics::StretchJoints {
+            arm,
+            ..on.robot.reported()
+        };
+        on.set_joints(joints).unwrap();
+        off.set_joints(joints).unwrap();
+        let grasp_on = on.true_grasp_center();
+        let grasp_off = off.true_grasp_center();
+        let (drop, tilt) = imp.arm_sag(arm);
+        let dz = grasp_off.z - grasp_on.z;
+        // The grasp centre drops by the sag plus the tilt's lever from the wrist.
+        assert!(
+            dz > drop && dz < drop + tilt * 0.35,
+            "arm {arm}: {dz} vs {drop} + tilt {tilt}"
+        );
+        let _ = &k;
+    }
+}
+
+#[test]
+fn tool_offsets_move_the_true_tool_and_the_drawn_fingers() {
+    let imp = Imperfections {
+        grasp_offset_m: [0.002, -0.002, 0.001],
+        ..Imperfections::none()
+    };
+    let on = world_with(TaskFamily::KnobCabinet, 2, imp);
+    let off = world_with(TaskFamily::KnobCabinet, 2, Imperfections::none());
+    let moved = (on.true_grasp_center() - off.true_grasp_center()).norm();
+    assert!((moved - 0.003).abs() < 1e-9, "{moved}");
+    assert_eq!(on.robot.reported(), off.robot.reported());
+    let mut poses_on = Vec::new();
+    let mut poses_off = Vec::new();
+    on.robot.true_link_poses(&mut poses_on);
+    off.robot.true_link_poses(&mut poses_off);
+    let links = &on.robot.kinematics().links;
+    let tip_moved = (poses_on[links.fingertip_left.0].translation.vector
+        - poses_off[links.fingertip_left.0].translation.vector)
+        .norm();
+    assert!(
+        (tip_moved - 0.003).abs() < 1e-9,
+        "the drawn fingertip moved {tip_moved}"
+    );
+    let camera_moved = (poses_on[links.camera.0].translation.vector
+        - poses_off[links.camera.0].translation.vector)
+        .norm();
+    assert_eq!(camera_moved, 0.0, "the camera stays where it is");
+    // Push tool: 3 mm offset and 2° tilt move the tip by the offset plus the tilt's lever.
+    let imp = Imperfections {
+        push_tool_offset_m: [0.0, 0.003, 0.0],
+        push_tool_tilt_rad: [0.0, 2f64.to_radians()],
+        ..Imperfections::none()
+    };
+    let on = world_with(TaskFamily::LightButton, 2, imp);
+    let off = world_with(TaskFamily::LightButton, 2, Imperfections::none());
+    let moved = (on.true_push_tip() - off.true_push_tip()).norm();
+    let lever = svm_sim::world::PUSH_TOOL_REACH_M * 2f64.to_radians().sin();
+    assert!(
+        (moved - (0.003 + lever)).abs() < 2e-4,
+        "{moved} vs {}",
+        0.003 + lever
+    );
+    // The camera extrinsic error moves the true camera, not the reported one.
+    let imp = Imperfections {
+        camera_translation_m: [0.003, 0.0, 0.0],
+        ..Imperfections::none()
+    };
+    let on = world_with(TaskFamily::LightButton, 2, imp);
+    let moved = (on.true_odom_from_camera().translation.vector
+        - off.true_odom_from_camera().translation.vector)
+        .norm();
+    assert!((moved - 0.003).abs() < 1e-9, "{moved}");
+    assert_eq!(
+        on.robot.reported_odom_from_camera(),
+        off.robot.reported_odom_from_camera()
     );
 }
 
@@ -130,8 +468,9 @@ fn scenes_are_deterministic_per_seed() {
     }
 }
 
-/// Over many seeds: the start pose puts the target 20–40 cm ahead of the camera, near the
-/// image centre, and the target is what the camera sees at its pixel.
+/// Over many seeds (version 2 starts): the start pose puts the target 25–50 cm ahead of the camera,
+/// in view and at least 2 cm to the side (base travel), and the target is what the camera sees
+/// at its pixel unless the fingers hide it.
 #[test]
 fn start_pose_shows_the_target() {
     let spec = spec();
@@ -144,17 +483,21 @@ fn start_pose_shows_the_target() {
                 Ok(w) => w,
                 Err(e) => panic!("{family}/{seed}: {e}"),
             };
-            let camera = w.true_odom_from_camera();
+            let camera = w.robot.reported_odom_from_camera();
             let in_camera = camera.inverse() * w.scene.target.point;
             assert!(
-                in_camera.coords.norm() > 0.18 && in_camera.coords.norm() < 0.43,
+                in_camera.z > 0.245 && in_camera.z < 0.505,
                 "{family}/{seed}: {in_camera:?}"
+            );
+            assert!(
+                in_camera.x.abs() > 0.0199 && in_camera.x.abs() < 0.1001,
+                "{family}/{seed}: lateral {in_camera:?}"
             );
             let Some([u, v]) = w.target_pixel() else {
                 panic!("{family}/{seed}: target behind the camera");
             };
             assert!(
-                (u - 320.0).abs() < 110.0 && (v - 240.0).abs() < 110.0,
+                (10.0..630.0).contains(&u) && (10.0..470.0).contains(&v),
                 "{family}/{seed}: pixel ({u}, {v})"
             );
             let mut frame = Frame::new(640, 480, spec.camera.depth_scale_m);
@@ -167,9 +510,9 @@ fn start_pose_shows_the_target() {
                 visible += 1;
             }
         }
-        // The closed fingertips may hide the target in a few start poses, as on the robot.
+        // The fingertips may hide the target in some start poses, as on the robot.
         assert!(
-            visible * 10 >= seeds * 7,
+            visible * 2 >= seeds,
             "{family}: target visible at its pixel in {visible}/{seeds}"
         );
     }
@@ -215,8 +558,34 @@ fn gripper_occupies_the_bottom_of_the_image() {
     }
 }
 
-/// A scene of one box, seen by a camera at the odom origin looking along +z.
+fn grey_paint() -> Material {
+    Material {
+        kind: MaterialKind::Paint,
+        base: [0.5, 0.5, 0.5],
+        accent: [0.0; 3],
+        frequency: 100.0,
+        seed: 1,
+    }
+}
+
+/// A scene of one grey box, seen by a camera at the odom origin looking along +z, with the
+/// shipped depth model of an episode without bias.
 fn render_box(center_z: f64, half: [f64; 3]) -> (Frame, SceneSpec) {
+    let spec = spec();
+    let depth = DepthModel {
+        scale: 1.0,
+        ..Imperfections::sample(&spec.imperfections, 0).depth
+    };
+    render_box_with(center_z, half, depth, grey_paint())
+}
+
+/// [`render_box`] with a given depth model and material.
+fn render_box_with(
+    center_z: f64,
+    half: [f64; 3],
+    depth: DepthModel,
+    material: Material,
+) -> (Frame, SceneSpec) {
     let spec = spec();
     let solid = Solid {
         shape: Shape::Box { half },
@@ -230,17 +599,11 @@ fn render_box(center_z: f64, half: [f64; 3]) -> (Frame, SceneSpec) {
     };
     let mut soup = TriangleSoup::default();
     solid.tessellate(0, &mut soup);
-    let material = Material {
-        kind: MaterialKind::Paint,
-        base: [0.5, 0.5, 0.5],
-        accent: [0.0; 3],
-        frequency: 100.0,
-        seed: 1,
-    };
     let mut frame = Frame::new(640, 480, spec.camera.depth_scale_m);
     let request = RenderRequest {
         intrinsics: camera_of(&spec.camera),
         camera: &spec.camera,
+        depth,
         odom_from_camera: Isometry3::identity(),
         scene: &soup,
         solid_from_odom: &[solid.odom_from_solid.inverse()],
@@ -304,7 +667,10 @@ fn depth_noise_and_dropout_follow_the_sensor_model() {
     // A wall 2 m wide at 0.6 m fills the image.
     let (frame, spec) = render_box(0.61, [1.0, 1.0, 0.01]);
     let cam = &spec.camera;
-    let sigma = cam.depth_noise_base_m + cam.depth_noise_quadratic * 0.36;
+    let i = &spec.imperfections;
+    // Version 2: sigma = 0.5 mm + 0.012 / m · z², 4.8 mm at 0.6 m.
+    let sigma = i.depth_noise_base_m + i.depth_noise_quadratic * 0.36;
+    assert!((sigma - 0.00482).abs() < 1e-6);
     let errors: Vec<f64> = frame
         .depth
         .iter()
@@ -319,6 +685,43 @@ fn depth_noise_and_dropout_follow_the_sensor_model() {
         (dropped - cam.depth_dropout).abs() < 0.002,
         "dropout {dropped}"
     );
+    // The episode's scale bias shifts every depth by 1 %; metal and dark surfaces drop more.
+    let ideal = DepthModel::ideal();
+    let biased = DepthModel {
+        scale: 1.01,
+        ..ideal
+    };
+    let (frame, _) = render_box_with(0.61, [1.0, 1.0, 0.01], biased, grey_paint());
+    let mut depths: Vec<f64> = frame
+        .depth
+        .iter()
+        .filter(|&&d| d > 0)
+        .map(|&d| d as f64 * cam.depth_scale_m)
+        .collect();
+    depths.sort_by(f64::total_cmp);
+    let median = depths[depths.len() / 2];
+    assert!((median - 0.606).abs() < 0.0002, "biased median {median}");
+    let dropout = |material: Material| {
+        let model = DepthModel {
+            metal_dropout: 0.05,
+            dark_dropout: 0.015,
+            ..ideal
+        };
+        let (frame, _) = render_box_with(0.61, [1.0, 1.0, 0.01], model, material);
+        frame.depth.iter().filter(|&&d| d == 0).count() as f64 / frame.depth.len() as f64
+    };
+    let metal = dropout(Material {
+        kind: MaterialKind::Metal,
+        ..grey_paint()
+    });
+    let dark = dropout(Material {
+        base: [0.05, 0.05, 0.05],
+        ..grey_paint()
+    });
+    let paint = dropout(grey_paint());
+    assert!((metal - 0.05).abs() < 0.004, "metal {metal}");
+    assert!((dark - 0.015).abs() < 0.002, "dark {dark}");
+    assert!((paint - cam.depth_dropout).abs() < 0.002, "paint {paint}");
     // Beyond the valid range (1 m) depth is 0.
     let (far, _) = render_box(1.21, [1.0, 1.0, 0.01]);
     assert!(far.depth.iter().all(|&d| d == 0));
@@ -425,8 +828,10 @@ fn pushing_beside_the_target_fails() {
     }
 }
 
+/// The robot's own grasp pose judged by each grasp family's rule: at the target with the
+/// fingertips past it succeeds; beside it across the fingers, or short of it, fails.
 #[test]
-fn grasps_are_judged_against_the_capture_region() {
+fn grasps_are_judged_by_the_family_rule() {
     for family in [
         TaskFamily::KnobCabinet,
         TaskFamily::KnobDrawer,
@@ -435,6 +840,12 @@ fn grasps_are_judged_against_the_capture_region() {
         let mut w = world(family, 5, true);
         let k = w.robot.kinematics().clone();
         let region = w.scene.target.region;
+        let needed = match w.scene.target.rule {
+            svm_sim::scene::SuccessRule::Knob { tips_behind_m, .. } => tips_behind_m,
+            svm_sim::scene::SuccessRule::Handle { bar_radius } => bar_radius,
+            other => panic!("{family}: {other:?}"),
+        };
+        let reach = w.gripper().fingertip_reach_in_grasp.x;
         let judge_at = |w: &mut World, target: Point3<f64>| {
             let start = w.robot.reported();
             let joints = k.solve_point(
@@ -446,25 +857,40 @@ fn grasps_are_judged_against_the_capture_region() {
                 1e-5,
             );
             match joints.map(|j| w.set_joints(j)) {
-                Ok(Ok(())) => w.judge_grasp(),
+                Ok(Ok(())) => (
+                    w.judge_grasp(),
+                    w.grasp_pose_for_true_joints(&w.robot.true_joints()),
+                ),
                 other => panic!("{family}: {other:?}"),
             }
         };
-        let inside = region.center - region.normal * 0.005;
+        // Depth along the normal: the fingers point into the surface, so the tips are `reach`
+        // (times the pointing axis' share of the normal) behind the centre.
+        let (_, pose) = judge_at(&mut w, region.center);
+        let into = -pose.pointing.dot(&region.normal);
         assert!(
-            judge_at(&mut w, inside).success,
-            "{family}: grasp at the target"
+            into > 0.7,
+            "{family}: the fingers point into the surface ({into})"
         );
-        let beside = inside + region.v * (region.half_v + 0.01);
+        let depth_for_tips = |tips: f64| tips - reach * into;
+        let inside = region.center - region.normal * depth_for_tips(needed + 0.003);
+        let (j, _) = judge_at(&mut w, inside);
+        assert!(j.success, "{family}: grasp at the target: {j:?}");
+        let short = region.center - region.normal * depth_for_tips(needed - 0.003);
+        let (j, _) = judge_at(&mut w, short);
         assert!(
-            !judge_at(&mut w, beside).success,
-            "{family}: grasp beside the target"
+            !j.success,
+            "{family}: fingertips short of the target: {j:?}"
         );
-        let in_front = region.center + region.normal * (region.front + 0.01);
-        assert!(
-            !judge_at(&mut w, in_front).success,
-            "{family}: grasp in front of the target"
-        );
+        // Beside: across the fingers for a knob; along them, out of their sweep, for a bar.
+        let across = region.normal.cross(&pose.closing).normalize();
+        let beside = if family == TaskFamily::HandleCabinet {
+            inside + pose.closing * 0.04
+        } else {
+            inside + across * 0.035
+        };
+        let (j, _) = judge_at(&mut w, beside);
+        assert!(!j.success, "{family}: grasp beside the target: {j:?}");
     }
 }
 
@@ -501,58 +927,19 @@ fn commanded_velocities_respect_speed_and_acceleration_limits() {
     assert_eq!(w.robot.reported().lift, limits.lift.max);
     assert_eq!(w.robot.velocity()[2], 0.0);
 }
-
+/// A semantic task names a label only, and the detection nearest the image centre wins: at
+/// the start no other object of the target's label is nearer the centre than the target.
 #[test]
-fn true_state_differs_from_reported_by_the_imperfections() {
-    let mut w = world(TaskFamily::BookPush, 9, false);
-    let imperfections = w.robot.imperfections().clone();
-    let start_true = w.robot.true_joints();
-    let start_reported = w.robot.reported();
-    assert!(
-        (start_true.wrist_pitch - start_reported.wrist_pitch - imperfections.wrist_offsets_rad[1])
-            .abs()
-            < 1e-12
-    );
-    // Drive the base 20 cm forward: odometry says 20 cm, the truth is scaled and drifts.
-    let mut command = VelocityCommand::default();
-    command.joints[0] = 0.1;
-    for _ in 0..200 {
-        w.step(&command, 0.01);
+fn a_semantic_target_is_the_nearest_of_its_label_at_the_start() {
+    let (k, _) = robot();
+    let spec = spec();
+    for family in TaskFamily::ALL.into_iter().filter(|f| f.semantic()) {
+        for seed in 0..60 {
+            let scene = Scene::generate(&spec, family, seed, &k).unwrap();
+            assert!(
+                scene.target_is_nearest_of_its_label(&spec, &k),
+                "{family}/{seed}"
+            );
+        }
     }
-    command.joints[0] = 0.0;
-    for _ in 0..100 {
-        w.step(&command, 0.01);
-    }
-    let reported = w.robot.reported();
-    let truth = w.robot.true_joints();
-    let odo = reported.base_x - start_reported.base_x;
-    let real = (truth.base_x - start_true.base_x).hypot(truth.base_y - start_true.base_y);
-    assert!(
-        (real / odo - (1.0 + imperfections.base_scale)).abs() < 1e-3,
-        "{real} vs {odo}"
-    );
-    let drift = truth.base_theta - reported.base_theta;
-    assert!(
-        (drift - imperfections.heading_drift_per_m * odo * (1.0 + imperfections.base_scale)).abs()
-            < 1e-3,
-        "{drift}"
-    );
-    // Lift backlash: after moving up, the carriage lags the motor by half the dead band.
-    let mut command = VelocityCommand::default();
-    command.joints[2] = 0.05;
-    for _ in 0..50 {
-        w.step(&command, 0.01);
-    }
-    let lag = w.robot.reported().lift - w.robot.true_joints().lift;
-    assert!(
-        (lag - 0.5 * imperfections.lift_backlash_m).abs() < 1e-9,
-        "{lag}"
-    );
-    // Arm sag lowers the camera compared with the nominal kinematics.
-    let truth_camera = w.true_odom_from_camera();
-    let perfect_camera = w
-        .robot
-        .kinematics()
-        .odom_from_link(&w.robot.true_joints(), w.robot.kinematics().links.camera);
-    assert!(truth_camera.translation.vector.z < perfect_camera.translation.vector.z);
 }

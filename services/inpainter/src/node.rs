@@ -47,7 +47,7 @@ pub struct InpainterNode {
     mask_config: MaskConfig,
     /// The masks rasterized for the frame size they were made for.
     masks: Option<(u32, u32, GripperMask)>,
-    /// The newest reported gripper opening (rad).
+    /// The newest reported gripper opening (rad), for frames older than the state history.
     gripper: f64,
 }
 
@@ -105,7 +105,13 @@ impl InpainterNode {
         let Some((_, _, masks)) = self.masks.as_ref() else {
             return;
         };
-        let mask = masks.for_gripper(self.gripper);
+        // The gripper as it was when the frame was exposed (a frame captured just before the
+        // fingers closed shows them open), the newest opening where the history has no state.
+        let gripper = self
+            .history
+            .at(h.capture_ns)
+            .map_or(self.gripper, |joints| joints.gripper);
+        let mask = masks.for_gripper(gripper);
         let kept = if self.painting() {
             match self
                 .history
@@ -300,6 +306,25 @@ mod tests {
             third.source_count, 0,
             "the history belonged to the old task"
         );
+    }
+
+    #[test]
+    fn the_mask_follows_the_gripper_at_capture_not_the_newest_state() {
+        let mut node = node(InpainterBackend::Passthrough);
+        node.on_state(&state(900));
+        node.on_state(&state(1000));
+        let mut closed = state(2000);
+        closed.position[8] = 0.0;
+        node.on_state(&closed);
+        let n = (W * H) as usize;
+        let masks = GripperMask::new(&MaskConfig::default(), W as usize, H as usize);
+        let open_mask = masks.for_gripper(0.5)[..n].to_vec();
+        let closed_mask = masks.for_gripper(0.0)[..n].to_vec();
+        assert_ne!(open_mask, closed_mask);
+        let before = run(&mut node, &frame(1, 950));
+        assert_eq!(before.mask[..n], open_mask[..], "captured while open");
+        let after = run(&mut node, &frame(2, 2000));
+        assert_eq!(after.mask[..n], closed_mask[..], "captured once closed");
     }
 
     #[test]

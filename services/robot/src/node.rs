@@ -197,6 +197,12 @@ impl svm_stage::Node for SimRobotStage {
     }
 
     fn on_tick(&mut self, ControlPeriod: ControlPeriod) -> Result<Handled, StageError> {
+        // A restarted robot gets the evaluator's last reset from the topic's history, which
+        // arrives without a wake-up: look for it here, so that it comes back in the running
+        // episode's scene (a reset of the running episode is ignored).
+        if let Some(reset) = self.resets.latest()? {
+            self.node.on_reset(&reset);
+        }
         let tick = self.node.on_tick(monotonic_ns());
         self.states.send(&tick.state)?;
         self.truth.send(&tick.truth)?;

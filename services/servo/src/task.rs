@@ -36,7 +36,9 @@ pub struct TaskParams {
     pub push_beyond_m: f64,
     /// Retreat after the push (m).
     pub retract_m: f64,
-    /// Grasp: how far behind the observed front face the grasp centre goes (m).
+    /// Grasp: how far behind the observed front face the grasp centre goes (m), unless a
+    /// contact stops it first (then the gripper closes there). Deep enough that the
+    /// fingertips close behind a mushroom knob's cap, not on its face.
     pub grasp_depth_m: f64,
     /// Gripper closing speed (rad/s).
     pub close_speed: f64,
@@ -64,7 +66,7 @@ impl Default for TaskParams {
             push_speed: 0.02,
             push_beyond_m: 0.03,
             retract_m: 0.03,
-            grasp_depth_m: 0.01,
+            grasp_depth_m: 0.025,
             close_speed: 0.6,
             gripper_closed_rad: -0.01,
             timeout_s: 60.0,

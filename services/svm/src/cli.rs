@@ -79,9 +79,10 @@ pub enum Command {
         out: PathBuf,
     },
     /// Tasks × methods × N seeded episodes through the real pipeline: the paper's Table I in
-    /// table.md and on stdout, results.json (one entry per episode), a picture of every failed
-    /// episode in pictures/.
-    Eval(EvalArgs),
+    /// table.md and on stdout (Wilson intervals, median errors, failures by cause),
+    /// results.json (one entry per episode), a picture of every failed episode in pictures/.
+    /// `svm eval budget` is the error budget.
+    Eval(EvalCommand),
     /// Look at the simulated world.
     #[command(subcommand)]
     Sim(SimCommand),
@@ -123,6 +124,80 @@ pub struct EpisodeArgs {
     /// the servo phase began. The result's `faults` and `safety` say what followed.
     #[arg(long = "fault", value_name = "FAULT")]
     pub faults: Vec<svm_eval::Fault>,
+    #[command(flatten)]
+    pub imperfections: ImperfectionArgs,
+}
+
+/// Imperfections switched off for diagnosis (`svm run`, `svm eval`).
+#[derive(clap::Args, Clone)]
+pub struct ImperfectionArgs {
+    /// `none`: every imperfection of the scene file off (an ideal robot and depth sensor).
+    #[arg(long = "imperfections", value_name = "all|none", default_value = "all")]
+    pub base: String,
+    /// KEY=VALUE: one key of the scene file's `[imperfections]` (repeatable; after
+    /// --imperfections), e.g. camera_translation_m=0.
+    #[arg(long = "imperfection", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ImperfectionArgs {
+    /// The overrides, checked.
+    pub fn overrides(&self) -> anyhow::Result<svm_sim::ImperfectionOverrides> {
+        Ok(svm_sim::ImperfectionOverrides::parse(
+            &self.base, &self.set,
+        )?)
+    }
+}
+
+/// `svm eval` and its `budget`.
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct EvalCommand {
+    #[command(subcommand)]
+    pub sub: Option<EvalSub>,
+    #[command(flatten)]
+    pub table: EvalArgs,
+}
+
+/// `svm eval …` subcommands.
+#[derive(Subcommand)]
+pub enum EvalSub {
+    /// The error budget: one method (open loop by default) with every imperfection, with
+    /// none, and with each alone; prints success rate and median final error per row and
+    /// writes budget.md, budget.json and each row's evaluation under --out.
+    Budget(BudgetArgs),
+}
+
+/// What `svm eval budget` runs.
+#[derive(clap::Args)]
+pub struct BudgetArgs {
+    /// Pipeline config (TOML); default: config/sim.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Comma-separated families, or `all`.
+    #[arg(long, default_value = "all")]
+    pub tasks: String,
+    /// The method measured.
+    #[arg(long, default_value = "open-loop")]
+    pub method: String,
+    /// Episodes per task and row.
+    #[arg(long, default_value_t = 3)]
+    pub episodes: u64,
+    /// Episode i of every cell uses seed S + i.
+    #[arg(long, default_value_t = 100)]
+    pub seed: u64,
+    /// Scene-distribution spec (TOML) whose imperfections are budgeted.
+    #[arg(long)]
+    pub scenes: Option<PathBuf>,
+    /// Comma-separated imperfection keys that get a row alone (default: every one not zero).
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Each episode's time limit (s).
+    #[arg(long, default_value_t = 90.0)]
+    pub timeout_s: f64,
+    /// Where budget.md, budget.json and rows/ go.
+    #[arg(long, default_value = "out/budget")]
+    pub out: PathBuf,
 }
 
 /// What `svm eval` runs.
@@ -152,6 +227,8 @@ pub struct EvalArgs {
     /// Where table.md, results.json and pictures/ go.
     #[arg(long, default_value = "out/eval")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub imperfections: ImperfectionArgs,
 }
 
 #[derive(Subcommand)]

@@ -10,15 +10,19 @@ use svm_eval::{run_episode, EpisodeOptions, Method};
 use svm_sim::SceneSpec;
 use svm_supervisor::StageLogs;
 
-use crate::cli::{EpisodeArgs, EvalArgs};
+use svm_eval::budget::resolved_scenes;
+
+use crate::cli::{BudgetArgs, EpisodeArgs, EvalArgs, EvalCommand, EvalSub};
 use crate::operate::pipeline_config;
 
 /// `svm run` (and `svm record`, which records into `record`).
 pub fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Result<()> {
     let (config, _) = pipeline_config(episode.config)?;
+    let overrides = episode.imperfections.overrides()?;
+    let scenes = resolved_scenes(episode.scenes.as_deref(), &overrides, &out)?;
     let options = EpisodeOptions {
         config,
-        scenes: episode.scenes,
+        scenes,
         task: episode.task.parse()?,
         seed: episode.seed,
         method: episode.method.parse().map_err(|e: String| anyhow!(e))?,
@@ -53,8 +57,54 @@ where
         .collect()
 }
 
-/// `svm eval`: Table I.
-pub fn eval(args: EvalArgs) -> Result<()> {
+/// `svm eval`: Table I, or its error budget.
+pub fn eval(command: EvalCommand) -> Result<()> {
+    match command.sub {
+        Some(EvalSub::Budget(args)) => budget(args),
+        None => table(command.table),
+    }
+}
+
+/// `svm eval budget`.
+fn budget(args: BudgetArgs) -> Result<()> {
+    let tasks = list::<TaskFamily>(&args.tasks, &TaskFamily::ALL)?;
+    let method: Method = args.method.parse().map_err(|e: String| anyhow!(e))?;
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (config, _) = pipeline_config(args.config)?;
+    let spec = SceneSpec::load_or_default(args.scenes.as_deref())?;
+    let only: Vec<String> = args
+        .only
+        .as_deref()
+        .map(|o| o.split(',').map(|k| k.trim().to_string()).collect())
+        .unwrap_or_default();
+    // Unknown keys fail here, before any pipeline starts.
+    svm_eval::budget::rows(&spec.imperfections, &only)?;
+    let opts = svm_eval::budget::BudgetOptions {
+        config,
+        scenes: args.scenes,
+        tasks,
+        method,
+        episodes: args.episodes,
+        seed: args.seed,
+        only,
+        out: args.out.clone(),
+        timeout_s: args.timeout_s,
+    };
+    let report = svm_eval::budget::run(&opts)?;
+    svm_eval::budget::write(&report, &args.out)?;
+    print!("{}", svm_eval::budget::markdown(&report));
+    println!(
+        "wrote {} and {}",
+        args.out.join("budget.md").display(),
+        args.out.join("budget.json").display()
+    );
+    Ok(())
+}
+
+/// `svm eval` without a subcommand: Table I.
+fn table(args: EvalArgs) -> Result<()> {
     let tasks = list::<TaskFamily>(&args.tasks, &TaskFamily::ALL)?;
     let methods = list::<Method>(&args.methods, &Method::ALL)?;
     if args.episodes == 0 {
@@ -64,9 +114,11 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     if let Some(p) = &args.scenes {
         SceneSpec::load(p)?;
     }
+    let overrides = args.imperfections.overrides()?;
+    let scenes = resolved_scenes(args.scenes.as_deref(), &overrides, &args.out)?;
     let opts = EvalOptions {
         config,
-        scenes: args.scenes,
+        scenes,
         tasks,
         methods,
         episodes: args.episodes,

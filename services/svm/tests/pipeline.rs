@@ -157,9 +157,13 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
             .find(|l| l.starts_with(method))
             .unwrap_or_else(|| panic!("no row {method}: {table}"));
         assert_eq!(row.matches("/1 |").count(), 6, "{row}");
-        assert!(row.contains("/6 ("), "{row}");
+        assert!(row.contains("/6 (") && row.contains("95 % CI"), "{row}");
     }
     assert!(table.contains("Failures by cause"), "{table}");
+    assert!(
+        table.contains("Median final error (mm) per cell"),
+        "{table}"
+    );
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out_dir.join("results.json")).expect("results.json"),
     )
@@ -187,5 +191,61 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
             assert!(std::path::Path::new(picture).is_file(), "{e}");
         }
     }
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
+/// `svm eval budget` at CI size: the rows all, none and one imperfection alone, each run
+/// through the pipeline with its own scene file, and the report's shape.
+#[test]
+fn a_short_error_budget_runs_all_none_and_one_imperfection_alone() {
+    let out_dir = std::env::temp_dir().join(format!("svm-it-budget-{}", std::process::id()));
+    let output = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args([
+            "eval",
+            "budget",
+            "--tasks",
+            "book-push",
+            "--episodes",
+            "1",
+            "--seed",
+            "100",
+            "--only",
+            "camera_translation_m",
+            "--out",
+        ])
+        .arg(&out_dir)
+        .output()
+        .expect("run svm eval budget");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "svm eval budget failed: {stderr}");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out_dir.join("budget.json")).expect("budget.json"),
+    )
+    .expect("json");
+    let rows = json["rows"].as_array().cloned().unwrap_or_default();
+    let names: Vec<&str> = rows.iter().filter_map(|r| r["name"].as_str()).collect();
+    assert_eq!(names, ["all", "none", "camera_translation_m"], "{json}");
+    for row in &rows {
+        assert_eq!(row["trials"], 1, "{row}");
+        assert!(row["median_error_mm"].is_number(), "{row}");
+    }
+    // Each row's world is its own scene file: none has every imperfection at zero, the
+    // single row only its own.
+    let spec = |row: &str| {
+        std::fs::read_to_string(out_dir.join("rows").join(row).join("scenes.toml"))
+            .expect("the row's scene file")
+    };
+    assert!(spec("none").contains("camera_translation_m = 0.0\n"));
+    assert!(spec("none").contains("arm_sag_per_m = 0.0\n"));
+    assert!(spec("camera_translation_m").contains("camera_translation_m = 0.003\n"));
+    assert!(spec("camera_translation_m").contains("arm_sag_per_m = 0.0\n"));
+    assert!(spec("all").contains("arm_sag_per_m = 0.03\n"));
+    let table = std::fs::read_to_string(out_dir.join("budget.md")).expect("budget.md");
+    assert!(
+        table.contains("| **all** |") && table.contains("| **none** |"),
+        "{table}"
+    );
+    assert!(table.contains("only `camera_translation_m`"), "{table}");
+    assert!(table.contains("95 % CI"), "{table}");
     let _ = std::fs::remove_dir_all(&out_dir);
 }
