@@ -226,13 +226,11 @@ pub fn markdown(report: &BudgetReport) -> String {
 
 /// Writes `budget.md` and `budget.json` into `out`.
 pub fn write(report: &BudgetReport, out: &Path) -> Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let md = out.join("budget.md");
-    std::fs::write(&md, markdown(report)).with_context(|| format!("write {}", md.display()))?;
-    let json = out.join("budget.json");
-    std::fs::write(&json, serde_json::to_string_pretty(report)?)
-        .with_context(|| format!("write {}", json.display()))?;
-    Ok(())
+    table::write_report(
+        out,
+        ("budget.md", &markdown(report)),
+        ("budget.json", report),
+    )
 }
 
 #[cfg(test)]

@@ -440,12 +440,25 @@ pub fn markdown(report: &EvalReport) -> String {
 
 /// Writes `table.md` and `results.json` into `out`.
 pub fn write(report: &EvalReport, out: &Path) -> Result<()> {
-    let table = out.join("table.md");
-    std::fs::write(&table, markdown(report))
-        .with_context(|| format!("write {}", table.display()))?;
-    let json = out.join("results.json");
-    std::fs::write(&json, serde_json::to_string_pretty(report)?)
-        .with_context(|| format!("write {}", json.display()))?;
+    write_report(
+        out,
+        ("table.md", &markdown(report)),
+        ("results.json", report),
+    )
+}
+
+/// Writes a report's Markdown and JSON files into `out` (created if missing).
+pub(crate) fn write_report<T: Serialize>(
+    out: &Path,
+    (md_name, md): (&str, &str),
+    (json_name, value): (&str, &T),
+) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let md_path = out.join(md_name);
+    std::fs::write(&md_path, md).with_context(|| format!("write {}", md_path.display()))?;
+    let json_path = out.join(json_name);
+    std::fs::write(&json_path, serde_json::to_string_pretty(value)?)
+        .with_context(|| format!("write {}", json_path.display()))?;
     Ok(())
 }
 

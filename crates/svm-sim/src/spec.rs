@@ -240,14 +240,8 @@ impl ImperfectionOverrides {
                 .parse()
                 .map_err(|_| ImperfectionOverrideError::Syntax(item.clone()))?;
             let key = key.trim();
-            // Checked here, so that a typo fails before any process starts.
-            ImperfectionSpec::none().set(key, value.abs())?;
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ImperfectionOverrideError::BadValue {
-                    key: key.to_string(),
-                    value,
-                });
-            }
+            // Checked here (key and value), so that a typo fails before any process starts.
+            ImperfectionSpec::none().set(key, value)?;
             pairs.push((key.to_string(), value));
         }
         Ok(Self { none, set: pairs })
