@@ -268,10 +268,17 @@ pub fn run(opts: &DetectorBenchOptions<'_>) -> Result<DetectorBench> {
                     let started = Instant::now();
                     let detections = detector.detect_wanted(rgb, w, h, &wanted)?;
                     inference_ms.push(started.elapsed().as_secs_f64() * 1e3);
-                    // The pipeline's rule: boxes on the (hand-drawn) mask dropped, then the one
-                    // nearest the centre; the mask is what the stage gets with every frame.
-                    let chosen =
-                        select_target(&detections, Some(mask), w, h, detector.file.max_box_on_mask);
+                    // The pipeline's rule on a goal's first frame: boxes on the (hand-drawn)
+                    // mask dropped, then the one nearest the centre (no prior sighting yet);
+                    // the mask is what the stage gets with every frame.
+                    let chosen = select_target(
+                        &detections,
+                        Some(mask),
+                        w,
+                        h,
+                        detector.file.max_box_on_mask,
+                        None,
+                    );
                     if opts.pictures.is_some() && seed == opts.seeds.start {
                         tiles.push(tile(rgb, w, h, chosen.map(|d| d.bbox), truth));
                     }

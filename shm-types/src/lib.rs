@@ -185,7 +185,7 @@ pub struct PixelTarget {
 /// A 3D target.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("svm::v1::PointTarget")]
+#[type_name("svm::v2::PointTarget")]
 pub struct PointTarget {
     /// The frame the 2D target was found in.
     pub frame_sequence: u64,
@@ -205,6 +205,13 @@ pub struct PointTarget {
     pub reason: u32,
     /// Padding (zero).
     pub _pad: u32,
+    /// The target's long axis in odom (unit vector), when its visible front surface is
+    /// elongated (a handle bar); zero when it is not or when the lifter had no box to read.
+    /// A grasp turns the fingers to close across it.
+    pub axis_odom: [f64; 3],
+    /// The detection box's width and height (camera x, y) at the target's depth (m): how
+    /// wide the gripper must open. Zero without a box (a tracked point).
+    pub size_m: [f64; 2],
     /// Stamps of the stages the frame has passed.
     pub trace: LatencyTrace,
 }
@@ -516,7 +523,7 @@ const _: () = assert!(align_of::<RgbdFrame>() == 8);
 const _: () =
     assert!(size_of::<InpaintedFrame>() == 104 + MAX_PIXELS * 6 + 8 * MAX_INPAINT_SOURCES + 16);
 const _: () = assert!(size_of::<PixelTarget>() == 112);
-const _: () = assert!(size_of::<PointTarget>() == 128);
+const _: () = assert!(size_of::<PointTarget>() == 168);
 const _: () = assert!(size_of::<RobotState>() == 168);
 const _: () = assert!(size_of::<RobotCommand>() == 128);
 const _: () = assert!(size_of::<TaskGoal>() == 112);

@@ -359,11 +359,19 @@ impl<'a> EpisodeObserver<'a> {
         Ok(goal)
     }
 
-    /// Was the true target inside the box the detector chose?
+    /// Was the true target inside the box the detector chose? Judged until the primitive
+    /// begins: from then on the servo acts on the estimate it committed to, and the target is
+    /// between the fingers, where no detector is expected to see it.
     fn judge_detection(&mut self, joints: &svm_kinematics::StretchJoints) {
         let (Some(p), Some(hits)) = (self.fresh_pixel.take(), self.detector_hits.as_mut()) else {
             return;
         };
+        if matches!(
+            self.last_phase,
+            TaskPhase::Primitive | TaskPhase::Done | TaskPhase::Failed
+        ) {
+            return;
+        }
         hits.frames += 1;
         if p.status != TargetStatus::Valid.code() {
             return;

@@ -62,7 +62,8 @@ impl std::str::FromStr for Method {
     }
 }
 
-/// How the detector did on the frames of a semantic episode.
+/// How the detector did on the frames of a semantic episode, from the goal until the
+/// primitive began (the servo acts on no detection after that).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct DetectorHits {
     /// Detector outputs judged.

@@ -416,27 +416,46 @@ pub fn masked_fraction(bbox: [f32; 4], mask: &[u8], width: usize, height: usize)
     masked as f32 / ((x1 - x0) * (y1 - y0)) as f32
 }
 
+/// Where the target was last seen, projected into this frame: the detection nearest it,
+/// within `gate_px`, is the target again.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prior {
+    /// The pixel (frame pixels).
+    pub pixel: [f32; 2],
+    /// How far from it a detection may be (px).
+    pub gate_px: f32,
+}
+
 /// The target among the detections: boxes lying mostly on the gripper mask are the gripper
-/// (a detector that never saw this gripper fires on its fingers), the rest go to the paper's
-/// nearest-to-centre rule. `max_on_mask` ≥ 1 or no mask keeps every box.
+/// (a detector that never saw this gripper fires on its fingers); of the rest, the one
+/// nearest the `prior` within its gate (the same object as before: a frame in which the
+/// detector misses the target or a neighbour comes nearer the centre does not switch the
+/// target), else the paper's nearest-to-centre rule. `max_on_mask` ≥ 1 or no mask keeps every
+/// box.
 pub fn select_target(
     detections: &[Detection],
     mask: Option<&[u8]>,
     width: usize,
     height: usize,
     max_on_mask: f32,
+    prior: Option<Prior>,
 ) -> Option<Detection> {
-    match mask {
-        Some(m) if max_on_mask < 1.0 => {
-            let kept: Vec<Detection> = detections
-                .iter()
-                .copied()
-                .filter(|d| masked_fraction(d.bbox, m, width, height) <= max_on_mask)
-                .collect();
-            nearest_to_centre(&kept, width, height)
-        }
-        _ => nearest_to_centre(detections, width, height),
-    }
+    let kept: Vec<Detection> = match mask {
+        Some(m) if max_on_mask < 1.0 => detections
+            .iter()
+            .copied()
+            .filter(|d| masked_fraction(d.bbox, m, width, height) <= max_on_mask)
+            .collect(),
+        _ => detections.to_vec(),
+    };
+    let distance = |d: &Detection, [u, v]: [f32; 2]| (d.point[0] - u).hypot(d.point[1] - v);
+    let near_prior = prior.and_then(|prior| {
+        kept.iter()
+            .copied()
+            .filter(|d| distance(d, prior.pixel) <= prior.gate_px)
+            .min_by(|a, b| distance(a, prior.pixel).total_cmp(&distance(b, prior.pixel)))
+    });
+    near_prior.or_else(|| nearest_to_centre(&kept, width, height))
 }
 
 /// The paper's rule: the detection whose point is nearest the image centre.
@@ -964,9 +983,43 @@ mod tests {
             Some(gripper),
             "the centre rule alone"
         );
-        assert_eq!(select_target(&both, Some(&mask), w, h, 0.5), Some(target));
-        assert_eq!(select_target(&both, Some(&mask), w, h, 1.0), Some(gripper));
-        assert_eq!(select_target(&both, None, w, h, 0.5), Some(gripper));
+        assert_eq!(
+            select_target(&both, Some(&mask), w, h, 0.5, None),
+            Some(target)
+        );
+        assert_eq!(
+            select_target(&both, Some(&mask), w, h, 1.0, None),
+            Some(gripper)
+        );
+        assert_eq!(select_target(&both, None, w, h, 0.5, None), Some(gripper));
+    }
+
+    #[test]
+    fn the_target_stays_the_object_seen_before() {
+        let (w, h) = (640, 480);
+        let at = |u: f32, v: f32| Detection {
+            bbox: [u - 10.0, v - 10.0, u + 10.0, v + 10.0],
+            score: 0.8,
+            class: 0,
+            point: [u, v],
+        };
+        // The neighbour is nearer the centre now, the target where it was last seen.
+        let (neighbour, target) = (at(330.0, 250.0), at(420.0, 250.0));
+        let both = [neighbour, target];
+        let prior = |u: f32| Prior {
+            pixel: [u, 252.0],
+            gate_px: 60.0,
+        };
+        assert_eq!(select_target(&both, None, w, h, 1.0, None), Some(neighbour));
+        assert_eq!(
+            select_target(&both, None, w, h, 1.0, Some(prior(410.0))),
+            Some(target)
+        );
+        // Missed in this frame: nothing within the gate, so the centre rule decides.
+        assert_eq!(
+            select_target(&[neighbour], None, w, h, 1.0, Some(prior(500.0))),
+            Some(neighbour)
+        );
     }
 
     #[test]

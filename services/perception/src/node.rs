@@ -12,10 +12,17 @@ use svm_kinematics::StretchKinematics;
 use svm_stage::{Handled, Input, Never, Output, Stage, StageError, Wakes};
 use svm_state::StateHistory;
 
-use crate::detector::{select_target, DetectError, Detection, Detector, FrameSource, Wanted};
+use crate::detector::{
+    select_target, DetectError, Detection, Detector, FrameSource, Prior, Wanted,
+};
 use crate::klt::Gray;
 use crate::reacquire;
 use crate::tracker::{Depth, PointTracker, TrackerParams};
+
+/// How far (px) from where the target was last seen a detection may be to be the target again.
+/// Targets move a few pixels per frame at servo speeds; neighbouring knobs and handles are
+/// ≥ 100 px apart at arm's length.
+const ASSOCIATION_GATE_PX: f32 = 60.0;
 
 /// The perception stage's state between frames.
 pub struct PerceptionNode {
@@ -148,7 +155,8 @@ impl PerceptionNode {
     }
 
     /// The target among the detections of the wanted classes: boxes mostly on the gripper
-    /// mask dropped, then the one nearest the image centre (the paper's rule).
+    /// mask dropped, then the one nearest where the lifter last put the target, or else the
+    /// one nearest the image centre (the paper's rule, which picks the target at the start).
     fn detect(
         &mut self,
         goal: &TaskGoal,
@@ -161,7 +169,29 @@ impl PerceptionNode {
         };
         let (w, h) = (header.width as usize, header.height as usize);
         let detections = detector.detect_wanted(&rgb[..3 * w * h], w, h, wanted)?;
-        let target = select_target(&detections, mask, w, h, detector.file.max_box_on_mask);
+        // The lifter's last point of this goal, where this frame's camera sees it.
+        let prior = self
+            .last_estimate
+            .and_then(|p| reacquire::odom_estimate(&p, goal))
+            .zip(
+                self.states
+                    .odom_from_camera_at(&self.kinematics, header.capture_ns),
+            )
+            .and_then(|(p, pose)| {
+                reacquire::project_into_frame(&p, &pose, &Pinhole::from_header(header), w, h)
+            })
+            .map(|pixel| Prior {
+                pixel,
+                gate_px: ASSOCIATION_GATE_PX,
+            });
+        let target = select_target(
+            &detections,
+            mask,
+            w,
+            h,
+            detector.file.max_box_on_mask,
+            prior,
+        );
         tracing::debug!(
             seq = header.sequence,
             detections = detections.len(),

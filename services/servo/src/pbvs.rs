@@ -62,6 +62,31 @@ pub fn servo_step(
     look_at: Option<&Point3<f64>>,
     dt: f64,
 ) -> ([f64; SERVO_DOFS], f64) {
+    servo_step_with(kin, params, joints, tool, goal, look_at, dt, None)
+}
+
+/// A joint driven at a set velocity while the servo moves the tool: the other joints make up
+/// for the motion it causes (the wrist rolling while the grasp centre holds still).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PresetJoint {
+    /// Index in [`svm_kinematics::Dof::ALL`] order.
+    pub dof: usize,
+    /// Its velocity (rad/s or m/s), before the speed limits scale the whole command.
+    pub velocity: f64,
+}
+
+/// [`servo_step`] with one joint's velocity set beforehand (`preset`).
+#[allow(clippy::too_many_arguments)]
+pub fn servo_step_with(
+    kin: &StretchKinematics,
+    params: &PbvsParams,
+    joints: &StretchJoints,
+    tool: &ToolPoint,
+    goal: &Point3<f64>,
+    look_at: Option<&Point3<f64>>,
+    dt: f64,
+    preset: Option<PresetJoint>,
+) -> ([f64; SERVO_DOFS], f64) {
     let tool_pose = kin.odom_from_link(joints, tool.link);
     let p = tool_pose * tool.point;
     let error = goal - p;
@@ -102,6 +127,13 @@ pub fn servo_step(
         }
     }
 
+    // A preset joint is not solved for: its motion is taken out of the tool's rows.
+    if let Some(PresetJoint { dof, velocity }) = preset {
+        let column: SVector<f64, 5> = a.column(dof).into_owned();
+        b -= column * velocity;
+        a.column_mut(dof).fill(0.0);
+    }
+
     // Weighted damped least squares: dq = W⁻¹Aᵀ (A W⁻¹ Aᵀ + λ² I)⁻¹ b.
     let winv = SMatrix::<f64, SERVO_DOFS, SERVO_DOFS>::from_diagonal(&SVector::from_fn(|i, _| {
         1.0 / params.joint_weights[i]
@@ -110,7 +142,10 @@ pub fn servo_step(
     let Some(inv) = aw.try_inverse() else {
         return ([0.0; SERVO_DOFS], distance);
     };
-    let dq = winv * a.transpose() * inv * b;
+    let mut dq = winv * a.transpose() * inv * b;
+    if let Some(PresetJoint { dof, velocity }) = preset {
+        dq[dof] = velocity;
+    }
 
     // Speed limits (scaling the whole vector keeps the direction), then joint limits.
     let limits = kin.limits();

@@ -1,5 +1,8 @@
 //! The task state machine: idle → look-around → servo → primitive → done, or failed with a
-//! reason. It holds the latest target in odom and re-expresses it through the current
+//! reason. A grasp's primitive first opens the gripper to the target's width plus a margin
+//! (no wider: a wide-open SG3 spans 17 cm and catches the neighbouring knob) and rolls the
+//! wrist so that the fingers close across the target's long axis when the lifter found one
+//! (a handle bar), holding the grasp centre still, then approaches and closes. It holds the latest target in odom and re-expresses it through the current
 //! kinematics every control period, so the loop closes at the servo rate while perception is
 //! slower; with the open-loop method it keeps the first estimate only.
 
@@ -7,7 +10,9 @@ use nalgebra::{Point3, Vector3};
 use shm_types::{Interaction, PointTarget, TargetStatus, TaskGoal, TaskPhase, GOAL_FLAG_OPEN_LOOP};
 use svm_kinematics::{StretchJoints, StretchKinematics, SERVO_DOFS};
 
-use crate::pbvs::{clamp_to_joint_limits, servo_step, PbvsParams, ToolPoint};
+use crate::pbvs::{
+    clamp_to_joint_limits, servo_step, servo_step_with, PbvsParams, PresetJoint, ToolPoint,
+};
 
 /// Task parameters (`[servo]` in the pipeline config).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,6 +55,18 @@ pub struct TaskParams {
     pub command_validity_s: f64,
     /// Push-tool tip in the `link_grasp_center` frame (m).
     pub push_tip_in_grasp: [f64; 3],
+    /// A grasp rolls the wrist across the target's long axis only when the fingers are
+    /// further than this from closing across it (rad).
+    pub roll_min_rad: f64,
+    /// Wrist roll gain (1/s).
+    pub roll_gain: f64,
+    /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on.
+    pub roll_timeout_s: f64,
+    /// The gap between the fingertips before a grasp: the target's width across them plus
+    /// this on each side (m)…
+    pub grasp_margin_m: f64,
+    /// …and at least this (m). A target of unknown width gets the widest opening.
+    pub grasp_min_gap_m: f64,
 }
 
 impl Default for TaskParams {
@@ -73,6 +90,11 @@ impl Default for TaskParams {
             command_validity_s: shm_types::control::COMMAND_VALIDITY_S,
             // The rigid push tool held by the closed SG3 reaches 6 cm past link_grasp_center.
             push_tip_in_grasp: [0.06, 0.0, 0.0],
+            roll_min_rad: 0.15,
+            roll_gain: 3.0,
+            roll_timeout_s: 4.0,
+            grasp_margin_m: 0.02,
+            grasp_min_gap_m: 0.06,
         }
     }
 }
@@ -87,6 +109,13 @@ enum Step {
     Servo,
     Push {
         contact_at: Option<Point3<f64>>,
+    },
+    /// Before a grasp the gripper opens wide and the wrist rolls to `roll` (rad) when the
+    /// target has a long axis, the grasp centre held still.
+    Prepare {
+        roll: Option<f64>,
+        gripper: f64,
+        since: u64,
     },
     Grasp {
         closing_since: Option<u64>,
@@ -118,6 +147,10 @@ pub struct Task {
     step: Step,
     started_ns: u64,
     target: Option<(Point3<f64>, u64)>,
+    /// The target's long axis in odom and its box size (m; zero: unknown), from the estimate
+    /// the target came with.
+    axis: Option<Vector3<f64>>,
+    size_m: [f64; 2],
     last_valid_ns: u64,
     /// Capture stamp of the newest target of this goal, valid or not.
     last_any_ns: u64,
@@ -142,6 +175,8 @@ impl Task {
             step: Step::Idle,
             started_ns: 0,
             target: None,
+            axis: None,
+            size_m: [0.0; 2],
             last_valid_ns: 0,
             last_any_ns: 0,
             approach: Vector3::zeros(),
@@ -187,6 +222,8 @@ impl Task {
         };
         self.started_ns = now_ns;
         self.target = None;
+        self.axis = None;
+        self.size_m = [0.0; 2];
         self.last_valid_ns = now_ns;
         self.last_any_ns = now_ns;
         self.settled_since = None;
@@ -231,7 +268,72 @@ impl Task {
             return;
         }
         self.target = Some((Point3::from(t.point_odom), t.capture_ns));
+        self.axis = Vector3::from(t.axis_odom).try_normalize(1e-6);
+        self.size_m = t.size_m;
         self.last_valid_ns = t.capture_ns;
+    }
+
+    /// The gripper position for the grasp: the fingertips' gap (from the URDF, by bisection)
+    /// is the target's width across them plus the margins. Across them is the box's width
+    /// (the camera's x is the closing direction), or for a long target — which the wrist
+    /// rolls across — its smaller side.
+    fn grasp_opening(&self, kin: &StretchKinematics, joints: &StretchJoints) -> f64 {
+        let range = kin.limits().gripper;
+        let [w, h] = self.size_m;
+        if !(w > 0.0 && h > 0.0) {
+            return range.max;
+        }
+        let across = if self.axis.is_some() { w.min(h) } else { w };
+        let wanted = (across + 2.0 * self.params.grasp_margin_m).max(self.params.grasp_min_gap_m);
+        let separation =
+            |gripper: f64| fingertip_span(kin, &StretchJoints { gripper, ..*joints }).norm();
+        // Closed, the pads touch: the gap is the separation beyond the closed one.
+        let closed = separation(range.min);
+        let (mut lo, mut hi) = (range.min, range.max);
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            if separation(mid) - closed < wanted {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        hi
+    }
+
+    /// The wrist roll (rad) at which the fingers close across the target's long axis, when
+    /// they do not already (within [`TaskParams::roll_min_rad`]) and the roll is reachable.
+    fn roll_goal(&self, kin: &StretchKinematics, joints: &StretchJoints) -> Option<f64> {
+        let axis = self.axis?;
+        let closing_at = |roll: f64| {
+            let j = StretchJoints {
+                wrist_roll: roll,
+                ..*joints
+            };
+            fingertip_span(kin, &j).try_normalize(1e-9)
+        };
+        // Rolling by δ turns the closing direction c0 towards c1 (a quarter turn on):
+        // c(δ) = cos δ·c0 + sin δ·c1, across the axis where cos δ·(c0·a) + sin δ·(c1·a) = 0.
+        let roll = joints.wrist_roll;
+        let c0 = closing_at(roll)?;
+        let c1 = closing_at(roll + std::f64::consts::FRAC_PI_2)?;
+        let (a0, a1) = (c0.dot(&axis), c1.dot(&axis));
+        if a0.hypot(a1) < 0.5 {
+            // The axis runs along the fingers' pointing direction: no roll helps.
+            return None;
+        }
+        let delta = (-a0).atan2(a1);
+        let range = kin.limits().wrist_roll;
+        let mut candidates = [
+            delta,
+            delta - std::f64::consts::PI,
+            delta + std::f64::consts::PI,
+        ];
+        candidates.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+        let delta = candidates
+            .into_iter()
+            .find(|d| (range.min..=range.max).contains(&(roll + d)))?;
+        (delta.abs() > self.params.roll_min_rad).then_some(roll + delta)
     }
 
     fn tool(&self, kin: &StretchKinematics) -> ToolPoint {
@@ -284,7 +386,11 @@ impl Task {
         let elapsed = now_ns.saturating_sub(self.started_ns) as f64 * 1e-9;
         if matches!(
             self.step,
-            Step::LookAround { .. } | Step::Servo | Step::Push { .. } | Step::Grasp { .. }
+            Step::LookAround { .. }
+                | Step::Servo
+                | Step::Push { .. }
+                | Step::Prepare { .. }
+                | Step::Grasp { .. }
         ) && elapsed > self.params.timeout_s
         {
             self.fail("timeout");
@@ -336,7 +442,10 @@ impl Task {
                     let (v, e) = servo_step(kin, &quick, joints, &tool, &goal, look.as_ref(), dt);
                     out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                     out.error_m = e;
-                    if e < 0.004 {
+                    // A waypoint beyond a joint limit (the lift at its top) is given up after
+                    // 2 s without progress: the look-around only needs the views it can get.
+                    if e < 0.004 || self.stalled(e, now_ns) {
+                        self.progress = (f64::INFINITY, now_ns);
                         self.step = Step::LookAround {
                             waypoint: waypoint + 1,
                             origin,
@@ -381,8 +490,10 @@ impl Task {
                                 self.step = if self.push_task() {
                                     Step::Push { contact_at: None }
                                 } else {
-                                    Step::Grasp {
-                                        closing_since: None,
+                                    Step::Prepare {
+                                        roll: self.roll_goal(kin, joints),
+                                        gripper: self.grasp_opening(kin, joints),
+                                        since: now_ns,
                                     }
                                 };
                             }
@@ -430,6 +541,51 @@ impl Task {
                             self.reason = "pushed and retracted".into();
                         }
                     }
+                }
+            }
+            Step::Prepare {
+                roll,
+                gripper,
+                since,
+            } => {
+                out.phase = TaskPhase::Primitive;
+                let Some((p, _)) = target else {
+                    self.fail("no target for the grasp");
+                    return self.finish(out);
+                };
+                let error = roll.map_or(0.0, |goal| goal - joints.wrist_roll);
+                let opening = gripper - joints.gripper;
+                let opened = opening.abs() < 0.02;
+                let preparing_for = now_ns.saturating_sub(since) as f64 * 1e-9;
+                if (error.abs() < 0.03 && opened) || preparing_for > self.params.roll_timeout_s {
+                    self.progress = (f64::INFINITY, now_ns);
+                    self.step = Step::Grasp {
+                        closing_since: None,
+                    };
+                } else {
+                    let max = kin.limits().speed[svm_kinematics::Dof::WristRoll as usize]
+                        * self.pbvs.speed_fraction;
+                    let preset = PresetJoint {
+                        dof: svm_kinematics::Dof::WristRoll as usize,
+                        velocity: (self.params.roll_gain * error).clamp(-max, max),
+                    };
+                    // The grasp centre holds where the servo settled.
+                    let hold = p + self.approach * self.params.grasp_standoff_m;
+                    let (v, e) = servo_step_with(
+                        kin,
+                        &self.pbvs,
+                        joints,
+                        &tool,
+                        &hold,
+                        None,
+                        dt,
+                        Some(preset),
+                    );
+                    out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                    if !opened {
+                        out.velocity[SERVO_DOFS] = self.params.close_speed * opening.signum();
+                    }
+                    out.error_m = e;
                 }
             }
             Step::Grasp { closing_since } => {
@@ -486,6 +642,13 @@ impl Task {
         }
         out
     }
+}
+
+/// The vector from the right fingertip to the left one (odom): the closing direction, and
+/// (beyond its closed length) how wide the gripper is open.
+fn fingertip_span(kin: &StretchKinematics, joints: &StretchJoints) -> Vector3<f64> {
+    let at = |link| kin.odom_from_link(joints, link).translation.vector;
+    at(kin.links.fingertip_left) - at(kin.links.fingertip_right)
 }
 
 /// Zeroes joints that would leave their limits (the robot clamps again).
@@ -653,5 +816,150 @@ mod tests {
             task.target.map(|(p, _)| p),
             Some(Point3::new(1.0, 2.0, 3.0))
         );
+    }
+
+    /// Runs a grasp on an ideal robot (the commanded velocities integrated) until the gripper
+    /// starts closing; returns the joints then and the grasp centre's largest distance from
+    /// where the servo settled, while the wrist rolled.
+    fn grasp_until_closing(axis: [f64; 3]) -> (StretchJoints, f64) {
+        let k = kin();
+        let mut task = Task::new(
+            TaskParams {
+                look_around_m: 0.0,
+                ..TaskParams::default()
+            },
+            PbvsParams::default(),
+        );
+        let mut j = StretchJoints {
+            lift: 0.7,
+            arm: 0.15,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 4,
+            interaction: Interaction::Grasp.code(),
+            ..TaskGoal::default()
+        };
+        task.set_goal(&goal, 0, &k, &j);
+        let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.02, 0.01, 0.25);
+        let mut settled_at = None;
+        let mut drift: f64 = 0.0;
+        for i in 1..3000u64 {
+            let now = i * 10_000_000;
+            task.on_target(&PointTarget {
+                goal_id: 4,
+                capture_ns: now,
+                status: TargetStatus::Valid.code(),
+                point_odom: p.coords.into(),
+                axis_odom: axis,
+                ..PointTarget::default()
+            });
+            let out = task.step(now, &k, &j, false, 0.01);
+            let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
+            if let Step::Prepare { .. } = task.step {
+                let at = *settled_at.get_or_insert(centre);
+                drift = drift.max((centre - at).norm());
+            }
+            if matches!(
+                task.step,
+                Step::Grasp {
+                    closing_since: Some(_)
+                }
+            ) {
+                return (j, drift);
+            }
+            assert!(out.phase != TaskPhase::Failed, "{out:?}");
+            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
+            j = StretchKinematics::step(&j, &delta);
+            j.gripper += out.velocity[SERVO_DOFS] * 0.01;
+        }
+        panic!("the grasp never began to close: {:?}", task.step);
+    }
+
+    #[test]
+    fn a_look_around_waypoint_beyond_the_lift_is_given_up() {
+        let k = kin();
+        let mut task = Task::new(TaskParams::default(), PbvsParams::default());
+        // The lift at its top and a robot that does not move (every joint that could reach
+        // the first waypoint, 1.5 cm up, is held): the waypoint cannot be reached.
+        let j = StretchJoints {
+            lift: k.limits().lift.max,
+            arm: 0.2,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 5,
+            interaction: Interaction::Push.code(),
+            ..TaskGoal::default()
+        };
+        task.set_goal(&goal, 0, &k, &j);
+        for i in 1..400u64 {
+            task.step(i * 10_000_000, &k, &j, false, 0.01);
+        }
+        assert!(
+            matches!(task.step, Step::LookAround { waypoint, .. } if waypoint >= 1),
+            "still at the first waypoint after 4 s: {:?}",
+            task.step
+        );
+    }
+
+    #[test]
+    fn the_gripper_opens_to_the_targets_width_plus_the_margins() {
+        let k = kin();
+        let j = StretchJoints::default();
+        let gap = |task: &Task| {
+            let j = StretchJoints {
+                gripper: task.grasp_opening(&k, &j),
+                ..j
+            };
+            let closed = StretchJoints {
+                gripper: k.limits().gripper.min,
+                ..j
+            };
+            fingertip_span(&k, &j).norm() - fingertip_span(&k, &closed).norm()
+        };
+        let mut task = Task::new(TaskParams::default(), PbvsParams::default());
+        assert_eq!(
+            task.grasp_opening(&k, &j),
+            k.limits().gripper.max,
+            "width unknown"
+        );
+        // A 4 cm knob: 4 + 2 · 2 cm.
+        task.size_m = [0.04, 0.05];
+        assert!((gap(&task) - 0.08).abs() < 1e-3, "{}", gap(&task));
+        // A bar 1.6 cm thick (the wrist rolls across it): at least the 6 cm minimum.
+        task.size_m = [0.15, 0.016];
+        task.axis = Some(Vector3::x());
+        assert!((gap(&task) - 0.06).abs() < 1e-3, "{}", gap(&task));
+    }
+
+    #[test]
+    fn a_grasp_rolls_the_fingers_across_a_horizontal_bar() {
+        let k = kin();
+        let closing = |j: &StretchJoints| fingertip_span(&k, j).normalize();
+        // The arm reaches along odom −y, so a horizontal bar facing it runs along odom x, the
+        // direction the start's fingers close along.
+        let (start, _) = grasp_until_closing([0.0; 3]);
+        let bar = Vector3::new(1.0, 0.0, 0.0);
+        assert!(closing(&start).dot(&bar).abs() > 0.9, "{}", closing(&start));
+        let (j, drift) = grasp_until_closing(bar.into());
+        assert!(
+            closing(&j).dot(&bar).abs() < 0.1,
+            "the fingers close along the bar: {}",
+            closing(&j)
+        );
+        assert!((j.wrist_roll.abs() - std::f64::consts::FRAC_PI_2).abs() < 0.1);
+        assert!(
+            drift < 0.005,
+            "the grasp centre moved {drift} m while rolling"
+        );
+        assert!(
+            j.gripper >= k.limits().gripper.max - 0.03,
+            "opened wide: {}",
+            j.gripper
+        );
+        // A vertical bar needs no roll.
+        let (j, _) = grasp_until_closing([0.0, 0.0, 1.0]);
+        assert!(j.wrist_roll.abs() < 0.05, "{}", j.wrist_roll);
     }
 }
