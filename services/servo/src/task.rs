@@ -515,6 +515,7 @@ impl Task {
                 };
                 match contact_at {
                     None if contact => {
+                        self.progress = (f64::INFINITY, now_ns);
                         self.step = Step::Push {
                             contact_at: Some(tool_now),
                         };
@@ -539,6 +540,11 @@ impl Task {
                         if e < 0.003 {
                             self.step = Step::Done;
                             self.reason = "pushed and retracted".into();
+                        } else if self.stalled(e, now_ns) {
+                            // The push is over; a retract that stops short (the last
+                            // millimetres inside the base's dead band) ends it too.
+                            self.step = Step::Done;
+                            self.reason = "pushed; the retract stopped short".into();
                         }
                     }
                 }
@@ -874,6 +880,38 @@ mod tests {
             j.gripper += out.velocity[SERVO_DOFS] * 0.01;
         }
         panic!("the grasp never began to close: {:?}", task.step);
+    }
+
+    #[test]
+    fn a_push_whose_retract_stops_short_still_ends() {
+        let k = kin();
+        let mut task = Task::new(TaskParams::default(), PbvsParams::default());
+        let j = StretchJoints {
+            lift: 0.6,
+            arm: 0.2,
+            ..StretchJoints::default()
+        };
+        task.goal = Some(TaskGoal {
+            goal_id: 6,
+            interaction: Interaction::Push.code(),
+            ..TaskGoal::default()
+        });
+        task.target = Some((Point3::new(0.0, -0.6, 0.7), 0));
+        task.approach = Vector3::y();
+        task.committed = true;
+        task.step = Step::Push { contact_at: None };
+        // Contact, then a robot that does not move: the retract never gets within 3 mm.
+        task.step(10_000_000, &k, &j, true, 0.01);
+        assert!(matches!(
+            task.step,
+            Step::Push {
+                contact_at: Some(_)
+            }
+        ));
+        for i in 2..400u64 {
+            task.step(i * 10_000_000, &k, &j, false, 0.01);
+        }
+        assert_eq!(task.step, Step::Done, "{}", task.reason);
     }
 
     #[test]
