@@ -60,8 +60,6 @@ pub struct FrontSurface {
     pub point_camera: Point3<f64>,
     /// Their long axis in odom (unit), when elongated.
     pub axis_odom: Option<Vector3<f64>>,
-    /// How many pixels made it.
-    pub points: usize,
     /// The box's width and height at the centroid's depth (m).
     pub size_m: [f64; 2],
 }
@@ -182,13 +180,7 @@ impl Lifter {
             if points.len() < self.params.front_min_points {
                 return None;
             }
-            let n = points.len() as f64;
-            let c = Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
-            let cov = points
-                .iter()
-                .map(|p| (p - c) * (p - c).transpose())
-                .sum::<Matrix3<f64>>()
-                / n;
+            let (c, cov) = centroid_and_covariance(points);
             let eigen = cov.symmetric_eigen();
             let (k, _) = eigen
                 .eigenvalues
@@ -252,8 +244,9 @@ impl Lifter {
             return None;
         }
         let mut standoff: Vec<f64> = points.iter().map(|(s, _)| *s).collect();
-        standoff.sort_by(|a, b| b.total_cmp(a));
-        let front = standoff[standoff.len() / 20] - self.params.front_band_m;
+        let k = standoff.len() / 20;
+        let (_, furthest, _) = standoff.select_nth_unstable_by(k, |a, b| b.total_cmp(a));
+        let front = *furthest - self.params.front_band_m;
         let kept: Vec<Point3<f64>> = points
             .iter()
             .filter(|(s, _)| *s >= front)
@@ -262,19 +255,10 @@ impl Lifter {
         if kept.len() < self.params.front_min_points {
             return None;
         }
-        let n = kept.len() as f64;
-        let centroid = Point3::from(kept.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
+        let (centroid, covariance) = centroid_and_covariance(&kept);
         // Spread across the outward direction: the covariance in the plane facing it.
         let flatten = Matrix3::identity() - outward * outward.transpose();
-        let covariance = kept
-            .iter()
-            .map(|p| {
-                let d = flatten * (p - centroid);
-                d * d.transpose()
-            })
-            .sum::<Matrix3<f64>>()
-            / n;
-        let eigen = covariance.symmetric_eigen();
+        let eigen = (flatten * covariance * flatten).symmetric_eigen();
         let mut order = [0usize, 1, 2];
         order.sort_by(|&a, &b| eigen.eigenvalues[b].total_cmp(&eigen.eigenvalues[a]));
         let (major, minor) = (
@@ -293,7 +277,6 @@ impl Lifter {
         Some(FrontSurface {
             point_camera: centroid,
             axis_odom,
-            points: kept.len(),
             size_m: [
                 (x1 - x0) as f64 * z / view.camera.fx,
                 (y1 - y0) as f64 * z / view.camera.fy,
@@ -355,7 +338,7 @@ impl Lifter {
         } else {
             None
         };
-        let own = if masked {
+        let own = if masked || front.is_some() {
             None
         } else {
             self.window_depth(view, ui, vi)
@@ -408,6 +391,18 @@ impl Lifter {
         out.reason = TargetReason::None.code();
         out
     }
+}
+
+/// The centroid of `points` (non-empty) and their covariance about it.
+fn centroid_and_covariance(points: &[Point3<f64>]) -> (Point3<f64>, Matrix3<f64>) {
+    let n = points.len() as f64;
+    let centroid = Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
+    let covariance = points
+        .iter()
+        .map(|p| (p - centroid) * (p - centroid).transpose())
+        .sum::<Matrix3<f64>>()
+        / n;
+    (centroid, covariance)
 }
 
 #[cfg(test)]

@@ -61,7 +61,7 @@ pub struct TaskParams {
     /// Wrist roll gain (1/s).
     pub roll_gain: f64,
     /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on.
-    pub roll_timeout_s: f64,
+    pub prepare_timeout_s: f64,
     /// The gap between the fingertips before a grasp: the target's width across them plus
     /// this on each side (m)…
     pub grasp_margin_m: f64,
@@ -92,7 +92,7 @@ impl Default for TaskParams {
             push_tip_in_grasp: [0.06, 0.0, 0.0],
             roll_min_rad: 0.15,
             roll_gain: 3.0,
-            roll_timeout_s: 4.0,
+            prepare_timeout_s: 4.0,
             grasp_margin_m: 0.02,
             grasp_min_gap_m: 0.06,
         }
@@ -563,7 +563,7 @@ impl Task {
                 let opening = gripper - joints.gripper;
                 let opened = opening.abs() < 0.02;
                 let preparing_for = now_ns.saturating_sub(since) as f64 * 1e-9;
-                if (error.abs() < 0.03 && opened) || preparing_for > self.params.roll_timeout_s {
+                if (error.abs() < 0.03 && opened) || preparing_for > self.params.prepare_timeout_s {
                     self.progress = (f64::INFINITY, now_ns);
                     self.step = Step::Grasp {
                         closing_since: None,
