@@ -457,9 +457,12 @@ impl Task {
                 out.phase = TaskPhase::Servo;
                 match fresh_target {
                     None => {
+                        // Held still, the tool keeps the error it had against the last
+                        // target, so a settle under way goes on: with the capture-to-target
+                        // latency near the age limit (a loaded machine) every target is fresh
+                        // for a few periods only, and a settle the holds restarted never ended.
                         out.holding = true;
                         out.reason = "holding: target stale".into();
-                        self.settled_since = None;
                     }
                     Some((p, _)) => {
                         if self.approach == Vector3::zeros() {
@@ -731,6 +734,64 @@ mod tests {
         });
         let out = task.step(700_000_000, &k, &j, false, 0.01);
         assert!(!out.holding && out.velocity.iter().any(|v| v.abs() > 1e-4));
+    }
+
+    #[test]
+    fn a_settle_goes_on_through_holds_on_a_stale_target() {
+        // A loaded machine: every target arrives close to the age limit, so the servo holds
+        // between targets. The tool at the standoff from the target settles all the same.
+        let k = kin();
+        let mut task = Task::new(
+            TaskParams {
+                look_around_m: 0.0,
+                ..TaskParams::default()
+            },
+            PbvsParams::default(),
+        );
+        let j = StretchJoints {
+            lift: 0.6,
+            arm: 0.2,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 1,
+            interaction: Interaction::Grasp.code(),
+            ..TaskGoal::default()
+        };
+        task.set_goal(&goal, 0, &k, &j);
+        let tool = task.tool(&k);
+        let tool_now = k.odom_from_link(&j, tool.link) * tool.point;
+        let camera = k.odom_from_link(&j, k.links.camera).translation.vector;
+        let back = camera - tool_now.coords;
+        let approach = Vector3::new(back.x, back.y, 0.0).normalize();
+        // The target one standoff in front of the tool, along the approach the servo takes.
+        let p = tool_now - approach * task.params.grasp_standoff_m;
+        let ms = 1_000_000u64;
+        let target = |capture_ns| PointTarget {
+            goal_id: 1,
+            capture_ns,
+            status: TargetStatus::Valid.code(),
+            point_odom: p.coords.into(),
+            ..PointTarget::default()
+        };
+        // Through the (zero-amplitude) look-around; the settle starts on a fresh target.
+        task.on_target(&target(ms));
+        for i in 1..=8 {
+            task.step(i * 10 * ms, &k, &j, false, 0.01);
+        }
+        let out = task.step(100 * ms, &k, &j, false, 0.01);
+        assert!(
+            out.phase == TaskPhase::Servo && out.error_m < 0.004,
+            "{out:?}"
+        );
+        // Stale: the robot is held.
+        let out = task.step(650 * ms, &k, &j, false, 0.01);
+        assert!(out.holding, "{out:?}");
+        // The next target, fresh for a moment, finds the settle over: the grasp begins.
+        task.on_target(&target(300 * ms));
+        task.step(700 * ms, &k, &j, false, 0.01);
+        let out = task.step(710 * ms, &k, &j, false, 0.01);
+        assert_eq!(out.phase, TaskPhase::Primitive, "{out:?}");
     }
 
     #[test]

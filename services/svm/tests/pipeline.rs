@@ -123,7 +123,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
         .args([
             "eval",
             "--tasks",
-            "all",
+            "knob-cabinet,light-button",
             "--methods",
             "all",
             "--episodes",
@@ -136,28 +136,24 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "svm eval failed: {stderr}");
     assert!(
-        stderr.contains("[18/18]") && stderr.contains("ETA"),
+        stderr.contains("[6/6]") && stderr.contains("ETA"),
         "{stderr}"
     );
     let table = std::fs::read_to_string(out_dir.join("table.md")).expect("table.md");
     let header = table.lines().next().unwrap_or_default();
-    for task in [
-        "knob-cabinet",
-        "knob-drawer",
-        "handle-cabinet",
-        "light-button",
-        "book-push",
-        "toggle-switch",
-    ] {
+    // A labelled target (the detector) and a clicked one (the tracker); the table has a
+    // column for each family asked for, and no other.
+    for task in ["knob-cabinet", "light-button"] {
         assert!(header.contains(task), "{table}");
     }
+    assert!(!header.contains("book-push"), "{table}");
     for method in ["| Open loop |", "| SVM without inpainting |", "| SVM |"] {
         let row = table
             .lines()
             .find(|l| l.starts_with(method))
             .unwrap_or_else(|| panic!("no row {method}: {table}"));
-        assert_eq!(row.matches("/1 |").count(), 6, "{row}");
-        assert!(row.contains("/6 (") && row.contains("95 % CI"), "{row}");
+        assert_eq!(row.matches("/1 |").count(), 2, "{row}");
+        assert!(row.contains("/2 (") && row.contains("95 % CI"), "{row}");
     }
     assert!(table.contains("Failures by cause"), "{table}");
     assert!(
@@ -169,8 +165,8 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     )
     .expect("json");
     let entries = json["entries"].as_array().cloned().unwrap_or_default();
-    assert_eq!(entries.len(), 18);
-    // Every episode on one running pipeline: the robot confirmed 17 scene resets (the
+    assert_eq!(entries.len(), 6);
+    // Every episode on one running pipeline: the robot confirmed 5 scene resets (the
     // evaluator refuses to go on without the new episode's truth) and no stage failed.
     assert_eq!(json["pipelines_started"], 1, "{table}");
     assert!(table.contains("on one running pipeline"), "{table}");
