@@ -134,17 +134,35 @@ pub fn servo_step_with(
         a.column_mut(dof).fill(0.0);
     }
 
-    // Weighted damped least squares: dq = W⁻¹Aᵀ (A W⁻¹ Aᵀ + λ² I)⁻¹ b.
+    // Weighted damped least squares: dq = W⁻¹Aᵀ (A W⁻¹ Aᵀ + λ² I)⁻¹ b. A joint the solution
+    // would drive out of its limits is held (its column taken out) and the rest solved again,
+    // so that the others make up for it: with the lift at its top, the wrist pitches the
+    // tool up the last centimetre instead of the servo waiting on a lift that cannot move.
     let winv = SMatrix::<f64, SERVO_DOFS, SERVO_DOFS>::from_diagonal(&SVector::from_fn(|i, _| {
         1.0 / params.joint_weights[i]
     }));
-    let aw = a * winv * a.transpose() + SMatrix::<f64, 5, 5>::identity() * params.damping.powi(2);
-    let Some(inv) = aw.try_inverse() else {
-        return ([0.0; SERVO_DOFS], distance);
-    };
-    let mut dq = winv * a.transpose() * inv * b;
-    if let Some(PresetJoint { dof, velocity }) = preset {
-        dq[dof] = velocity;
+    let mut dq = SVector::<f64, SERVO_DOFS>::zeros();
+    for _ in 0..SERVO_DOFS {
+        let aw =
+            a * winv * a.transpose() + SMatrix::<f64, 5, 5>::identity() * params.damping.powi(2);
+        let Some(inv) = aw.try_inverse() else {
+            return ([0.0; SERVO_DOFS], distance);
+        };
+        dq = winv * a.transpose() * inv * b;
+        if let Some(PresetJoint { dof, velocity }) = preset {
+            dq[dof] = velocity;
+        }
+        let mut held = false;
+        for i in 0..SERVO_DOFS {
+            let free = a.column(i).iter().any(|&x| x != 0.0);
+            if free && leaves_limits(kin, joints, i, dq[i], dt) {
+                a.column_mut(i).fill(0.0);
+                held = true;
+            }
+        }
+        if !held {
+            break;
+        }
     }
 
     // Speed limits (scaling the whole vector keeps the direction), then joint limits.
@@ -167,14 +185,15 @@ pub fn servo_step_with(
     (out, distance)
 }
 
-/// Zeroes the velocity of any joint that would leave its limits within `dt`.
-pub fn clamp_to_joint_limits(
+/// Whether joint `i` ([`svm_kinematics::Dof::ALL`] order) at `velocity` would leave its
+/// limits within `dt` (the base has none).
+fn leaves_limits(
     kin: &StretchKinematics,
     joints: &StretchJoints,
-    velocity: &mut [f64; SERVO_DOFS],
+    i: usize,
+    velocity: f64,
     dt: f64,
-) {
-    let limits = kin.limits();
+) -> bool {
     let positions = [
         f64::NAN,
         f64::NAN,
@@ -184,12 +203,26 @@ pub fn clamp_to_joint_limits(
         joints.wrist_pitch,
         joints.wrist_roll,
     ];
-    for (i, dof) in svm_kinematics::Dof::ALL.iter().enumerate() {
-        if let Some(range) = limits.position(*dof) {
-            let next = positions[i] + velocity[i] * dt;
-            if next < range.min || next > range.max {
-                velocity[i] = 0.0;
-            }
+    let Some(range) = svm_kinematics::Dof::ALL
+        .get(i)
+        .and_then(|dof| kin.limits().position(*dof))
+    else {
+        return false;
+    };
+    let next = positions[i] + velocity * dt;
+    next < range.min || next > range.max
+}
+
+/// Zeroes the velocity of any joint that would leave its limits within `dt`.
+pub fn clamp_to_joint_limits(
+    kin: &StretchKinematics,
+    joints: &StretchJoints,
+    velocity: &mut [f64; SERVO_DOFS],
+    dt: f64,
+) {
+    for (i, v) in velocity.iter_mut().enumerate() {
+        if leaves_limits(kin, joints, i, *v, dt) {
+            *v = 0.0;
         }
     }
 }
@@ -273,5 +306,35 @@ mod tests {
             0.01,
         );
         assert!(v[2] <= 0.0, "lift {}", v[2]);
+    }
+
+    #[test]
+    fn a_joint_at_its_limit_is_made_up_for_by_the_others() {
+        // The lift at its top and the goal 12 mm above the tool: the lift cannot help, the
+        // wrist can. (Before, the lift's share was zeroed and nothing moved the tool up.)
+        let k = kin();
+        let tool = ToolPoint {
+            link: k.links.grasp_center,
+            point: Point3::origin(),
+        };
+        let top = k
+            .limits()
+            .position(svm_kinematics::Dof::Lift)
+            .map_or(1.1, |r| r.max);
+        let mut j = StretchJoints {
+            lift: top,
+            ..start()
+        };
+        let goal = k.odom_from_link(&j, tool.link) * tool.point + Vector3::new(0.0, 0.0, 0.012);
+        let params = PbvsParams::default();
+        let mut error = f64::INFINITY;
+        for _ in 0..400 {
+            let (v, e) = servo_step(&k, &params, &j, &tool, &goal, None, 0.01);
+            error = e;
+            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|i| v[i] * 0.01);
+            j = StretchKinematics::step(&j, &delta);
+        }
+        assert!(error < 0.002, "remaining error {error}");
+        assert!(j.lift <= top + 1e-9, "lift {}", j.lift);
     }
 }
