@@ -141,6 +141,11 @@ pub fn servo_step_with(
     let winv = SMatrix::<f64, SERVO_DOFS, SERVO_DOFS>::from_diagonal(&SVector::from_fn(|i, _| {
         1.0 / params.joint_weights[i]
     }));
+    // Joints not solved for: the preset one, and those held at their limits.
+    let mut fixed = [false; SERVO_DOFS];
+    if let Some(PresetJoint { dof, .. }) = preset {
+        fixed[dof] = true;
+    }
     let mut dq = SVector::<f64, SERVO_DOFS>::zeros();
     for _ in 0..SERVO_DOFS {
         let aw =
@@ -154,9 +159,9 @@ pub fn servo_step_with(
         }
         let mut held = false;
         for i in 0..SERVO_DOFS {
-            let free = a.column(i).iter().any(|&x| x != 0.0);
-            if free && leaves_limits(kin, joints, i, dq[i], dt) {
+            if !fixed[i] && leaves_limits(kin, joints, i, dq[i], dt) {
                 a.column_mut(i).fill(0.0);
+                fixed[i] = true;
                 held = true;
             }
         }
@@ -238,6 +243,13 @@ mod tests {
         }
     }
 
+    fn grasp_centre(k: &StretchKinematics) -> ToolPoint {
+        ToolPoint {
+            link: k.links.grasp_center,
+            point: Point3::origin(),
+        }
+    }
+
     fn start() -> StretchJoints {
         StretchJoints {
             lift: 0.6,
@@ -250,10 +262,7 @@ mod tests {
     #[test]
     fn a_step_reduces_the_error() {
         let k = kin();
-        let tool = ToolPoint {
-            link: k.links.grasp_center,
-            point: Point3::origin(),
-        };
+        let tool = grasp_centre(&k);
         let mut j = start();
         let p0 = k.odom_from_link(&j, tool.link) * tool.point;
         let goal = p0 + Vector3::new(0.05, -0.08, 0.06);
@@ -272,10 +281,7 @@ mod tests {
     #[test]
     fn speed_and_joint_limits_hold() {
         let k = kin();
-        let tool = ToolPoint {
-            link: k.links.grasp_center,
-            point: Point3::origin(),
-        };
+        let tool = grasp_centre(&k);
         let j = start();
         let params = PbvsParams {
             gain: 100.0,
@@ -313,10 +319,7 @@ mod tests {
         // The lift at its top and the goal 12 mm above the tool: the lift cannot help, the
         // wrist can. (Before, the lift's share was zeroed and nothing moved the tool up.)
         let k = kin();
-        let tool = ToolPoint {
-            link: k.links.grasp_center,
-            point: Point3::origin(),
-        };
+        let tool = grasp_centre(&k);
         let top = k
             .limits()
             .position(svm_kinematics::Dof::Lift)

@@ -677,6 +677,35 @@ mod tests {
     use super::*;
     use shm_types::Interaction;
 
+    /// Lift and arm part-way out: every joint free to move either way.
+    fn within_reach() -> StretchJoints {
+        StretchJoints {
+            lift: 0.6,
+            arm: 0.2,
+            ..StretchJoints::default()
+        }
+    }
+
+    /// Goal 1: a grasp.
+    fn grasp_goal() -> TaskGoal {
+        TaskGoal {
+            goal_id: 1,
+            interaction: Interaction::Grasp.code(),
+            ..TaskGoal::default()
+        }
+    }
+
+    /// A task whose look-around has zero amplitude (it ends after one period per waypoint).
+    fn without_look_around() -> Task {
+        Task::new(
+            TaskParams {
+                look_around_m: 0.0,
+                ..TaskParams::default()
+            },
+            PbvsParams::default(),
+        )
+    }
+
     fn kin() -> StretchKinematics {
         match StretchKinematics::load_default() {
             Ok(k) => k,
@@ -687,23 +716,9 @@ mod tests {
     #[test]
     fn a_stale_target_gives_a_zero_command() {
         let k = kin();
-        let mut task = Task::new(
-            TaskParams {
-                look_around_m: 0.0,
-                ..TaskParams::default()
-            },
-            PbvsParams::default(),
-        );
-        let j = StretchJoints {
-            lift: 0.6,
-            arm: 0.2,
-            ..StretchJoints::default()
-        };
-        let goal = TaskGoal {
-            goal_id: 1,
-            interaction: Interaction::Grasp.code(),
-            ..TaskGoal::default()
-        };
+        let mut task = without_look_around();
+        let j = within_reach();
+        let goal = grasp_goal();
         task.set_goal(&goal, 0, &k, &j);
         let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
         let target = PointTarget {
@@ -741,23 +756,9 @@ mod tests {
         // A loaded machine: every target arrives close to the age limit, so the servo holds
         // between targets. The tool at the standoff from the target settles all the same.
         let k = kin();
-        let mut task = Task::new(
-            TaskParams {
-                look_around_m: 0.0,
-                ..TaskParams::default()
-            },
-            PbvsParams::default(),
-        );
-        let j = StretchJoints {
-            lift: 0.6,
-            arm: 0.2,
-            ..StretchJoints::default()
-        };
-        let goal = TaskGoal {
-            goal_id: 1,
-            interaction: Interaction::Grasp.code(),
-            ..TaskGoal::default()
-        };
+        let mut task = without_look_around();
+        let j = within_reach();
+        let goal = grasp_goal();
         task.set_goal(&goal, 0, &k, &j);
         let tool = task.tool(&k);
         let tool_now = k.odom_from_link(&j, tool.link) * tool.point;
@@ -801,16 +802,8 @@ mod tests {
             look_around_m: 0.0,
             ..TaskParams::default()
         };
-        let j = StretchJoints {
-            lift: 0.6,
-            arm: 0.2,
-            ..StretchJoints::default()
-        };
-        let goal = TaskGoal {
-            goal_id: 1,
-            interaction: Interaction::Grasp.code(),
-            ..TaskGoal::default()
-        };
+        let j = within_reach();
+        let goal = grasp_goal();
         let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
         let valid = PointTarget {
             goal_id: 1,
@@ -854,11 +847,7 @@ mod tests {
     fn open_loop_keeps_the_first_estimate() {
         let k = kin();
         let mut task = Task::new(TaskParams::default(), PbvsParams::default());
-        let j = StretchJoints {
-            lift: 0.6,
-            arm: 0.2,
-            ..StretchJoints::default()
-        };
+        let j = within_reach();
         let goal = TaskGoal {
             goal_id: 3,
             interaction: Interaction::Push.code(),
@@ -890,13 +879,7 @@ mod tests {
     /// where the servo settled, while the wrist rolled.
     fn grasp_until_closing(axis: [f64; 3]) -> (StretchJoints, f64) {
         let k = kin();
-        let mut task = Task::new(
-            TaskParams {
-                look_around_m: 0.0,
-                ..TaskParams::default()
-            },
-            PbvsParams::default(),
-        );
+        let mut task = without_look_around();
         let mut j = StretchJoints {
             lift: 0.7,
             arm: 0.15,
@@ -947,11 +930,7 @@ mod tests {
     fn a_push_whose_retract_stops_short_still_ends() {
         let k = kin();
         let mut task = Task::new(TaskParams::default(), PbvsParams::default());
-        let j = StretchJoints {
-            lift: 0.6,
-            arm: 0.2,
-            ..StretchJoints::default()
-        };
+        let j = within_reach();
         task.goal = Some(TaskGoal {
             goal_id: 6,
             interaction: Interaction::Push.code(),
