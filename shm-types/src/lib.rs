@@ -131,7 +131,7 @@ pub struct RgbdFrame {
 /// A frame after the inpainter: the gripper painted out (or passed through).
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable, ZeroCopySend)]
-#[type_name("svm::v1::InpaintedFrame")]
+#[type_name("svm::v2::InpaintedFrame")]
 pub struct InpaintedFrame {
     /// The camera frame's header, with the inpainter's stamp in its trace.
     pub header: FrameHeader,
@@ -151,6 +151,35 @@ pub struct InpaintedFrame {
     pub filled_by_fallback: u32,
     /// 0 = passthrough, 1 = inpainted.
     pub inpainted: u32,
+    /// Where the gripper really is in the camera, measured in the raw frame's depth (a goal
+    /// with [`GOAL_FLAG_OBSERVED_TOOL`] only; see [`GripperCorrection`]).
+    pub gripper_correction: GripperCorrection,
+}
+
+/// The fingers as the wrist camera sees them against where the URDF and the camera mounting
+/// put them: `observed_from_nominal`, a rigid motion in the camera's optical frame that takes
+/// the nominal finger points (URDF, reported joints) onto the observed depth. It holds what
+/// the URDF and the mounting get wrong (camera extrinsic, finger offsets); the servo moves its
+/// tool point by it, so that the tool it drives is the one the camera sees.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::GripperCorrection")]
+pub struct GripperCorrection {
+    /// Translation (m), camera optical frame.
+    pub translation_m: [f64; 3],
+    /// Rotation vector (axis × angle, rad), camera optical frame, about the camera's origin.
+    pub rotation_rad: [f64; 3],
+    /// Frames the estimate rests on; 0 = no estimate (the correction is the identity).
+    pub frames: u32,
+    /// RMS distance of the fitted points to the finger model, over those frames (mm).
+    pub residual_mm: f32,
+}
+
+impl GripperCorrection {
+    /// Whether it holds an estimate.
+    pub fn is_measured(&self) -> bool {
+        self.frames > 0
+    }
 }
 
 /// A 2D target in a frame.
@@ -185,7 +214,7 @@ pub struct PixelTarget {
 /// A 3D target.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("svm::v2::PointTarget")]
+#[type_name("svm::v3::PointTarget")]
 pub struct PointTarget {
     /// The frame the 2D target was found in.
     pub frame_sequence: u64,
@@ -212,6 +241,12 @@ pub struct PointTarget {
     /// The detection box's width and height (camera x, y) at the target's depth (m): how
     /// wide the gripper must open. Zero without a box (a tracked point).
     pub size_m: [f64; 2],
+    /// The normal of the surface the target is mounted on, out of it, in odom (unit vector);
+    /// zero when no plane was fitted around the box. A grasp rolls the fingers to close
+    /// along that surface, so that neither fingertip meets it first.
+    pub normal_odom: [f64; 3],
+    /// The gripper correction of the frame the target was lifted in (zero `frames`: none).
+    pub gripper_correction: GripperCorrection,
     /// Stamps of the stages the frame has passed.
     pub trace: LatencyTrace,
 }
@@ -332,7 +367,7 @@ pub struct TaskGoal {
     pub click_frame_sequence: u64,
     /// [`Interaction`] as u32.
     pub interaction: u32,
-    /// [`GOAL_FLAG_OPEN_LOOP`], [`GOAL_FLAG_NO_INPAINT`].
+    /// [`GOAL_FLAG_OPEN_LOOP`], [`GOAL_FLAG_NO_INPAINT`], [`GOAL_FLAG_OBSERVED_TOOL`].
     pub flags: u32,
 }
 
@@ -340,6 +375,10 @@ pub struct TaskGoal {
 pub const GOAL_FLAG_OPEN_LOOP: u32 = 1;
 /// [`TaskGoal::flags`]: the inpainter passes frames through unchanged.
 pub const GOAL_FLAG_NO_INPAINT: u32 = 2;
+/// [`TaskGoal::flags`]: the inpainter measures the fingers in the raw depth
+/// ([`GripperCorrection`]) and the servo drives the tool where the camera sees it (the
+/// project's `svm+tool`, beyond the paper).
+pub const GOAL_FLAG_OBSERVED_TOOL: u32 = 4;
 
 /// Where the task is.
 #[repr(C)]
@@ -521,9 +560,10 @@ const _: () = assert!(size_of::<FrameHeader>() == 104);
 const _: () = assert!(size_of::<RgbdFrame>() == 104 + MAX_PIXELS * 5);
 const _: () = assert!(align_of::<RgbdFrame>() == 8);
 const _: () =
-    assert!(size_of::<InpaintedFrame>() == 104 + MAX_PIXELS * 6 + 8 * MAX_INPAINT_SOURCES + 16);
+    assert!(size_of::<InpaintedFrame>() == 104 + MAX_PIXELS * 6 + 8 * MAX_INPAINT_SOURCES + 72);
+const _: () = assert!(size_of::<GripperCorrection>() == 56);
 const _: () = assert!(size_of::<PixelTarget>() == 112);
-const _: () = assert!(size_of::<PointTarget>() == 168);
+const _: () = assert!(size_of::<PointTarget>() == 248);
 const _: () = assert!(size_of::<RobotState>() == 168);
 const _: () = assert!(size_of::<RobotCommand>() == 128);
 const _: () = assert!(size_of::<TaskGoal>() == 112);

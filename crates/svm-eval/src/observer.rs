@@ -14,7 +14,8 @@ use rand_distr::{Distribution, Normal};
 use shm_types::{
     monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame, RobotCommand,
     RobotState, SimReset, SimWorld, StageHealth, TargetStatus, TaskGoal, TaskPhase, TaskStatus,
-    Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OPEN_LOOP, ROBOT_FLAG_DEADLINE_STOP,
+    Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OBSERVED_TOOL, GOAL_FLAG_OPEN_LOOP,
+    ROBOT_FLAG_DEADLINE_STOP,
 };
 use svm_recording::Recorder;
 use svm_sim::{Contact, Interaction, World};
@@ -201,6 +202,7 @@ impl<'a> EpisodeObserver<'a> {
             Method::OpenLoop => GOAL_FLAG_OPEN_LOOP,
             Method::SvmNoInpaint => GOAL_FLAG_NO_INPAINT,
             Method::Svm => 0,
+            Method::SvmTool => GOAL_FLAG_OBSERVED_TOOL,
         };
         let click_noise = Normal::new(0.0, world.robot.imperfections().click_noise_px.max(1e-9))
             .map_err(|e| anyhow!("click noise: {e}"))?;

@@ -21,11 +21,20 @@ pub enum Method {
     SvmNoInpaint,
     /// The first estimate only (`GOAL_FLAG_OPEN_LOOP`).
     OpenLoop,
+    /// SVM with the tool driven where the camera sees it (`GOAL_FLAG_OBSERVED_TOOL`): the
+    /// inpainter fits the finger meshes to the raw depth and the servo moves its tool point by
+    /// the difference. Beyond the paper.
+    SvmTool,
 }
 
 impl Method {
-    /// Every method, in the paper's row order.
-    pub const ALL: [Method; 3] = [Method::OpenLoop, Method::SvmNoInpaint, Method::Svm];
+    /// Every method: the paper's rows in its order, then the project's.
+    pub const ALL: [Method; 4] = [
+        Method::OpenLoop,
+        Method::SvmNoInpaint,
+        Method::Svm,
+        Method::SvmTool,
+    ];
 
     /// The CLI's name.
     pub fn name(self) -> &'static str {
@@ -33,6 +42,7 @@ impl Method {
             Method::Svm => "svm",
             Method::SvmNoInpaint => "svm-no-inpaint",
             Method::OpenLoop => "open-loop",
+            Method::SvmTool => "svm+tool",
         }
     }
 
@@ -42,6 +52,7 @@ impl Method {
             Method::OpenLoop => "Open loop",
             Method::SvmNoInpaint => "SVM without inpainting",
             Method::Svm => "SVM",
+            Method::SvmTool => "SVM + observed tool",
         }
     }
 }
@@ -58,7 +69,9 @@ impl std::str::FromStr for Method {
         Method::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown method `{s}`; methods: svm, svm-no-inpaint, open-loop"))
+            .ok_or_else(|| {
+                format!("unknown method `{s}`; methods: svm, svm-no-inpaint, open-loop, svm+tool")
+            })
     }
 }
 

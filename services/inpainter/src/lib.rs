@@ -1,11 +1,12 @@
 //! The inpainter stage's library: the coarse, hand-made gripper mask (as in the paper, never
 //! simulator truth) and the inpainting backends.
 
+pub mod fingers;
 pub mod mask;
 pub mod node;
 pub mod reproject;
 
-use shm_types::{TaskGoal, GOAL_FLAG_NO_INPAINT};
+use shm_types::{TaskGoal, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OBSERVED_TOOL};
 
 /// What the current task goal asks of the inpainter.
 ///
@@ -13,11 +14,13 @@ use shm_types::{TaskGoal, GOAL_FLAG_NO_INPAINT};
 /// `sim/reset`, in another world): the frame history is dropped then, so that no earlier
 /// task's view is painted into this one. A goal with [`GOAL_FLAG_NO_INPAINT`] (the paper's
 /// "SVM without inpainting") gets its frames passed through, as the `passthrough` backend
-/// would, so one running pipeline can evaluate both methods.
+/// would, so one running pipeline can evaluate both methods. A goal with
+/// [`GOAL_FLAG_OBSERVED_TOOL`] (`svm+tool`) gets the fingers measured in its raw frames.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct GoalWatch {
     goal_id: u64,
     no_inpaint: bool,
+    observed_tool: bool,
 }
 
 impl GoalWatch {
@@ -28,7 +31,13 @@ impl GoalWatch {
         }
         self.goal_id = goal.goal_id;
         self.no_inpaint = goal.goal_id != 0 && goal.flags & GOAL_FLAG_NO_INPAINT != 0;
+        self.observed_tool = goal.goal_id != 0 && goal.flags & GOAL_FLAG_OBSERVED_TOOL != 0;
         true
+    }
+
+    /// Whether the goal asks for the fingers to be measured.
+    pub fn observe_tool(&self) -> bool {
+        self.observed_tool
     }
 
     /// Whether frames are to be painted (false while a no-inpaint goal runs).
@@ -60,5 +69,13 @@ mod tests {
         assert!(!w.inpaint(), "no-inpaint goal: frames pass through");
         assert!(w.on_goal(&goal(0, GOAL_FLAG_NO_INPAINT)), "cancel");
         assert!(w.inpaint(), "no goal: painting again");
+        assert!(!w.observe_tool());
+        assert!(w.on_goal(&goal(3, GOAL_FLAG_OBSERVED_TOOL)));
+        assert!(
+            w.inpaint() && w.observe_tool(),
+            "svm+tool: painted, fingers measured"
+        );
+        assert!(w.on_goal(&goal(0, GOAL_FLAG_OBSERVED_TOOL)), "cancel");
+        assert!(!w.observe_tool());
     }
 }

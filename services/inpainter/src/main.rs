@@ -4,6 +4,7 @@
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Parser;
 use shm_types::MAX_INPAINT_SOURCES;
+use svm_inpainter::fingers::{FingerModel, FingerObserver, FitParams};
 use svm_inpainter::node::{InpainterBackend, InpainterNode, InpainterStage};
 use svm_kinematics::StretchKinematics;
 use svm_stage::{Stage, StageArgs};
@@ -21,6 +22,9 @@ struct Args {
     stage: StageArgs,
 }
 
+/// Spacing of the points sampled on the finger meshes for the `svm+tool` fit (m).
+const FINGER_SPACING_M: f64 = 0.0015;
+
 fn main() {
     svm_stage::main(run)
 }
@@ -33,7 +37,12 @@ fn run(args: Args) -> Result<()> {
             args.history
         );
     }
-    let node = InpainterNode::new(backend, args.history, StretchKinematics::load_default()?);
+    let kinematics = StretchKinematics::load_default()?;
+    let fingers = FingerObserver::new(
+        FingerModel::load(&kinematics, FINGER_SPACING_M)?,
+        FitParams::default(),
+    );
+    let node = InpainterNode::new(backend, args.history, kinematics, fingers);
     let mut stage =
         Stage::start(args.stage.config("inpainter", &args.backend)).context("inpainter stage")?;
     let (mut inpainter, wakes) = InpainterStage::open(&stage, node)?;

@@ -11,6 +11,7 @@ use svm_kinematics::StretchKinematics;
 use svm_stage::{Handled, Input, Never, Output, Stage, StageError, Wakes};
 use svm_state::StateHistory;
 
+use crate::fingers::FingerObserver;
 use crate::mask::{GripperMask, MaskConfig};
 use crate::reproject::{KeptFrame, Reprojector};
 use crate::GoalWatch;
@@ -49,11 +50,18 @@ pub struct InpainterNode {
     masks: Option<(u32, u32, GripperMask)>,
     /// The newest reported gripper opening (rad), for frames older than the state history.
     gripper: f64,
+    /// Measures the fingers in the raw frames of an `svm+tool` goal.
+    fingers: FingerObserver,
 }
 
 impl InpainterNode {
     /// An inpainter keeping `history` frames (the paper: 10).
-    pub fn new(backend: InpainterBackend, history: usize, kinematics: StretchKinematics) -> Self {
+    pub fn new(
+        backend: InpainterBackend,
+        history: usize,
+        kinematics: StretchKinematics,
+        fingers: FingerObserver,
+    ) -> Self {
         Self {
             backend,
             kinematics,
@@ -63,6 +71,7 @@ impl InpainterNode {
             mask_config: MaskConfig::default(),
             masks: None,
             gripper: 0.0,
+            fingers,
         }
     }
 
@@ -76,6 +85,7 @@ impl InpainterNode {
     pub fn on_goal(&mut self, goal: &TaskGoal) {
         if self.goal_watch.on_goal(goal) {
             self.reprojector.clear();
+            self.fingers.reset();
             tracing::info!(
                 goal = goal.goal_id,
                 inpaint = self.painting(),
@@ -92,6 +102,9 @@ impl InpainterNode {
     /// Writes `frame` into `out` (a zeroed, loaned sample) with the gripper mask, painted
     /// where [`InpainterNode::painting`] says so and the camera pose at capture is known.
     pub fn on_frame(&mut self, frame: &RgbdFrame, out: &mut InpaintedFrame) {
+        if self.goal_watch.observe_tool() {
+            self.observe_fingers(frame);
+        }
         let h = frame.header;
         let n = h.pixels();
         if self
@@ -154,7 +167,55 @@ impl InpainterNode {
                 *slot = *seq;
             }
         }
+        out.gripper_correction = if self.goal_watch.observe_tool() {
+            self.fingers.correction()
+        } else {
+            shm_types::GripperCorrection::default()
+        };
         out.header.trace.inpainted_ns = monotonic_ns();
+    }
+
+    /// Fits the fingers in the raw frame (until the estimate is fixed), with the reported
+    /// joints at its capture.
+    fn observe_fingers(&mut self, frame: &RgbdFrame) {
+        let h = frame.header;
+        let Ok(joints) = self.history.at(h.capture_ns) else {
+            return;
+        };
+        let n = h.pixels();
+        let started = std::time::Instant::now();
+        let Some(result) = self.fingers.observe(
+            &self.kinematics,
+            &joints,
+            &frame.depth[..n],
+            h.depth_scale_m,
+            &Pinhole::from_header(&h),
+        ) else {
+            return;
+        };
+        let ms = started.elapsed().as_secs_f64() * 1e3;
+        match result {
+            Ok(fit) => {
+                let c = self.fingers.correction();
+                tracing::debug!(
+                    seq = h.sequence,
+                    ms,
+                    rms_mm = 1e3 * fit.residual_m,
+                    frames = c.frames,
+                    t_mm = ?c.translation_m.map(|t| (1e4 * t).round() / 10.0),
+                    "fingers fitted"
+                );
+                if self.fingers.settled() {
+                    tracing::info!(
+                        t_mm = ?c.translation_m.map(|t| (1e4 * t).round() / 10.0),
+                        rot_mrad = ?c.rotation_rad.map(|r| (1e4 * r).round() / 10.0),
+                        rms_mm = c.residual_mm,
+                        "gripper correction fixed"
+                    );
+                }
+            }
+            Err(e) => tracing::debug!(seq = h.sequence, ms, "no finger fit: {e}"),
+        }
     }
 }
 
@@ -228,7 +289,9 @@ mod tests {
 
     fn node(backend: InpainterBackend) -> InpainterNode {
         let kinematics = StretchKinematics::load_default().expect("the shipped URDF");
-        InpainterNode::new(backend, 10, kinematics)
+        let model = crate::fingers::FingerModel::load(&kinematics, 0.003).expect("finger meshes");
+        let fingers = FingerObserver::new(model, crate::fingers::FitParams::default());
+        InpainterNode::new(backend, 10, kinematics, fingers)
     }
 
     fn frame(sequence: u64, capture_ns: u64) -> Box<RgbdFrame> {

@@ -60,6 +60,9 @@ pub struct FrontSurface {
     pub point_camera: Point3<f64>,
     /// Their long axis in odom (unit), when elongated.
     pub axis_odom: Option<Vector3<f64>>,
+    /// The normal of the surface the target is mounted on, out of it, in odom (`None`: no
+    /// plane was fitted around the box).
+    pub normal_odom: Option<Vector3<f64>>,
     /// The box's width and height at the centroid's depth (m).
     pub size_m: [f64; 2],
 }
@@ -223,7 +226,9 @@ impl Lifter {
             return None;
         }
         // "Out of the surface": its normal, or else towards the camera along the level view.
-        let outward = match self.mounting_plane(view, [x0, y0, x1, y1]) {
+        let plane = self.mounting_plane(view, [x0, y0, x1, y1]);
+        let normal_odom = plane.map(|(_, normal)| odom_from_camera.rotation * normal);
+        let outward = match plane {
             Some((_, normal)) => normal,
             None => {
                 let centre = [0.5 * (x0 + x1) as f64, 0.5 * (y0 + y1) as f64];
@@ -277,6 +282,7 @@ impl Lifter {
         Some(FrontSurface {
             point_camera: centroid,
             axis_odom,
+            normal_odom,
             size_m: [
                 (x1 - x0) as f64 * z / view.camera.fx,
                 (y1 - y0) as f64 * z / view.camera.fy,
@@ -347,6 +353,9 @@ impl Lifter {
             (Some(front), _) => {
                 if let Some(axis) = front.axis_odom {
                     out.axis_odom = axis.into();
+                }
+                if let Some(normal) = front.normal_odom {
+                    out.normal_odom = normal.into();
                 }
                 out.size_m = front.size_m;
                 self.last_seen = Some(odom_from_camera * front.point_camera);

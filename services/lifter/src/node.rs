@@ -5,7 +5,8 @@
 use std::collections::VecDeque;
 
 use shm_types::{
-    monotonic_ns, FrameHeader, InpaintedFrame, PixelTarget, PointTarget, RobotState, TaskGoal,
+    monotonic_ns, FrameHeader, GripperCorrection, InpaintedFrame, PixelTarget, PointTarget,
+    RobotState, TaskGoal,
 };
 use svm_camera_model::Pinhole;
 use svm_kinematics::StretchKinematics;
@@ -23,6 +24,7 @@ struct KeptFrame {
     inpainted: bool,
     depth: Vec<u16>,
     mask: Vec<u8>,
+    gripper_correction: GripperCorrection,
 }
 
 /// The lifter's state between messages.
@@ -60,6 +62,7 @@ impl LifterNode {
             inpainted: frame.inpainted != 0,
             depth: frame.depth[..n].to_vec(),
             mask: frame.mask[..n].to_vec(),
+            gripper_correction: frame.gripper_correction,
         });
     }
 
@@ -98,6 +101,8 @@ impl LifterNode {
             .history
             .odom_from_camera_at(&self.kinematics, frame.header.capture_ns);
         let mut point = self.lifter.lift(pixel, &view, pose.as_ref());
+        // The tool as the camera saw it in that frame travels with the target to the servo.
+        point.gripper_correction = frame.gripper_correction;
         point.trace.lifted_ns = monotonic_ns();
         tracing::debug!(
             seq = pixel.frame_sequence,

@@ -6,7 +6,7 @@
 //! kinematics every control period, so the loop closes at the servo rate while perception is
 //! slower; with the open-loop method it keeps the first estimate only.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use shm_types::{Interaction, PointTarget, TargetStatus, TaskGoal, TaskPhase, GOAL_FLAG_OPEN_LOOP};
 use svm_kinematics::{StretchJoints, StretchKinematics, SERVO_DOFS};
 
@@ -58,6 +58,10 @@ pub struct TaskParams {
     /// A grasp rolls the wrist across the target's long axis only when the fingers are
     /// further than this from closing across it (rad).
     pub roll_min_rad: f64,
+    /// A round target is rolled to close along its mounting surface only when the closing
+    /// direction's component along the surface normal exceeds this (the fingertips' depths
+    /// then differ by that times the opening).
+    pub roll_min_lead: f64,
     /// Wrist roll gain (1/s).
     pub roll_gain: f64,
     /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on.
@@ -91,6 +95,7 @@ impl Default for TaskParams {
             // The rigid push tool held by the closed SG3 reaches 6 cm past link_grasp_center.
             push_tip_in_grasp: [0.06, 0.0, 0.0],
             roll_min_rad: 0.15,
+            roll_min_lead: 0.1,
             roll_gain: 3.0,
             prepare_timeout_s: 4.0,
             grasp_margin_m: 0.02,
@@ -150,6 +155,8 @@ pub struct Task {
     /// The target's long axis in odom and its box size (m; zero: unknown), from the estimate
     /// the target came with.
     axis: Option<Vector3<f64>>,
+    /// The normal of the surface the target is mounted on (odom), when the lifter fitted one.
+    normal: Option<Vector3<f64>>,
     size_m: [f64; 2],
     last_valid_ns: u64,
     /// Capture stamp of the newest target of this goal, valid or not.
@@ -163,6 +170,9 @@ pub struct Task {
     /// The primitive's best distance to its goal so far and when it was reached: a primitive
     /// that stops making progress (a joint limit, a collision) fails instead of timing out.
     progress: (f64, u64),
+    /// Where the camera sees the fingers against the URDF (`observed_from_nominal`, camera
+    /// frame), from the targets of an `svm+tool` goal: the tool is driven where it really is.
+    gripper_correction: Option<Isometry3<f64>>,
 }
 
 impl Task {
@@ -176,6 +186,7 @@ impl Task {
             started_ns: 0,
             target: None,
             axis: None,
+            normal: None,
             size_m: [0.0; 2],
             last_valid_ns: 0,
             last_any_ns: 0,
@@ -184,6 +195,7 @@ impl Task {
             reason: String::new(),
             committed: false,
             progress: (f64::INFINITY, 0),
+            gripper_correction: None,
         }
     }
 
@@ -223,6 +235,7 @@ impl Task {
         self.started_ns = now_ns;
         self.target = None;
         self.axis = None;
+        self.normal = None;
         self.size_m = [0.0; 2];
         self.last_valid_ns = now_ns;
         self.last_any_ns = now_ns;
@@ -230,6 +243,7 @@ impl Task {
         self.reason.clear();
         self.committed = false;
         self.progress = (f64::INFINITY, now_ns);
+        self.gripper_correction = None;
     }
 
     /// Takes a 3D target from the lifter.
@@ -238,6 +252,13 @@ impl Task {
             return;
         }
         self.last_any_ns = self.last_any_ns.max(t.capture_ns);
+        let c = &t.gripper_correction;
+        if c.is_measured() {
+            self.gripper_correction = Some(Isometry3::from_parts(
+                Translation3::from(Vector3::from(c.translation_m)),
+                UnitQuaternion::from_scaled_axis(Vector3::from(c.rotation_rad)),
+            ));
+        }
         // The target went behind the gripper and could not be followed there: that is expected
         // at the end of an approach, so commit to the last estimate (the object is static in
         // odom) instead of holding; a lost or invalid target still holds the robot.
@@ -269,6 +290,7 @@ impl Task {
         }
         self.target = Some((Point3::from(t.point_odom), t.capture_ns));
         self.axis = Vector3::from(t.axis_odom).try_normalize(1e-6);
+        self.normal = Vector3::from(t.normal_odom).try_normalize(1e-6);
         self.size_m = t.size_m;
         self.last_valid_ns = t.capture_ns;
     }
@@ -303,8 +325,18 @@ impl Task {
 
     /// The wrist roll (rad) at which the fingers close across the target's long axis, when
     /// they do not already (within [`TaskParams::roll_min_rad`]) and the roll is reachable.
+    ///
+    /// A target without a long axis (a round knob) on a surface of known normal is rolled to
+    /// close along the surface instead (the closing direction across the normal): open fingers
+    /// closing across it on an oblique approach put one fingertip ahead of the other, and that
+    /// one meets the door before the grasp centre is deep enough. Only where it matters: when
+    /// the fingers' closing direction leads by more than [`TaskParams::roll_min_lead`].
     fn roll_goal(&self, kin: &StretchKinematics, joints: &StretchJoints) -> Option<f64> {
-        let axis = self.axis?;
+        let (axis, min_lead) = match (self.axis, self.normal) {
+            (Some(axis), _) => (axis, 0.0),
+            (None, Some(normal)) => (normal, self.params.roll_min_lead),
+            (None, None) => return None,
+        };
         let closing_at = |roll: f64| {
             let j = StretchJoints {
                 wrist_roll: roll,
@@ -318,7 +350,10 @@ impl Task {
         let c0 = closing_at(roll)?;
         let c1 = closing_at(roll + std::f64::consts::FRAC_PI_2)?;
         let (a0, a1) = (c0.dot(&axis), c1.dot(&axis));
-        if a0.hypot(a1) < 0.5 {
+        if a0.abs() < min_lead {
+            return None;
+        }
+        if min_lead == 0.0 && a0.hypot(a1) < 0.5 {
             // The axis runs along the fingers' pointing direction: no roll helps.
             return None;
         }
@@ -336,18 +371,26 @@ impl Task {
         (delta.abs() > self.params.roll_min_rad).then_some(roll + delta)
     }
 
-    fn tool(&self, kin: &StretchKinematics) -> ToolPoint {
-        if self.push_task() {
+    /// The tool point: the push-tool tip or the grasp centre, moved to where the camera sees
+    /// it when the goal measured the fingers (the camera rides on the gripper body with them,
+    /// so the correction is a fixed motion in the camera frame).
+    fn tool(&self, kin: &StretchKinematics, joints: &StretchJoints) -> ToolPoint {
+        let link = kin.links.grasp_center;
+        let point = if self.push_task() {
             let [x, y, z] = self.params.push_tip_in_grasp;
-            ToolPoint {
-                link: kin.links.grasp_center,
-                point: Point3::new(x, y, z),
-            }
+            Point3::new(x, y, z)
         } else {
-            ToolPoint {
-                link: kin.links.grasp_center,
-                point: Point3::origin(),
-            }
+            Point3::origin()
+        };
+        let Some(observed_from_nominal) = self.gripper_correction else {
+            return ToolPoint { link, point };
+        };
+        let odom_from_camera = kin.odom_from_link(joints, kin.links.camera);
+        let camera_from_link = odom_from_camera.inverse() * kin.odom_from_link(joints, link);
+        ToolPoint {
+            link,
+            point: camera_from_link.inverse()
+                * (observed_from_nominal * (camera_from_link * point)),
         }
     }
 
@@ -395,7 +438,7 @@ impl Task {
         {
             self.fail("timeout");
         }
-        let tool = self.tool(kin);
+        let tool = self.tool(kin, joints);
         let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
         let age = |stamp: u64| now_ns.saturating_sub(stamp) as f64 * 1e-9;
         let target = self.target;
@@ -714,6 +757,96 @@ mod tests {
     }
 
     #[test]
+    fn a_measured_gripper_correction_moves_the_tool_where_the_camera_sees_it() {
+        let k = kin();
+        let j = within_reach();
+        let t = Vector3::new(0.004, -0.003, 0.002);
+        let corrected = PointTarget {
+            goal_id: 1,
+            capture_ns: 1_000_000,
+            status: TargetStatus::Valid.code(),
+            point_odom: [1.0, 0.0, 0.8],
+            gripper_correction: shm_types::GripperCorrection {
+                translation_m: t.into(),
+                frames: 7,
+                ..shm_types::GripperCorrection::default()
+            },
+            ..PointTarget::default()
+        };
+        let camera = k.odom_from_link(&j, k.links.camera);
+        for interaction in [Interaction::Grasp, Interaction::Push] {
+            let mut task = without_look_around();
+            let goal = TaskGoal {
+                interaction: interaction.code(),
+                ..grasp_goal()
+            };
+            task.set_goal(&goal, 0, &k, &j);
+            let at = |task: &Task| {
+                let tool = task.tool(&k, &j);
+                k.odom_from_link(&j, tool.link) * tool.point
+            };
+            let nominal = at(&task);
+            task.on_target(&PointTarget {
+                goal_id: 2,
+                ..corrected
+            });
+            assert_eq!(at(&task), nominal, "another goal's correction is ignored");
+            task.on_target(&corrected);
+            let moved = at(&task) - nominal;
+            assert!(
+                (moved - camera.rotation * t).norm() < 1e-9,
+                "{interaction:?}: moved {moved:?}"
+            );
+            task.set_goal(&TaskGoal { goal_id: 3, ..goal }, 0, &k, &j);
+            assert_eq!(at(&task), nominal, "a new goal starts from the URDF's tool");
+        }
+    }
+
+    #[test]
+    fn a_round_knob_on_an_oblique_door_is_rolled_to_close_along_the_door() {
+        let k = kin();
+        let j = StretchJoints {
+            gripper: 0.3,
+            ..within_reach()
+        };
+        let closing = fingertip_span(&k, &j).normalize();
+        let pointing = k.odom_from_link(&j, k.links.grasp_center).rotation * Vector3::x();
+        let with_normal = |normal: Vector3<f64>| {
+            let mut task = without_look_around();
+            task.set_goal(&grasp_goal(), 0, &k, &j);
+            task.on_target(&PointTarget {
+                goal_id: 1,
+                capture_ns: 1,
+                status: TargetStatus::Valid.code(),
+                point_odom: [1.0, 0.0, 0.8],
+                normal_odom: normal.normalize().into(),
+                ..PointTarget::default()
+            });
+            task.roll_goal(&k, &j)
+        };
+        // The door turned towards the closing direction: one fingertip would lead by
+        // 0.3 / √1.09 of the opening. Rolled, the fingers close along the door.
+        let roll = with_normal(-pointing + 0.3 * closing).expect("a roll");
+        let rolled = fingertip_span(
+            &k,
+            &StretchJoints {
+                wrist_roll: roll,
+                ..j
+            },
+        )
+        .normalize();
+        let n = (-pointing + 0.3 * closing).normalize();
+        assert!(
+            rolled.dot(&n).abs() < 1e-3,
+            "closing · normal = {}",
+            rolled.dot(&n)
+        );
+        // Facing the door, or nearly: no roll.
+        assert_eq!(with_normal(-pointing), None);
+        assert_eq!(with_normal(-pointing + 0.05 * closing), None);
+    }
+
+    #[test]
     fn a_stale_target_gives_a_zero_command() {
         let k = kin();
         let mut task = without_look_around();
@@ -760,7 +893,7 @@ mod tests {
         let j = within_reach();
         let goal = grasp_goal();
         task.set_goal(&goal, 0, &k, &j);
-        let tool = task.tool(&k);
+        let tool = task.tool(&k, &j);
         let tool_now = k.odom_from_link(&j, tool.link) * tool.point;
         let camera = k.odom_from_link(&j, k.links.camera).translation.vector;
         let back = camera - tool_now.coords;

@@ -136,7 +136,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "svm eval failed: {stderr}");
     assert!(
-        stderr.contains("[6/6]") && stderr.contains("ETA"),
+        stderr.contains("[8/8]") && stderr.contains("ETA"),
         "{stderr}"
     );
     let table = std::fs::read_to_string(out_dir.join("table.md")).expect("table.md");
@@ -147,7 +147,12 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
         assert!(header.contains(task), "{table}");
     }
     assert!(!header.contains("book-push"), "{table}");
-    for method in ["| Open loop |", "| SVM without inpainting |", "| SVM |"] {
+    for method in [
+        "| Open loop |",
+        "| SVM without inpainting |",
+        "| SVM |",
+        "| SVM + observed tool |",
+    ] {
         let row = table
             .lines()
             .find(|l| l.starts_with(method))
@@ -165,8 +170,8 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     )
     .expect("json");
     let entries = json["entries"].as_array().cloned().unwrap_or_default();
-    assert_eq!(entries.len(), 6);
-    // Every episode on one running pipeline: the robot confirmed 5 scene resets (the
+    assert_eq!(entries.len(), 8);
+    // Every episode on one running pipeline: the robot confirmed 7 scene resets (the
     // evaluator refuses to go on without the new episode's truth) and no stage failed.
     assert_eq!(json["pipelines_started"], 1, "{table}");
     assert!(table.contains("on one running pipeline"), "{table}");
