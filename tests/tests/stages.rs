@@ -261,6 +261,44 @@ fn robot_and_camera_run_as_processes() -> Result<(), Box<dyn std::error::Error>>
             "the camera shows another scene: {changed} of {} channels changed",
             before.len()
         );
+
+        // A robot restarted mid-evaluation (killed, and started again with its command-line
+        // scene) comes back in the running episode's scene: the evaluator's last reset
+        // reaches it from the topic's history, which the evaluator's stage delivers to new
+        // subscribers on each heartbeat (as this loop does). Until then it publishes its own
+        // scene as episode 0, which the evaluator does not take for the running episode's.
+        let mut children = children;
+        children.0[0].kill()?;
+        children.0[0].wait()?;
+        children.0[0] = spawn("svm-robot", &robot_args);
+        let restarted_ns = monotonic_ns();
+        let start = Instant::now();
+        let mut back: Option<SimWorld> = None;
+        let mut episodes_seen = std::collections::BTreeSet::new();
+        while back.is_none() && start.elapsed() < Duration::from_secs(20) {
+            resets.update_connections()?;
+            truths.drain(|t| {
+                if t.stamp_ns > restarted_ns {
+                    episodes_seen.insert(t.episode);
+                    if t.episode == 1 && back.is_none() {
+                        back = Some(*t);
+                    }
+                }
+            })?;
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let Some(back) = back else {
+            return Err(format!("the restarted robot never took the running episode (saw episodes {episodes_seen:?})").into());
+        };
+        assert_eq!(
+            (back.scene_seed, back.family),
+            (5, 4),
+            "the running episode's scene (book-push seed 5), not the robot's own"
+        );
+        assert!(
+            episodes_seen.iter().all(|e| *e == 0 || *e == 1),
+            "{episodes_seen:?}"
+        );
         drop(children);
     }
     // Our stage's node is dropped and the children exited on SIGTERM: nothing of the domain
