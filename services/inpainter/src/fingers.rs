@@ -486,6 +486,8 @@ pub struct FingerObserver {
     model: FingerModel,
     params: FitParams,
     fits: Vec<([f64; 6], f64)>,
+    /// The median of `fits`, recomputed when one is added (not on every frame that carries it).
+    correction: GripperCorrection,
     frames_seen: u64,
 }
 
@@ -501,6 +503,7 @@ impl FingerObserver {
             model,
             params,
             fits: Vec::with_capacity(Self::FRAMES),
+            correction: GripperCorrection::default(),
             frames_seen: 0,
         }
     }
@@ -508,6 +511,7 @@ impl FingerObserver {
     /// Forgets the fits (a new goal).
     pub fn reset(&mut self) {
         self.fits.clear();
+        self.correction = GripperCorrection::default();
         self.frames_seen = 0;
     }
 
@@ -538,33 +542,35 @@ impl FingerObserver {
             let t = x.translation.vector;
             self.fits
                 .push(([t.x, t.y, t.z, r.x, r.y, r.z], fit.residual_m));
+            self.correction = median_of(&self.fits);
         }
         Some(result)
     }
 
     /// The correction so far (`frames` = 0 while there is none).
     pub fn correction(&self) -> GripperCorrection {
-        if self.fits.is_empty() {
-            return GripperCorrection::default();
+        self.correction
+    }
+}
+
+/// The component-wise median of fits (at least one) and their RMS residual.
+fn median_of(fits: &[([f64; 6], f64)]) -> GripperCorrection {
+    let median = |k: usize| {
+        let mut v: Vec<f64> = fits.iter().map(|(c, _)| c[k]).collect();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
         }
-        let median = |k: usize| {
-            let mut v: Vec<f64> = self.fits.iter().map(|(c, _)| c[k]).collect();
-            v.sort_by(f64::total_cmp);
-            let n = v.len();
-            if n % 2 == 1 {
-                v[n / 2]
-            } else {
-                0.5 * (v[n / 2 - 1] + v[n / 2])
-            }
-        };
-        let rms =
-            (self.fits.iter().map(|(_, r)| r * r).sum::<f64>() / self.fits.len() as f64).sqrt();
-        GripperCorrection {
-            translation_m: [median(0), median(1), median(2)],
-            rotation_rad: [median(3), median(4), median(5)],
-            frames: self.fits.len() as u32,
-            residual_mm: (1e3 * rms) as f32,
-        }
+    };
+    let rms = (fits.iter().map(|(_, r)| r * r).sum::<f64>() / fits.len() as f64).sqrt();
+    GripperCorrection {
+        translation_m: [median(0), median(1), median(2)],
+        rotation_rad: [median(3), median(4), median(5)],
+        frames: fits.len() as u32,
+        residual_mm: (1e3 * rms) as f32,
     }
 }
 

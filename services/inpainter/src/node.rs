@@ -102,7 +102,8 @@ impl InpainterNode {
     /// Writes `frame` into `out` (a zeroed, loaned sample) with the gripper mask, painted
     /// where [`InpainterNode::painting`] says so and the camera pose at capture is known.
     pub fn on_frame(&mut self, frame: &RgbdFrame, out: &mut InpaintedFrame) {
-        if self.goal_watch.observe_tool() {
+        let observe_tool = self.goal_watch.observe_tool();
+        if observe_tool {
             self.observe_fingers(frame);
         }
         let h = frame.header;
@@ -167,7 +168,7 @@ impl InpainterNode {
                 *slot = *seq;
             }
         }
-        out.gripper_correction = if self.goal_watch.observe_tool() {
+        out.gripper_correction = if observe_tool {
             self.fingers.correction()
         } else {
             shm_types::GripperCorrection::default()
