@@ -168,6 +168,7 @@ pub struct EpisodeObserver<'a> {
     pixel_errors: Vec<f64>,
     latest_lifted: Option<PointTarget>,
     lifted_error_at_primitive: Option<[f64; 3]>,
+    tool_offset_at_primitive: Option<[f64; 3]>,
     goal_sent: Option<(TaskGoal, Instant)>,
     phases: Vec<PhaseMark>,
     last_phase: TaskPhase,
@@ -234,6 +235,7 @@ impl<'a> EpisodeObserver<'a> {
             pixel_errors: Vec::new(),
             latest_lifted: None,
             lifted_error_at_primitive: None,
+            tool_offset_at_primitive: None,
             goal_sent: None,
             phases: Vec::new(),
             last_phase: TaskPhase::Idle,
@@ -477,6 +479,7 @@ impl<'a> EpisodeObserver<'a> {
         }
         if phase == TaskPhase::Primitive && self.lifted_error_at_primitive.is_none() {
             self.lifted_error_at_primitive = self.lifted_error();
+            self.tool_offset_at_primitive = self.tool_offset(s.stamp_ns);
         }
         if phase != self.last_phase {
             self.safety.phase_marks.push((s.stamp_ns, phase));
@@ -508,6 +511,19 @@ impl<'a> EpisodeObserver<'a> {
             p.point_camera[1] - truth.y,
             p.point_camera[2] - truth.z,
         ])
+    }
+
+    /// Where the true tool point (push tip or grasp centre) was against the target when the
+    /// servo settled: its offsets along the target region's (u, v, normal). The primitive's
+    /// open-loop motion starts from here, so this against the final offset splits an
+    /// execution error into the servo's settling and the primitive's own motion.
+    fn tool_offset(&self, stamp_ns: u64) -> Option<[f64; 3]> {
+        let joints = self.true_history.at(stamp_ns).ok()?;
+        let tool = match self.goal_spec.interaction {
+            Interaction::Push => self.world.push_tip_for_true_joints(&joints),
+            Interaction::Grasp => self.world.grasp_center_for_true_joints(&joints),
+        };
+        Some(self.world.scene.target.region.local(&tool))
     }
 
     /// Every 100 ms: the reset sent again until confirmed, and whether the episode is over —
@@ -607,6 +623,7 @@ impl<'a> EpisodeObserver<'a> {
             detector: self.detector_hits,
             pixel_error: PixelErrors::of(&self.pixel_errors),
             lifted_error_at_primitive_m: self.lifted_error_at_primitive,
+            tool_offset_at_primitive_m: self.tool_offset_at_primitive,
             stage_pids: self.pids,
             faults,
             safety,

@@ -169,6 +169,11 @@ pub struct EpisodeResult {
     /// apart from the robot's kinematic errors. None when the primitive did not begin or no
     /// point had arrived.
     pub lifted_error_at_primitive_m: Option<[f64; 3]>,
+    /// The true tool point's offset from the target along the target region's (u, v, normal)
+    /// when the primitive began (the servo settled): with `offset_m` it splits an execution
+    /// error into the servo's settling and the primitive's open-loop motion. None when the
+    /// primitive did not begin.
+    pub tool_offset_at_primitive_m: Option<[f64; 3]>,
     /// Every stage's process.
     pub stage_pids: Vec<(String, u32)>,
     /// The injected faults and what followed each.

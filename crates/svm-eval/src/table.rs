@@ -154,6 +154,9 @@ pub struct EvalEntry {
     pub pixel_error: Option<PixelErrors>,
     /// The lifted point the primitive began with, minus the true target (m, camera frame).
     pub lifted_error_at_primitive_m: Option<[f64; 3]>,
+    /// The true tool point against the target (region u, v, normal; m) when the primitive
+    /// began.
+    pub tool_offset_at_primitive_m: Option<[f64; 3]>,
     /// The episode picture (failed episodes only).
     pub picture: Option<PathBuf>,
     /// What the supervisor did during the episode (restarts, hangs); empty when nothing
@@ -182,6 +185,7 @@ impl EvalEntry {
             detector: r.detector,
             pixel_error: r.pixel_error,
             lifted_error_at_primitive_m: r.lifted_error_at_primitive_m,
+            tool_offset_at_primitive_m: r.tool_offset_at_primitive_m,
             picture: (!r.success).then(|| r.picture.clone()),
             supervision: r.supervision.clone(),
         }
