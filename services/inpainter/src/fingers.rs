@@ -130,6 +130,198 @@ impl FingerModel {
     }
 }
 
+/// The push tool: a rod along the `link_grasp_center` x axis, held between the closed
+/// fingertips. The wrist camera sees the part past the fingertips, from above and behind; its
+/// end faces away. What a fit of it measures is where the rod lies across its axis and how it
+/// tilts — the error a push carries into its contact — and nothing along the axis.
+#[derive(Clone, Debug)]
+pub struct PushToolModel {
+    link: LinkId,
+    points: Vec<SurfacePoint>,
+}
+
+/// The push tool's shape: a rod of `radius_m` from `from_m` to its tip at `reach_m` along the
+/// `link_grasp_center` x axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RodShape {
+    /// Radius (m).
+    pub radius_m: f64,
+    /// Where the rod's visible part starts along the axis (m, past `link_grasp_center`).
+    pub from_m: f64,
+    /// Its tip (m, past `link_grasp_center`).
+    pub reach_m: f64,
+}
+
+impl RodShape {
+    /// The project's push tool (the simulator's and the servo's): a 5 mm rod reaching 6 cm
+    /// past the grasp centre, seen from 3 cm on (the fingertips hide the rest).
+    pub const SHIPPED: Self = Self {
+        radius_m: 0.005,
+        from_m: 0.03,
+        reach_m: 0.06,
+    };
+}
+
+impl PushToolModel {
+    /// The rod's side, sampled about every `spacing_m` metres.
+    pub fn rod(kinematics: &StretchKinematics, shape: RodShape, spacing_m: f64) -> Self {
+        let RodShape {
+            radius_m,
+            from_m,
+            reach_m,
+        } = shape;
+        let around = ((std::f64::consts::TAU * radius_m / spacing_m).ceil() as usize).max(8);
+        let along = (((reach_m - from_m) / spacing_m).ceil() as usize).max(1);
+        let mut points = Vec::with_capacity(around * (along + 1));
+        for i in 0..=along {
+            let x = from_m + (reach_m - from_m) * i as f64 / along as f64;
+            for k in 0..around {
+                let (sin, cos) = (std::f64::consts::TAU * k as f64 / around as f64).sin_cos();
+                points.push(SurfacePoint {
+                    point: Point3::new(x, radius_m * cos, radius_m * sin),
+                    normal: Vector3::new(0.0, cos, sin),
+                });
+            }
+        }
+        Self {
+            link: kinematics.links.grasp_center,
+            points,
+        }
+    }
+
+    /// The rod's points in the nominal camera optical frame (URDF, `joints`).
+    pub fn in_camera(
+        &self,
+        kinematics: &StretchKinematics,
+        joints: &StretchJoints,
+    ) -> Vec<SurfacePoint> {
+        let camera_from_link = kinematics
+            .odom_from_link(joints, kinematics.links.camera)
+            .inverse()
+            * kinematics.odom_from_link(joints, self.link);
+        self.points
+            .iter()
+            .map(|s| SurfacePoint {
+                point: camera_from_link * s.point,
+                normal: camera_from_link.rotation * s.normal,
+            })
+            .collect()
+    }
+}
+
+/// How the push tool is fitted once the fingers are.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RodFitParams {
+    /// Pixels around the rod's projection searched.
+    pub margin_px: f64,
+    /// Depth pixels within this of the fitted fingers are theirs, not the rod's (m).
+    pub finger_clearance_m: f64,
+    /// Depth pixels farther than this from the rod's prior surface are not taken (m).
+    pub gate_m: f64,
+    /// The ICP: search distances, iterations, and the fewest points and inliers of a fit.
+    pub icp: FitParams,
+}
+
+impl Default for RodFitParams {
+    fn default() -> Self {
+        Self {
+            margin_px: 25.0,
+            finger_clearance_m: 0.003,
+            gate_m: 0.015,
+            icp: FitParams {
+                stride: 1,
+                search_m: (0.015, 0.0015),
+                iterations: 16,
+                min_points: 40,
+                min_inlier_fraction: 0.2,
+                max_residual_m: 0.0015,
+                damping: 1e-4,
+                ..FitParams::default()
+            },
+        }
+    }
+}
+
+/// Fits the push tool's rod to a raw depth image, starting from `prior` (`observed_from_nominal`
+/// of the fingers: the rod sits in them), with the fitted fingers' points `fingers` (camera
+/// frame, already moved by `prior`) excluded. Returns the rod's own `observed_from_nominal`.
+pub fn fit_push_tool(
+    rod: &[SurfacePoint],
+    fingers: &[SurfacePoint],
+    prior: &Isometry3<f64>,
+    depth: &[u16],
+    depth_scale_m: f64,
+    camera: &Pinhole,
+    params: &RodFitParams,
+) -> Result<FingerFit, FitError> {
+    let moved: Vec<SurfacePoint> = rod
+        .iter()
+        .map(|s| SurfacePoint {
+            point: prior * s.point,
+            normal: prior.rotation * s.normal,
+        })
+        .collect();
+    let visible = visible_points(&moved, camera);
+    if visible.is_empty() {
+        return Err(FitError::NotInView);
+    }
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for s in &visible {
+        if let Some([u, v]) = camera.project(&s.point) {
+            (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+        }
+    }
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let m = params.margin_px;
+    let (u0, u1) = (
+        (u0 - m).clamp(0.0, w as f64 - 1.0) as usize,
+        (u1 + m).clamp(0.0, w as f64 - 1.0) as usize,
+    );
+    let (v0, v1) = (
+        (v0 - m).clamp(0.0, h as f64 - 1.0) as usize,
+        (v1 + m).clamp(0.0, h as f64 - 1.0) as usize,
+    );
+    let rod_points: Vec<Point3<f64>> = visible.iter().map(|s| s.point).collect();
+    let rod_grid = PointGrid::new(&rod_points, params.gate_m);
+    let finger_points: Vec<Point3<f64>> = fingers.iter().map(|s| s.point).collect();
+    let finger_grid = PointGrid::new(&finger_points, params.finger_clearance_m);
+    let mut observed = Vec::new();
+    for y in (v0..=v1).step_by(params.icp.stride.max(1)) {
+        for x in (u0..=u1).step_by(params.icp.stride.max(1)) {
+            let raw = depth[y * w + x];
+            if raw == 0 {
+                continue;
+            }
+            let q = camera.backproject([x as f64, y as f64], f64::from(raw) * depth_scale_m);
+            if rod_grid.nearest(&rod_points, &q, params.gate_m).is_some()
+                && finger_grid
+                    .nearest(&finger_points, &q, params.finger_clearance_m)
+                    .is_none()
+            {
+                observed.push(q);
+            }
+        }
+    }
+    if observed.len() < params.icp.min_points {
+        return Err(FitError::TooFewPoints(observed.len()));
+    }
+    let fit = icp(&visible, &observed, &params.icp);
+    let inlier_fraction = fit.inliers as f64 / observed.len() as f64;
+    if fit.inliers < params.icp.min_points
+        || inlier_fraction < params.icp.min_inlier_fraction
+        || fit.residual_m > params.icp.max_residual_m
+    {
+        return Err(FitError::Poor {
+            inlier_percent: 100.0 * inlier_fraction,
+            residual_mm: 1e3 * fit.residual_m,
+        });
+    }
+    Ok(FingerFit {
+        observed_from_nominal: fit.observed_from_nominal * prior,
+        ..fit
+    })
+}
+
 /// Centroids of a regular subdivision of a triangle, about `spacing` apart.
 fn sample_triangle(p: &[Point3<f64>; 3], spacing: f64, out: &mut Vec<SurfacePoint>) {
     let Some(normal) = (p[1] - p[0]).cross(&(p[2] - p[0])).try_normalize(1e-18) else {
@@ -183,6 +375,9 @@ pub struct FitParams {
     pub min_inlier_fraction: f64,
     /// A fit whose RMS residual is larger is refused (m).
     pub max_residual_m: f64,
+    /// Damping of the ICP's normal equations, per matched point: it holds the motions the
+    /// surface does not constrain (along and about a rod's axis) where they are.
+    pub damping: f64,
 }
 
 impl Default for FitParams {
@@ -198,6 +393,7 @@ impl Default for FitParams {
             min_points: 200,
             min_inlier_fraction: 0.8,
             max_residual_m: 0.002,
+            damping: 1e-9,
         }
     }
 }
@@ -222,7 +418,7 @@ pub enum FitError {
     #[error("the fingers' model is not in the image")]
     NotInView,
     /// Too few finger pixels with depth.
-    #[error("{0} finger pixels with depth, too few")]
+    #[error("{0} depth pixels on the part fitted, too few")]
     TooFewPoints(usize),
     /// The scene is too close behind the fingers to tell them apart.
     #[error(
@@ -398,7 +594,7 @@ fn icp(model: &[SurfacePoint], observed: &[Point3<f64>], params: &FitParams) -> 
             break;
         }
         // A little damping keeps directions the fingers do not constrain where they are.
-        ata += nalgebra::Matrix6::identity() * 1e-9 * inliers as f64;
+        ata += nalgebra::Matrix6::identity() * params.damping * inliers as f64;
         let Some(x) = ata.cholesky().map(|c| c.solve(&atb)) else {
             break;
         };
@@ -479,14 +675,39 @@ impl PointGrid {
     }
 }
 
+/// Which part of the gripper a goal's tool is: the grasp centre between the fingers, or the
+/// push tool held in them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ToolPart {
+    /// A grasp: the fingers are fitted.
+    Fingers,
+    /// A push: the fingers, then the rod in them.
+    PushTool,
+}
+
+/// What one frame's fits gave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// The fingers' fit (none once their estimate is fixed).
+    pub fingers: Option<Result<FingerFit, FitError>>,
+    /// The push tool's fit (push goals only; none once its estimate is fixed).
+    pub rod: Option<Result<FingerFit, FitError>>,
+}
+
 /// The fits of one goal and the correction they give: the median of each component over the
 /// frames fitted so far, fixed once [`FingerObserver::FRAMES`] are in (the camera and the
-/// fingers do not move against each other within an episode).
+/// fingers do not move against each other within an episode). For a push, the push tool's
+/// fits — each started from the fingers' — give the correction once one is in; a rod the
+/// camera does not see (hidden behind the fingertips) leaves the fingers' correction.
 pub struct FingerObserver {
     model: FingerModel,
     params: FitParams,
+    rod: Option<(PushToolModel, RodFitParams)>,
     fits: Vec<([f64; 6], f64)>,
-    /// The median of `fits`, recomputed when one is added (not on every frame that carries it).
+    rod_fits: Vec<([f64; 6], f64)>,
+    rod_tries: usize,
+    /// The median of the fits in use, recomputed when one is added (not on every frame that
+    /// carries it).
     correction: GripperCorrection,
     frames_seen: u64,
 }
@@ -496,32 +717,55 @@ impl FingerObserver {
     pub const FRAMES: usize = 7;
     /// A fit is tried on every this many frames (the others pass straight through).
     pub const EVERY: u64 = 2;
+    /// Frames on which the push tool is tried before its estimate is given up.
+    pub const ROD_TRIES: usize = 14;
 
     /// An observer of `model`.
     pub fn new(model: FingerModel, params: FitParams) -> Self {
         Self {
             model,
             params,
+            rod: None,
             fits: Vec::with_capacity(Self::FRAMES),
+            rod_fits: Vec::with_capacity(Self::FRAMES),
+            rod_tries: 0,
             correction: GripperCorrection::default(),
             frames_seen: 0,
         }
     }
 
+    /// Also fits the push tool `rod` on push goals.
+    pub fn with_push_tool(mut self, rod: PushToolModel, params: RodFitParams) -> Self {
+        self.rod = Some((rod, params));
+        self
+    }
+
     /// Forgets the fits (a new goal).
     pub fn reset(&mut self) {
         self.fits.clear();
+        self.rod_fits.clear();
+        self.rod_tries = 0;
         self.correction = GripperCorrection::default();
         self.frames_seen = 0;
     }
 
-    /// Whether the estimate is fixed.
-    pub fn settled(&self) -> bool {
+    fn fingers_settled(&self) -> bool {
         self.fits.len() >= Self::FRAMES
     }
 
-    /// Fits the fingers in a raw depth frame (unless the estimate is fixed or this frame is
-    /// skipped) with the reported `joints` at its capture.
+    fn rod_settled(&self) -> bool {
+        self.rod.is_none()
+            || self.rod_fits.len() >= Self::FRAMES
+            || self.rod_tries >= Self::ROD_TRIES
+    }
+
+    /// Whether the estimate of `part` is fixed.
+    pub fn settled(&self, part: ToolPart) -> bool {
+        self.fingers_settled() && (part == ToolPart::Fingers || self.rod_settled())
+    }
+
+    /// Fits the fingers (and for a push the rod) in a raw depth frame, unless the estimate is
+    /// fixed or this frame is skipped, with the reported `joints` at its capture.
     pub fn observe(
         &mut self,
         kinematics: &StretchKinematics,
@@ -529,28 +773,83 @@ impl FingerObserver {
         depth: &[u16],
         depth_scale_m: f64,
         camera: &Pinhole,
-    ) -> Option<Result<FingerFit, FitError>> {
+        part: ToolPart,
+    ) -> Option<Observation> {
         self.frames_seen += 1;
-        if self.settled() || !(self.frames_seen - 1).is_multiple_of(Self::EVERY) {
+        if self.settled(part) || !(self.frames_seen - 1).is_multiple_of(Self::EVERY) {
             return None;
         }
         let model = self.model.in_camera(kinematics, joints);
-        let result = fit_fingers(&model, depth, depth_scale_m, camera, &self.params);
-        if let Ok(fit) = &result {
-            let x = fit.observed_from_nominal;
-            let r = x.rotation.scaled_axis();
-            let t = x.translation.vector;
-            self.fits
-                .push(([t.x, t.y, t.z, r.x, r.y, r.z], fit.residual_m));
-            self.correction = median_of(&self.fits);
+        let mut observation = Observation {
+            fingers: None,
+            rod: None,
+        };
+        // The fingers' fit of this frame, or their fixed estimate, is where the rod starts.
+        let mut prior = None;
+        if !self.fingers_settled() {
+            let result = fit_fingers(&model, depth, depth_scale_m, camera, &self.params);
+            if let Ok(fit) = &result {
+                self.fits
+                    .push((components(&fit.observed_from_nominal), fit.residual_m));
+                prior = Some(fit.observed_from_nominal);
+            }
+            observation.fingers = Some(result);
+        } else {
+            prior = Some(observed_from_nominal(&median_of(&self.fits)));
         }
-        Some(result)
+        if let (ToolPart::PushTool, false, Some(prior), Some((rod, params))) =
+            (part, self.rod_settled(), prior, self.rod.as_ref())
+        {
+            self.rod_tries += 1;
+            let fingers: Vec<SurfacePoint> = model
+                .iter()
+                .map(|s| SurfacePoint {
+                    point: prior * s.point,
+                    normal: prior.rotation * s.normal,
+                })
+                .collect();
+            let result = fit_push_tool(
+                &rod.in_camera(kinematics, joints),
+                &fingers,
+                &prior,
+                depth,
+                depth_scale_m,
+                camera,
+                params,
+            );
+            if let Ok(fit) = &result {
+                self.rod_fits
+                    .push((components(&fit.observed_from_nominal), fit.residual_m));
+            }
+            observation.rod = Some(result);
+        }
+        let in_use = if part == ToolPart::PushTool && !self.rod_fits.is_empty() {
+            &self.rod_fits
+        } else {
+            &self.fits
+        };
+        if !in_use.is_empty() {
+            self.correction = median_of(in_use);
+        }
+        Some(observation)
     }
 
     /// The correction so far (`frames` = 0 while there is none).
     pub fn correction(&self) -> GripperCorrection {
         self.correction
     }
+
+    /// Whether the correction in use is the push tool's own.
+    pub fn rod_measured(&self) -> bool {
+        !self.rod_fits.is_empty()
+    }
+}
+
+/// Translation then rotation vector.
+fn components(x: &Isometry3<f64>) -> [f64; 6] {
+    let r = x.rotation.scaled_axis();
+    let t = x.translation.vector;
+    [t.x, t.y, t.z, r.x, r.y, r.z]
 }
 
 /// The component-wise median of fits (at least one) and their RMS residual.
@@ -708,9 +1007,12 @@ mod tests {
         let mut observer = FingerObserver::new(model, FitParams::default());
         assert!(!observer.correction().is_measured());
         let mut tried = 0;
-        while !observer.settled() {
-            if let Some(result) = observer.observe(&k, &joints, &depth, 1e-4, &camera()) {
-                result.expect("a fit");
+        while !observer.settled(ToolPart::Fingers) {
+            if let Some(o) =
+                observer.observe(&k, &joints, &depth, 1e-4, &camera(), ToolPart::Fingers)
+            {
+                assert!(o.rod.is_none(), "a grasp fits no rod");
+                o.fingers.expect("the fingers tried").expect("a fit");
                 tried += 1;
             }
             assert!(tried <= FingerObserver::FRAMES);
@@ -723,5 +1025,50 @@ mod tests {
         assert!(error < 0.0008, "{:.2} mm off (t = {t:?})", 1e3 * error);
         observer.reset();
         assert!(!observer.correction().is_measured());
+    }
+
+    #[test]
+    fn a_push_measures_the_rod_in_the_fingers_and_falls_back_to_the_fingers_without_it() {
+        let k = kinematics();
+        let fingers = FingerModel::load(&k, 0.0015).expect("finger meshes");
+        let rod = PushToolModel::rod(&k, RodShape::SHIPPED, 0.001);
+        let joints = StretchJoints::default();
+        let nominal = fingers.in_camera(&k, &joints);
+        let x_fingers = Isometry3::translation(0.002, 0.001, -0.003);
+        // The rod 3 mm up and 2 mm aside in the fingers, tilted 2 degrees.
+        let x_rod = Isometry3::from_parts(
+            Translation3::new(0.004, -0.002, -0.003),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.035, 0.0, 0.0)),
+        );
+        let rod_nominal = rod.in_camera(&k, &joints);
+        let mut scene = nominal.clone();
+        scene.extend(rod_nominal.iter().map(|s| SurfacePoint {
+            point: x_fingers.inverse() * x_rod * s.point,
+            normal: (x_fingers.inverse() * x_rod).rotation * s.normal,
+        }));
+        let with_rod = depth_of(&scene, &x_fingers, &camera(), 0.6);
+        let without_rod = depth_of(&nominal, &x_fingers, &camera(), 0.6);
+        let tip = k.odom_from_link(&joints, k.links.camera).inverse()
+            * k.odom_from_link(&joints, k.links.grasp_center)
+            * Point3::new(RodShape::SHIPPED.reach_m, 0.0, 0.0);
+        for (depth, seen) in [(&with_rod, true), (&without_rod, false)] {
+            let mut observer = FingerObserver::new(fingers.clone(), FitParams::default())
+                .with_push_tool(rod.clone(), RodFitParams::default());
+            let mut frames = 0;
+            while !observer.settled(ToolPart::PushTool) {
+                observer.observe(&k, &joints, depth, 1e-4, &camera(), ToolPart::PushTool);
+                frames += 1;
+                assert!(frames < 100, "the observer settles");
+            }
+            assert_eq!(observer.rod_measured(), seen);
+            let c = observer.correction();
+            let truth = if seen { x_rod } else { x_fingers };
+            let error = (observed_from_nominal(&c) * tip - truth * tip).norm();
+            assert!(
+                error < 0.001,
+                "rod seen: {seen}: the tip {:.2} mm off",
+                1e3 * error
+            );
+        }
     }
 }

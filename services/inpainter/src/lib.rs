@@ -21,6 +21,7 @@ pub struct GoalWatch {
     goal_id: u64,
     no_inpaint: bool,
     observed_tool: bool,
+    push: bool,
 }
 
 impl GoalWatch {
@@ -32,12 +33,22 @@ impl GoalWatch {
         self.goal_id = goal.goal_id;
         self.no_inpaint = goal.goal_id != 0 && goal.flags & GOAL_FLAG_NO_INPAINT != 0;
         self.observed_tool = goal.goal_id != 0 && goal.flags & GOAL_FLAG_OBSERVED_TOOL != 0;
+        self.push = goal.interaction == shm_types::Interaction::Push.code();
         true
     }
 
     /// Whether the goal asks for the fingers to be measured.
     pub fn observe_tool(&self) -> bool {
         self.observed_tool
+    }
+
+    /// The part of the gripper the goal's tool is (a push's rod, or the fingers).
+    pub fn tool_part(&self) -> crate::fingers::ToolPart {
+        if self.push {
+            crate::fingers::ToolPart::PushTool
+        } else {
+            crate::fingers::ToolPart::Fingers
+        }
     }
 
     /// Whether frames are to be painted (false while a no-inpaint goal runs).

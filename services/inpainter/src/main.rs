@@ -4,7 +4,9 @@
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Parser;
 use shm_types::MAX_INPAINT_SOURCES;
-use svm_inpainter::fingers::{FingerModel, FingerObserver, FitParams};
+use svm_inpainter::fingers::{
+    FingerModel, FingerObserver, FitParams, PushToolModel, RodFitParams, RodShape,
+};
 use svm_inpainter::node::{InpainterBackend, InpainterNode, InpainterStage};
 use svm_kinematics::StretchKinematics;
 use svm_stage::{Stage, StageArgs};
@@ -24,6 +26,8 @@ struct Args {
 
 /// Spacing of the points sampled on the finger meshes for the `svm+tool` fit (m).
 const FINGER_SPACING_M: f64 = 0.0015;
+/// Spacing of the points sampled on the push tool's rod (m): it is small in the image.
+const ROD_SPACING_M: f64 = 0.001;
 
 fn main() {
     svm_stage::main(run)
@@ -41,6 +45,10 @@ fn run(args: Args) -> Result<()> {
     let fingers = FingerObserver::new(
         FingerModel::load(&kinematics, FINGER_SPACING_M)?,
         FitParams::default(),
+    )
+    .with_push_tool(
+        PushToolModel::rod(&kinematics, RodShape::SHIPPED, ROD_SPACING_M),
+        RodFitParams::default(),
     );
     let node = InpainterNode::new(backend, args.history, kinematics, fingers);
     let mut stage =

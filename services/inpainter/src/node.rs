@@ -185,37 +185,43 @@ impl InpainterNode {
         };
         let n = h.pixels();
         let started = std::time::Instant::now();
-        let Some(result) = self.fingers.observe(
+        let part = self.goal_watch.tool_part();
+        let Some(observation) = self.fingers.observe(
             &self.kinematics,
             &joints,
             &frame.depth[..n],
             h.depth_scale_m,
             &Pinhole::from_header(&h),
+            part,
         ) else {
             return;
         };
         let ms = started.elapsed().as_secs_f64() * 1e3;
-        match result {
-            Ok(fit) => {
-                let c = self.fingers.correction();
-                tracing::debug!(
+        for (name, result) in [
+            ("fingers", observation.fingers),
+            ("push tool", observation.rod),
+        ] {
+            match result {
+                Some(Ok(fit)) => tracing::debug!(
                     seq = h.sequence,
                     ms,
                     rms_mm = 1e3 * fit.residual_m,
-                    frames = c.frames,
-                    t_mm = ?c.translation_m.map(|t| (1e4 * t).round() / 10.0),
-                    "fingers fitted"
-                );
-                if self.fingers.settled() {
-                    tracing::info!(
-                        t_mm = ?c.translation_m.map(|t| (1e4 * t).round() / 10.0),
-                        rot_mrad = ?c.rotation_rad.map(|r| (1e4 * r).round() / 10.0),
-                        rms_mm = c.residual_mm,
-                        "gripper correction fixed"
-                    );
-                }
+                    points = fit.inliers,
+                    "{name} fitted"
+                ),
+                Some(Err(e)) => tracing::debug!(seq = h.sequence, ms, "no {name} fit: {e}"),
+                None => {}
             }
-            Err(e) => tracing::debug!(seq = h.sequence, ms, "no finger fit: {e}"),
+        }
+        if self.fingers.settled(part) {
+            let c = self.fingers.correction();
+            tracing::info!(
+                t_mm = ?c.translation_m.map(|t| (1e4 * t).round() / 10.0),
+                rot_mrad = ?c.rotation_rad.map(|r| (1e4 * r).round() / 10.0),
+                rms_mm = c.residual_mm,
+                push_tool_measured = self.fingers.rod_measured(),
+                "gripper correction fixed"
+            );
         }
     }
 }
@@ -291,7 +297,15 @@ mod tests {
     fn node(backend: InpainterBackend) -> InpainterNode {
         let kinematics = StretchKinematics::load_default().expect("the shipped URDF");
         let model = crate::fingers::FingerModel::load(&kinematics, 0.003).expect("finger meshes");
-        let fingers = FingerObserver::new(model, crate::fingers::FitParams::default());
+        let fingers = FingerObserver::new(model, crate::fingers::FitParams::default())
+            .with_push_tool(
+                crate::fingers::PushToolModel::rod(
+                    &kinematics,
+                    crate::fingers::RodShape::SHIPPED,
+                    0.001,
+                ),
+                crate::fingers::RodFitParams::default(),
+            );
         InpainterNode::new(backend, 10, kinematics, fingers)
     }
 
