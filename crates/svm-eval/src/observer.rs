@@ -441,10 +441,7 @@ impl<'a> EpisodeObserver<'a> {
         self.sheet.last = Instant::now();
         let h = frame.header;
         let n = h.pixels();
-        let tool_point = match self.goal_spec.interaction {
-            Interaction::Push => self.world.push_tip_for_true_joints(joints),
-            Interaction::Grasp => self.world.grasp_center_for_true_joints(joints),
-        };
+        let tool_point = self.true_tool_point(joints);
         let (inpainted, mask) = self.sheet.latest_inpainted.clone().unzip();
         self.sheet.snapshots.push(Snapshot {
             t_s: self.started.elapsed().as_secs_f64(),
@@ -519,11 +516,21 @@ impl<'a> EpisodeObserver<'a> {
     /// execution error into the servo's settling and the primitive's own motion.
     fn tool_offset(&self, stamp_ns: u64) -> Option<[f64; 3]> {
         let joints = self.true_history.at(stamp_ns).ok()?;
-        let tool = match self.goal_spec.interaction {
-            Interaction::Push => self.world.push_tip_for_true_joints(&joints),
-            Interaction::Grasp => self.world.grasp_center_for_true_joints(&joints),
-        };
-        Some(self.world.scene.target.region.local(&tool))
+        Some(
+            self.world
+                .scene
+                .target
+                .region
+                .local(&self.true_tool_point(&joints)),
+        )
+    }
+
+    /// The goal's tool point (push tip or grasp centre) of the true robot at `joints`.
+    fn true_tool_point(&self, joints: &svm_kinematics::StretchJoints) -> nalgebra::Point3<f64> {
+        match self.goal_spec.interaction {
+            Interaction::Push => self.world.push_tip_for_true_joints(joints),
+            Interaction::Grasp => self.world.grasp_center_for_true_joints(joints),
+        }
     }
 
     /// Every 100 ms: the reset sent again until confirmed, and whether the episode is over —

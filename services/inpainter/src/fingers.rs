@@ -115,16 +115,9 @@ impl FingerModel {
         kinematics: &StretchKinematics,
         joints: &StretchJoints,
     ) -> Vec<SurfacePoint> {
-        let camera_from_odom = kinematics
-            .odom_from_link(joints, kinematics.links.camera)
-            .inverse();
         let mut out = Vec::with_capacity(self.len());
         for (link, points) in &self.links {
-            let camera_from_link = camera_from_odom * kinematics.odom_from_link(joints, *link);
-            out.extend(points.iter().map(|s| SurfacePoint {
-                point: camera_from_link * s.point,
-                normal: camera_from_link.rotation * s.normal,
-            }));
+            out.extend(moved(points, &camera_from_link(kinematics, joints, *link)));
         }
         out
     }
@@ -195,18 +188,82 @@ impl PushToolModel {
         kinematics: &StretchKinematics,
         joints: &StretchJoints,
     ) -> Vec<SurfacePoint> {
-        let camera_from_link = kinematics
-            .odom_from_link(joints, kinematics.links.camera)
-            .inverse()
-            * kinematics.odom_from_link(joints, self.link);
-        self.points
-            .iter()
-            .map(|s| SurfacePoint {
-                point: camera_from_link * s.point,
-                normal: camera_from_link.rotation * s.normal,
-            })
-            .collect()
+        moved(
+            &self.points,
+            &camera_from_link(kinematics, joints, self.link),
+        )
     }
+}
+
+/// `camera_from_link` of the nominal robot (URDF, `joints`).
+fn camera_from_link(
+    kinematics: &StretchKinematics,
+    joints: &StretchJoints,
+    link: LinkId,
+) -> Isometry3<f64> {
+    kinematics
+        .odom_from_link(joints, kinematics.links.camera)
+        .inverse()
+        * kinematics.odom_from_link(joints, link)
+}
+
+/// Surface points moved by `x`.
+pub fn moved(points: &[SurfacePoint], x: &Isometry3<f64>) -> Vec<SurfacePoint> {
+    points
+        .iter()
+        .map(|s| SurfacePoint {
+            point: x * s.point,
+            normal: x.rotation * s.normal,
+        })
+        .collect()
+}
+
+/// The pixel box `(u0, u1, v0, v1)` around the points' projections, widened by `margin_px`
+/// and clamped to the image, and the farthest point's depth.
+fn projected_box(
+    points: &[SurfacePoint],
+    camera: &Pinhole,
+    margin_px: f64,
+) -> ((usize, usize, usize, usize), f64) {
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    let mut z_far = 0.0f64;
+    for s in points {
+        if let Some([u, v]) = camera.project(&s.point) {
+            (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+            z_far = z_far.max(s.point.z);
+        }
+    }
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    let clamp = |x: f64, size: f64| x.clamp(0.0, size - 1.0) as usize;
+    (
+        (
+            clamp(u0 - margin_px, w),
+            clamp(u1 + margin_px, w),
+            clamp(v0 - margin_px, h),
+            clamp(v1 + margin_px, h),
+        ),
+        z_far,
+    )
+}
+
+/// The ICP of `model` onto `observed`, refused when it matched too few points or too loosely.
+fn checked_icp(
+    model: &[SurfacePoint],
+    observed: &[Point3<f64>],
+    params: &FitParams,
+) -> Result<FingerFit, FitError> {
+    let fit = icp(model, observed, params);
+    let inlier_fraction = fit.inliers as f64 / observed.len() as f64;
+    if fit.inliers < params.min_points
+        || inlier_fraction < params.min_inlier_fraction
+        || fit.residual_m > params.max_residual_m
+    {
+        return Err(FitError::Poor {
+            inlier_percent: 100.0 * inlier_fraction,
+            residual_mm: 1e3 * fit.residual_m,
+        });
+    }
+    Ok(fit)
 }
 
 /// How the push tool is fitted once the fingers are.
@@ -254,33 +311,12 @@ pub fn fit_push_tool(
     camera: &Pinhole,
     params: &RodFitParams,
 ) -> Result<FingerFit, FitError> {
-    let moved: Vec<SurfacePoint> = rod
-        .iter()
-        .map(|s| SurfacePoint {
-            point: prior * s.point,
-            normal: prior.rotation * s.normal,
-        })
-        .collect();
-    let visible = visible_points(&moved, camera);
+    let visible = visible_points(&moved(rod, prior), camera);
     if visible.is_empty() {
         return Err(FitError::NotInView);
     }
-    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for s in &visible {
-        if let Some([u, v]) = camera.project(&s.point) {
-            (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
-        }
-    }
-    let (w, h) = (camera.width as usize, camera.height as usize);
-    let m = params.margin_px;
-    let (u0, u1) = (
-        (u0 - m).clamp(0.0, w as f64 - 1.0) as usize,
-        (u1 + m).clamp(0.0, w as f64 - 1.0) as usize,
-    );
-    let (v0, v1) = (
-        (v0 - m).clamp(0.0, h as f64 - 1.0) as usize,
-        (v1 + m).clamp(0.0, h as f64 - 1.0) as usize,
-    );
+    let ((u0, u1, v0, v1), _) = projected_box(&visible, camera, params.margin_px);
+    let w = camera.width as usize;
     let rod_points: Vec<Point3<f64>> = visible.iter().map(|s| s.point).collect();
     let rod_grid = PointGrid::new(&rod_points, params.gate_m);
     let finger_points: Vec<Point3<f64>> = fingers.iter().map(|s| s.point).collect();
@@ -305,17 +341,7 @@ pub fn fit_push_tool(
     if observed.len() < params.icp.min_points {
         return Err(FitError::TooFewPoints(observed.len()));
     }
-    let fit = icp(&visible, &observed, &params.icp);
-    let inlier_fraction = fit.inliers as f64 / observed.len() as f64;
-    if fit.inliers < params.icp.min_points
-        || inlier_fraction < params.icp.min_inlier_fraction
-        || fit.residual_m > params.icp.max_residual_m
-    {
-        return Err(FitError::Poor {
-            inlier_percent: 100.0 * inlier_fraction,
-            residual_mm: 1e3 * fit.residual_m,
-        });
-    }
+    let fit = checked_icp(&visible, &observed, &params.icp)?;
     Ok(FingerFit {
         observed_from_nominal: fit.observed_from_nominal * prior,
         ..fit
@@ -453,25 +479,8 @@ pub fn fit_fingers(
         return Err(FitError::NotInView);
     }
     // The pixels around the model's projection, and the depths the fingers can have.
-    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    let mut z_far = 0.0f64;
-    for s in &visible {
-        let p = &s.point;
-        if let Some([u, v]) = camera.project(p) {
-            (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
-            z_far = z_far.max(p.z);
-        }
-    }
-    let (w, h) = (camera.width as usize, camera.height as usize);
-    let clampu = |x: f64| x.clamp(0.0, w as f64 - 1.0) as usize;
-    let clampv = |x: f64| x.clamp(0.0, h as f64 - 1.0) as usize;
-    let m = params.margin_px;
-    let (u0, u1, v0, v1) = (
-        clampu(u0 - m),
-        clampu(u1 + m),
-        clampv(v0 - m),
-        clampv(v1 + m),
-    );
+    let ((u0, u1, v0, v1), z_far) = projected_box(&visible, camera, params.margin_px);
+    let w = camera.width as usize;
     let z_max = z_far + params.depth_margin_m;
     let mut observed = Vec::new();
     let mut scene_close = 0usize;
@@ -501,18 +510,7 @@ pub fn fit_fingers(
             percent: 100.0 * fraction,
         });
     }
-    let fit = icp(&visible, &observed, params);
-    let inlier_fraction = fit.inliers as f64 / observed.len() as f64;
-    if fit.inliers < params.min_points
-        || inlier_fraction < params.min_inlier_fraction
-        || fit.residual_m > params.max_residual_m
-    {
-        return Err(FitError::Poor {
-            inlier_percent: 100.0 * inlier_fraction,
-            residual_mm: 1e3 * fit.residual_m,
-        });
-    }
-    Ok(fit)
+    checked_icp(&visible, &observed, params)
 }
 
 /// The model points the camera sees: facing it, and nearest in their patch of the image.
@@ -706,9 +704,10 @@ pub struct FingerObserver {
     fits: Vec<([f64; 6], f64)>,
     rod_fits: Vec<([f64; 6], f64)>,
     rod_tries: usize,
-    /// The median of the fits in use, recomputed when one is added (not on every frame that
-    /// carries it).
-    correction: GripperCorrection,
+    /// The medians of `fits` and `rod_fits`, recomputed when one is added (not on every frame
+    /// that carries them).
+    fingers_correction: GripperCorrection,
+    rod_correction: GripperCorrection,
     frames_seen: u64,
 }
 
@@ -729,7 +728,8 @@ impl FingerObserver {
             fits: Vec::with_capacity(Self::FRAMES),
             rod_fits: Vec::with_capacity(Self::FRAMES),
             rod_tries: 0,
-            correction: GripperCorrection::default(),
+            fingers_correction: GripperCorrection::default(),
+            rod_correction: GripperCorrection::default(),
             frames_seen: 0,
         }
     }
@@ -745,7 +745,8 @@ impl FingerObserver {
         self.fits.clear();
         self.rod_fits.clear();
         self.rod_tries = 0;
-        self.correction = GripperCorrection::default();
+        self.fingers_correction = GripperCorrection::default();
+        self.rod_correction = GripperCorrection::default();
         self.frames_seen = 0;
     }
 
@@ -785,32 +786,26 @@ impl FingerObserver {
             rod: None,
         };
         // The fingers' fit of this frame, or their fixed estimate, is where the rod starts.
-        let mut prior = None;
-        if !self.fingers_settled() {
+        let prior = if self.fingers_settled() {
+            Some(observed_from_nominal(&self.fingers_correction))
+        } else {
             let result = fit_fingers(&model, depth, depth_scale_m, camera, &self.params);
+            let fitted = result.as_ref().ok().map(|fit| fit.observed_from_nominal);
             if let Ok(fit) = &result {
                 self.fits
                     .push((components(&fit.observed_from_nominal), fit.residual_m));
-                prior = Some(fit.observed_from_nominal);
+                self.fingers_correction = median_of(&self.fits);
             }
             observation.fingers = Some(result);
-        } else {
-            prior = Some(observed_from_nominal(&median_of(&self.fits)));
-        }
+            fitted
+        };
         if let (ToolPart::PushTool, false, Some(prior), Some((rod, params))) =
             (part, self.rod_settled(), prior, self.rod.as_ref())
         {
             self.rod_tries += 1;
-            let fingers: Vec<SurfacePoint> = model
-                .iter()
-                .map(|s| SurfacePoint {
-                    point: prior * s.point,
-                    normal: prior.rotation * s.normal,
-                })
-                .collect();
             let result = fit_push_tool(
                 &rod.in_camera(kinematics, joints),
-                &fingers,
+                &moved(&model, &prior),
                 &prior,
                 depth,
                 depth_scale_m,
@@ -820,23 +815,22 @@ impl FingerObserver {
             if let Ok(fit) = &result {
                 self.rod_fits
                     .push((components(&fit.observed_from_nominal), fit.residual_m));
+                self.rod_correction = median_of(&self.rod_fits);
             }
             observation.rod = Some(result);
-        }
-        let in_use = if part == ToolPart::PushTool && !self.rod_fits.is_empty() {
-            &self.rod_fits
-        } else {
-            &self.fits
-        };
-        if !in_use.is_empty() {
-            self.correction = median_of(in_use);
         }
         Some(observation)
     }
 
-    /// The correction so far (`frames` = 0 while there is none).
+    /// The correction so far (`frames` = 0 while there is none): the push tool's once one of
+    /// its fits is in, the fingers' before and for a grasp. A new goal starts with `reset`, so
+    /// only a push goal ever has rod fits.
     pub fn correction(&self) -> GripperCorrection {
-        self.correction
+        if self.rod_measured() {
+            self.rod_correction
+        } else {
+            self.fingers_correction
+        }
     }
 
     /// Whether the correction in use is the push tool's own.
@@ -1042,10 +1036,7 @@ mod tests {
         );
         let rod_nominal = rod.in_camera(&k, &joints);
         let mut scene = nominal.clone();
-        scene.extend(rod_nominal.iter().map(|s| SurfacePoint {
-            point: x_fingers.inverse() * x_rod * s.point,
-            normal: (x_fingers.inverse() * x_rod).rotation * s.normal,
-        }));
+        scene.extend(moved(&rod_nominal, &(x_fingers.inverse() * x_rod)));
         let with_rod = depth_of(&scene, &x_fingers, &camera(), 0.6);
         let without_rod = depth_of(&nominal, &x_fingers, &camera(), 0.6);
         let tip = k.odom_from_link(&joints, k.links.camera).inverse()

@@ -6,6 +6,27 @@ use nalgebra::Point3;
 use svm_inpainter::fingers::{fit_fingers, FingerModel, FitParams};
 use svm_sim::{Frame, SceneSpec, TaskFamily, World};
 
+/// The world of `family`/`seed` and the wrist camera's first frame of it.
+fn rendered(
+    spec: &SceneSpec,
+    kinematics: &std::sync::Arc<svm_kinematics::StretchKinematics>,
+    gripper: &std::sync::Arc<svm_sim::GripperModel>,
+    family: TaskFamily,
+    seed: u64,
+) -> (World, Frame) {
+    let mut world = match World::new(spec, family, seed, kinematics.clone(), gripper.clone()) {
+        Ok(world) => world,
+        Err(e) => panic!("{family:?}/{seed}: {e}"),
+    };
+    let mut frame = Frame::new(
+        spec.camera.width,
+        spec.camera.height,
+        spec.camera.depth_scale_m,
+    );
+    world.render(&mut frame);
+    (world, frame)
+}
+
 #[test]
 fn the_fit_puts_the_grasp_centre_where_the_world_has_it() {
     let spec = SceneSpec::default_spec().expect("shipped scene spec");
@@ -20,14 +41,7 @@ fn the_fit_puts_the_grasp_centre_where_the_world_has_it() {
         (TaskFamily::KnobCabinet, 9902),
         (TaskFamily::HandleCabinet, 9903),
     ] {
-        let mut world =
-            World::new(&spec, family, seed, kinematics.clone(), gripper.clone()).expect("a world");
-        let mut frame = Frame::new(
-            spec.camera.width,
-            spec.camera.height,
-            spec.camera.depth_scale_m,
-        );
-        world.render(&mut frame);
+        let (world, frame) = rendered(&spec, &kinematics, &gripper, family, seed);
         let joints = world.robot.reported();
         let nominal = model.in_camera(k, &joints);
         let started = std::time::Instant::now();
@@ -103,14 +117,7 @@ fn the_rod_fit_puts_the_push_tip_where_the_world_has_it() {
         (TaskFamily::ToggleSwitch, 9607),
         (TaskFamily::BookPush, 9600),
     ] {
-        let mut world =
-            World::new(&spec, family, seed, kinematics.clone(), gripper.clone()).expect("a world");
-        let mut frame = Frame::new(
-            spec.camera.width,
-            spec.camera.height,
-            spec.camera.depth_scale_m,
-        );
-        world.render(&mut frame);
+        let (world, frame) = rendered(&spec, &kinematics, &gripper, family, seed);
         let joints = world.robot.reported();
         let nominal_fingers = fingers.in_camera(k, &joints);
         let finger_fit = match fit_fingers(
@@ -124,17 +131,10 @@ fn the_rod_fit_puts_the_push_tip_where_the_world_has_it() {
             Err(e) => panic!("{family:?}/{seed}: fingers: {e}"),
         };
         let prior = finger_fit.observed_from_nominal;
-        let fitted_fingers: Vec<_> = nominal_fingers
-            .iter()
-            .map(|s| svm_inpainter::fingers::SurfacePoint {
-                point: prior * s.point,
-                normal: prior.rotation * s.normal,
-            })
-            .collect();
         let started = std::time::Instant::now();
         let fit = match fit_push_tool(
             &rod.in_camera(k, &joints),
-            &fitted_fingers,
+            &svm_inpainter::fingers::moved(&nominal_fingers, &prior),
             &prior,
             &frame.depth,
             frame.depth_scale_m,
