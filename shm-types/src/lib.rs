@@ -367,7 +367,8 @@ pub struct TaskGoal {
     pub click_frame_sequence: u64,
     /// [`Interaction`] as u32.
     pub interaction: u32,
-    /// [`GOAL_FLAG_OPEN_LOOP`], [`GOAL_FLAG_NO_INPAINT`], [`GOAL_FLAG_OBSERVED_TOOL`].
+    /// [`GOAL_FLAG_OPEN_LOOP`], [`GOAL_FLAG_NO_INPAINT`], [`GOAL_FLAG_OBSERVED_TOOL`],
+    /// [`GOAL_FLAG_REFINE_CLICK`].
     pub flags: u32,
 }
 
@@ -379,6 +380,9 @@ pub const GOAL_FLAG_NO_INPAINT: u32 = 2;
 /// ([`GripperCorrection`]) and the servo drives the tool where the camera sees it (the
 /// project's `svm+tool`, beyond the paper).
 pub const GOAL_FLAG_OBSERVED_TOOL: u32 = 4;
+/// [`TaskGoal::flags`]: perception moves a click to the centre of the part it landed on
+/// before tracking it (the project's `svm+tool+click`, beyond the paper).
+pub const GOAL_FLAG_REFINE_CLICK: u32 = 8;
 
 /// Where the task is.
 #[repr(C)]

@@ -15,7 +15,7 @@ use shm_types::{
     monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame, RobotCommand,
     RobotState, SimReset, SimWorld, StageHealth, TargetStatus, TaskGoal, TaskPhase, TaskStatus,
     Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OBSERVED_TOOL, GOAL_FLAG_OPEN_LOOP,
-    ROBOT_FLAG_DEADLINE_STOP,
+    GOAL_FLAG_REFINE_CLICK, ROBOT_FLAG_DEADLINE_STOP,
 };
 use svm_recording::Recorder;
 use svm_sim::{Contact, Interaction, World};
@@ -204,6 +204,7 @@ impl<'a> EpisodeObserver<'a> {
             Method::SvmNoInpaint => GOAL_FLAG_NO_INPAINT,
             Method::Svm => 0,
             Method::SvmTool => GOAL_FLAG_OBSERVED_TOOL,
+            Method::SvmToolClick => GOAL_FLAG_OBSERVED_TOOL | GOAL_FLAG_REFINE_CLICK,
         };
         let click_noise = Normal::new(0.0, world.robot.imperfections().click_noise_px.max(1e-9))
             .map_err(|e| anyhow!("click noise: {e}"))?;

@@ -25,15 +25,19 @@ pub enum Method {
     /// inpainter fits the finger meshes to the raw depth and the servo moves its tool point by
     /// the difference. Beyond the paper.
     SvmTool,
+    /// `svm+tool` with the click moved to the centre of the part it landed on before it is
+    /// tracked (`GOAL_FLAG_REFINE_CLICK`; semantic goals are as `svm+tool`). Beyond the paper.
+    SvmToolClick,
 }
 
 impl Method {
     /// Every method: the paper's rows in its order, then the project's.
-    pub const ALL: [Method; 4] = [
+    pub const ALL: [Method; 5] = [
         Method::OpenLoop,
         Method::SvmNoInpaint,
         Method::Svm,
         Method::SvmTool,
+        Method::SvmToolClick,
     ];
 
     /// The CLI's name.
@@ -43,6 +47,7 @@ impl Method {
             Method::SvmNoInpaint => "svm-no-inpaint",
             Method::OpenLoop => "open-loop",
             Method::SvmTool => "svm+tool",
+            Method::SvmToolClick => "svm+tool+click",
         }
     }
 
@@ -53,6 +58,7 @@ impl Method {
             Method::SvmNoInpaint => "SVM without inpainting",
             Method::Svm => "SVM",
             Method::SvmTool => "SVM + observed tool",
+            Method::SvmToolClick => "SVM + observed tool + refined click",
         }
     }
 }
@@ -70,7 +76,9 @@ impl std::str::FromStr for Method {
             .into_iter()
             .find(|m| m.name() == s)
             .ok_or_else(|| {
-                format!("unknown method `{s}`; methods: svm, svm-no-inpaint, open-loop, svm+tool")
+                format!(
+                    "unknown method `{s}`; methods: svm, svm-no-inpaint, open-loop, svm+tool, svm+tool+click"
+                )
             })
     }
 }
@@ -103,12 +111,16 @@ pub struct PixelErrors {
     pub max_px: f64,
     /// The last one before the end (what the servo last acted on).
     pub last_px: f64,
+    /// The first: where tracking started (the click, or for `svm+tool+click` the centre of
+    /// its part when that was seen whole on the clicked frame).
+    pub first_px: f64,
 }
 
 impl PixelErrors {
     /// The figures of `errors` in the order they arrived; `None` when empty.
     pub fn of(errors: &[f64]) -> Option<Self> {
         let last = *errors.last()?;
+        let first = *errors.first()?;
         let mut sorted = errors.to_vec();
         sorted.sort_by(f64::total_cmp);
         Some(Self {
@@ -117,6 +129,7 @@ impl PixelErrors {
             p90_px: percentile(&sorted, 0.9),
             max_px: percentile(&sorted, 1.0),
             last_px: last,
+            first_px: first,
         })
     }
 }
@@ -201,6 +214,7 @@ mod tests {
         assert_eq!(e.n, 10);
         assert_eq!((e.median_px, e.p90_px, e.max_px), (6.0, 9.0, 10.0));
         assert_eq!(e.last_px, 1.0, "the last to arrive, not the smallest");
+        assert_eq!(e.first_px, 10.0, "the first to arrive, not the largest");
     }
 
     #[test]

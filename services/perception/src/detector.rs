@@ -458,6 +458,62 @@ pub fn select_target(
     near_prior.or_else(|| nearest_to_centre(&kept, width, height))
 }
 
+/// The detector's target over frames: [`select_target`] with the lifter's last point as the
+/// prior, holding on to that object through frames in which the detector misses it. Without
+/// the hold one missed frame handed the goal to the neighbour nearest the centre for good (the
+/// lifter's point, and with it the prior, moved there): handle-cabinet seed 9400 lost its
+/// handle to the other door's during the look-around. Only after `patience_s` without a
+/// detection near the prior does the centre rule choose again.
+#[derive(Clone, Copy, Debug)]
+pub struct Association {
+    patience_ns: u64,
+    /// Capture time of the first frame since the last match with no detection near the prior.
+    unmatched_since_ns: Option<u64>,
+}
+
+impl Association {
+    /// An association that waits `patience_s` for the target to be detected again.
+    pub fn new(patience_s: f64) -> Self {
+        Self {
+            patience_ns: (patience_s.max(0.0) * 1e9) as u64,
+            unmatched_since_ns: None,
+        }
+    }
+
+    /// The target in a frame captured at `capture_ns`; `None` while the object of the prior
+    /// is missed and the patience lasts.
+    #[allow(clippy::too_many_arguments)]
+    pub fn choose(
+        &mut self,
+        detections: &[Detection],
+        mask: Option<&[u8]>,
+        width: usize,
+        height: usize,
+        max_on_mask: f32,
+        prior: Option<Prior>,
+        capture_ns: u64,
+    ) -> Option<Detection> {
+        let chosen = select_target(detections, mask, width, height, max_on_mask, prior);
+        let Some(prior) = prior else {
+            self.unmatched_since_ns = None;
+            return chosen;
+        };
+        let matched = chosen.is_some_and(|d| {
+            (d.point[0] - prior.pixel[0]).hypot(d.point[1] - prior.pixel[1]) <= prior.gate_px
+        });
+        if matched {
+            self.unmatched_since_ns = None;
+            return chosen;
+        }
+        let since = *self.unmatched_since_ns.get_or_insert(capture_ns);
+        if capture_ns.saturating_sub(since) >= self.patience_ns {
+            chosen
+        } else {
+            None
+        }
+    }
+}
+
 /// The paper's rule: the detection whose point is nearest the image centre.
 pub fn nearest_to_centre(
     detections: &[Detection],
@@ -1018,6 +1074,41 @@ mod tests {
         // Missed in this frame: nothing within the gate, so the centre rule decides.
         assert_eq!(
             select_target(&[neighbour], None, w, h, 1.0, Some(prior(500.0))),
+            Some(neighbour)
+        );
+    }
+
+    #[test]
+    fn a_missed_target_is_waited_for_before_the_centre_rule_chooses_again() {
+        let (w, h) = (640, 480);
+        let at = |u: f32, v: f32| Detection {
+            bbox: [u - 10.0, v - 10.0, u + 10.0, v + 10.0],
+            score: 0.8,
+            class: 0,
+            point: [u, v],
+        };
+        let (neighbour, target) = (at(330.0, 250.0), at(420.0, 250.0));
+        let prior = Some(Prior {
+            pixel: [418.0, 251.0],
+            gate_px: 60.0,
+        });
+        let ms = 1_000_000u64;
+        let mut a = Association::new(1.0);
+        let mut choose =
+            |d: &[Detection], t_ms: u64| a.choose(d, None, w, h, 1.0, prior, t_ms * ms);
+        assert_eq!(choose(&[neighbour, target], 0), Some(target));
+        // The detector misses the target: no target, not the neighbour ...
+        assert_eq!(choose(&[neighbour], 70), None);
+        assert_eq!(choose(&[neighbour], 900), None);
+        // ... until it is seen again,
+        assert_eq!(choose(&[neighbour, target], 1000), Some(target));
+        // or a whole second has passed without it.
+        assert_eq!(choose(&[neighbour], 1100), None);
+        assert_eq!(choose(&[neighbour], 2100), Some(neighbour));
+        // Without a prior (no 3D point yet) the centre rule decides at once.
+        let mut fresh = Association::new(1.0);
+        assert_eq!(
+            fresh.choose(&[neighbour, target], None, w, h, 1.0, None, 0),
             Some(neighbour)
         );
     }

@@ -1,5 +1,6 @@
 //! The perception stage's library: `tracker:klt` for clicked targets, `detector:onnx` for semantic ones.
 
+pub mod click;
 pub mod detector;
 pub mod ego;
 pub mod klt;

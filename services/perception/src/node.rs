@@ -5,16 +5,15 @@
 
 use shm_types::{
     monotonic_ns, FrameHeader, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame,
-    RobotState, TargetStatus, TaskGoal,
+    RobotState, TargetStatus, TaskGoal, GOAL_FLAG_REFINE_CLICK,
 };
 use svm_camera_model::Pinhole;
 use svm_kinematics::StretchKinematics;
 use svm_stage::{Handled, Input, Never, Output, Stage, StageError, Wakes};
 use svm_state::StateHistory;
 
-use crate::detector::{
-    select_target, DetectError, Detection, Detector, FrameSource, Prior, Wanted,
-};
+use crate::click::{ClickRefineParams, ClickRefiner, ClickView, Retry};
+use crate::detector::{Association, DetectError, Detection, Detector, FrameSource, Prior, Wanted};
 use crate::klt::Gray;
 use crate::reacquire;
 use crate::tracker::{Depth, PointTracker, TrackerParams};
@@ -23,6 +22,10 @@ use crate::tracker::{Depth, PointTracker, TrackerParams};
 /// Targets move a few pixels per frame at servo speeds; neighbouring knobs and handles are
 /// ≥ 100 px apart at arm's length.
 const ASSOCIATION_GATE_PX: f32 = 60.0;
+
+/// How long (s) the detector's target is waited for, when missed, before another detection
+/// may become the target.
+const ASSOCIATION_PATIENCE_S: f64 = 1.0;
 
 /// The perception stage's state between frames.
 pub struct PerceptionNode {
@@ -35,8 +38,12 @@ pub struct PerceptionNode {
     waiting_logged: bool,
     goal: Option<TaskGoal>,
     tracker: Option<PointTracker>,
+    /// The running goal's click refinement (`GOAL_FLAG_REFINE_CLICK`).
+    click_refiner: ClickRefiner,
     /// A label goal's classes, resolved once per goal.
     wanted: Option<Wanted>,
+    /// The detector's target held over frames.
+    association: Association,
 }
 
 impl PerceptionNode {
@@ -55,7 +62,9 @@ impl PerceptionNode {
             waiting_logged: false,
             goal: None,
             tracker: None,
+            click_refiner: ClickRefiner::new(ClickRefineParams::default()),
             wanted: None,
+            association: Association::new(ASSOCIATION_PATIENCE_S),
         }
     }
 
@@ -81,7 +90,9 @@ impl PerceptionNode {
         tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
         self.goal = (g.goal_id != 0).then_some(*g);
         self.tracker = None;
+        self.click_refiner = ClickRefiner::new(ClickRefineParams::default());
         self.wanted = None;
+        self.association = Association::new(ASSOCIATION_PATIENCE_S);
         let label = g.label.as_str();
         if self.goal.is_none() || label.is_empty() {
             return;
@@ -184,13 +195,14 @@ impl PerceptionNode {
                 pixel,
                 gate_px: ASSOCIATION_GATE_PX,
             });
-        let target = select_target(
+        let target = self.association.choose(
             &detections,
             mask,
             w,
             h,
             detector.file.max_box_on_mask,
             prior,
+            header.capture_ns,
         );
         tracing::debug!(
             seq = header.sequence,
@@ -243,6 +255,71 @@ impl PerceptionNode {
         pixel
     }
 
+    /// The click moved to the centre of the part it landed on, or as given while that part
+    /// cannot be trusted (see [`crate::click`]).
+    fn refined_click(
+        &mut self,
+        goal: &TaskGoal,
+        frame: &InpaintedFrame,
+        click: [f32; 2],
+    ) -> [f32; 2] {
+        match self.click_refiner.start(&click_view(frame), click) {
+            Ok(r) => {
+                tracing::info!(
+                    goal = goal.goal_id,
+                    u = r.pixel[0],
+                    v = r.pixel[1],
+                    shift_px = r.shift_px,
+                    area_px = r.area_px,
+                    compact = r.compact,
+                    "click refined to the centre of its part"
+                );
+                r.pixel
+            }
+            Err(why) => {
+                tracing::info!(
+                    goal = goal.goal_id,
+                    "click kept as given for now: {why}; tried again while it is tracked"
+                );
+                click
+            }
+        }
+    }
+
+    /// The tracked target, moved once to its part's centre when a click refused at first is
+    /// refined on this frame.
+    fn refined_later(
+        &mut self,
+        goal: &TaskGoal,
+        frame: &InpaintedFrame,
+        target: [f32; 2],
+        depth: Option<Depth<'_>>,
+    ) -> [f32; 2] {
+        match self.click_refiner.retry(&click_view(frame), target) {
+            Retry::Refined(r) => {
+                tracing::info!(
+                    goal = goal.goal_id,
+                    u = r.pixel[0],
+                    v = r.pixel[1],
+                    shift_px = r.shift_px,
+                    "tracked click refined to the centre of its part, now seen whole"
+                );
+                if let Some(t) = self.tracker.as_mut() {
+                    t.move_target(r.pixel, depth);
+                }
+                r.pixel
+            }
+            Retry::GaveUp => {
+                tracing::info!(
+                    goal = goal.goal_id,
+                    "click never refined: its part was never seen whole"
+                );
+                target
+            }
+            Retry::Idle | Retry::Waiting => target,
+        }
+    }
+
     /// The clicked target in `frame`: a new tracker at its start point, or the running one
     /// moved on. Nothing while there is nothing to start from (the servo holds).
     fn track(&mut self, goal: &TaskGoal, frame: &InpaintedFrame) -> Option<PixelTarget> {
@@ -258,7 +335,12 @@ impl PerceptionNode {
         let mut scene = (0, false);
         let (target, inliers, lost, occluded) = match self.tracker.as_mut() {
             None => {
-                let click = self.start_point(goal, &h)?;
+                let mut click = self.start_point(goal, &h)?;
+                if goal.flags & GOAL_FLAG_REFINE_CLICK != 0
+                    && reacquire::click_is_fresh(goal, h.capture_ns)
+                {
+                    click = self.refined_click(goal, frame, click);
+                }
                 self.tracker = Some(PointTracker::new(
                     gray,
                     click,
@@ -274,6 +356,11 @@ impl PerceptionNode {
                 scene = (u.scene_inliers, u.from_scene_motion);
                 (u.target, u.inliers as u32, u.lost, u.occluded)
             }
+        };
+        let target = if lost || occluded {
+            target
+        } else {
+            self.refined_later(goal, frame, target, depth)
         };
         tracing::debug!(
             seq = h.sequence,
@@ -308,6 +395,23 @@ impl PerceptionNode {
             trace,
             ..PixelTarget::default()
         })
+    }
+}
+
+/// An inpainted frame as the click refinement reads it.
+fn click_view(frame: &InpaintedFrame) -> ClickView<'_> {
+    let h = &frame.header;
+    let n = h.pixels();
+    ClickView {
+        rgb: &frame.rgb[..3 * n],
+        mask: &frame.mask[..n],
+        depth: Depth {
+            depth: &frame.depth[..n],
+            scale_m: h.depth_scale_m,
+            camera: Pinhole::from_header(h),
+        },
+        width: h.width as usize,
+        height: h.height as usize,
     }
 }
 
@@ -544,6 +648,85 @@ mod tests {
         assert_eq!(p.source, PixelSource::Tracker.code());
         assert_eq!((p.goal_id, p.frame_sequence), (1, 10));
         assert!(p.trace.localized_ns > 0);
+    }
+
+    /// A frame with a red 20×20 px button (centre 150.5, 100.5) standing 6 mm off the
+    /// textured wall, and the gripper mask over the columns from `mask_from_x` on.
+    fn button_frame(
+        sequence: u64,
+        capture_ns: u64,
+        mask_from_x: Option<u32>,
+    ) -> Box<InpaintedFrame> {
+        let mut f = frame(sequence, capture_ns);
+        for y in 91..111usize {
+            for x in 141..161usize {
+                let i = y * W as usize + x;
+                f.rgb[3 * i..3 * i + 3].copy_from_slice(&[210, 40, 40]);
+                f.depth[i] = 3940;
+            }
+        }
+        if let Some(x0) = mask_from_x {
+            for y in 0..H as usize {
+                for x in x0 as usize..W as usize {
+                    f.mask[y * W as usize + x] = 255;
+                }
+            }
+        }
+        f
+    }
+
+    #[test]
+    fn a_refined_click_is_tracked_from_the_centre_of_its_part() {
+        let mut node = node();
+        let mut goal = click_goal(4, SECOND, [155.0, 95.0], 1);
+        goal.flags = GOAL_FLAG_REFINE_CLICK;
+        node.on_goal(&goal);
+        let Some(p) = node
+            .on_frame(&button_frame(1, SECOND + 1, None))
+            .expect("no detector")
+        else {
+            panic!("the click starts the track")
+        };
+        assert!(
+            (p.u - 150.5).abs() < 0.3 && (p.v - 100.5).abs() < 0.3,
+            "the button's centre: {p:?}"
+        );
+        // The paper's method tracks the click as given.
+        let mut paper = self::node();
+        paper.on_goal(&click_goal(5, SECOND, [155.0, 95.0], 1));
+        let Some(p) = paper
+            .on_frame(&button_frame(1, SECOND + 1, None))
+            .expect("no detector")
+        else {
+            panic!("the click starts the track")
+        };
+        assert_eq!((p.u, p.v), (155.0, 95.0));
+    }
+
+    #[test]
+    fn a_click_on_a_part_under_the_gripper_is_refined_once_the_part_is_seen_whole() {
+        let mut node = node();
+        let mut goal = click_goal(6, SECOND, [147.0, 104.0], 1);
+        goal.flags = GOAL_FLAG_REFINE_CLICK;
+        node.on_goal(&goal);
+        // The gripper covers the button's right part: the centre of what is seen would be off.
+        let Some(p) = node
+            .on_frame(&button_frame(1, SECOND + 1, Some(155)))
+            .expect("no detector")
+        else {
+            panic!("the click starts the track")
+        };
+        assert_eq!((p.u, p.v), (147.0, 104.0), "kept while the part is cut");
+        let Some(p) = node
+            .on_frame(&button_frame(2, SECOND + 70_000_000, None))
+            .expect("no detector")
+        else {
+            panic!("tracked")
+        };
+        assert!(
+            (p.u - 150.5).abs() < 0.5 && (p.v - 100.5).abs() < 0.5,
+            "refined once seen whole: {p:?}"
+        );
     }
 
     #[test]

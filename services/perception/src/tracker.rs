@@ -20,6 +20,11 @@ pub struct Depth<'a> {
 }
 
 impl Depth<'_> {
+    /// The median valid depth in the 9×9 pixels around `p` (m).
+    pub fn median_at(&self, p: [f32; 2]) -> Option<f64> {
+        self.median_around(p, self.camera.width as usize, None)
+    }
+
     fn at(&self, p: [f32; 2], width: usize) -> Option<f64> {
         let i = p[1].round() as usize * width + p[0].round() as usize;
         let d = *self.depth.get(i)?;
@@ -320,6 +325,16 @@ impl PointTracker {
             return false;
         }
         mask.is_some_and(|m| m[y as usize * l.width + x as usize] > 0)
+    }
+
+    /// Moves the target to `to` (a refined click): the points keep tracking, and vote for
+    /// where `to` goes from now on.
+    pub fn move_target(&mut self, to: [f32; 2], depth: Option<Depth<'_>>) {
+        self.target = to;
+        let width = self.previous.levels[0].width;
+        if let Some(z) = depth.and_then(|d| d.median_around(to, width, None)) {
+            self.target_z = Some(z);
+        }
     }
 
     /// The target pixel.

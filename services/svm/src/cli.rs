@@ -107,7 +107,7 @@ pub struct EpisodeArgs {
     /// Scene seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// svm, svm-no-inpaint, open-loop or svm+tool.
+    /// svm, svm-no-inpaint, open-loop, svm+tool or svm+tool+click.
     #[arg(long, default_value = "svm")]
     pub method: String,
     /// Scene-distribution spec (TOML).
@@ -209,7 +209,8 @@ pub struct EvalArgs {
     /// Comma-separated families, or `all`.
     #[arg(long, default_value = "all")]
     pub tasks: String,
-    /// Comma-separated methods (svm, svm-no-inpaint, open-loop, svm+tool), or `all`.
+    /// Comma-separated methods (svm, svm-no-inpaint, open-loop, svm+tool, svm+tool+click), or
+    /// `all`.
     #[arg(long, default_value = "all")]
     pub methods: String,
     /// Episodes per task and method.

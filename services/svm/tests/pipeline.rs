@@ -136,7 +136,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "svm eval failed: {stderr}");
     assert!(
-        stderr.contains("[8/8]") && stderr.contains("ETA"),
+        stderr.contains("[10/10]") && stderr.contains("ETA"),
         "{stderr}"
     );
     let table = std::fs::read_to_string(out_dir.join("table.md")).expect("table.md");
@@ -152,6 +152,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
         "| SVM without inpainting |",
         "| SVM |",
         "| SVM + observed tool |",
+        "| SVM + observed tool + refined click |",
     ] {
         let row = table
             .lines()
@@ -170,8 +171,8 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     )
     .expect("json");
     let entries = json["entries"].as_array().cloned().unwrap_or_default();
-    assert_eq!(entries.len(), 8);
-    // Every episode on one running pipeline: the robot confirmed 7 scene resets (the
+    assert_eq!(entries.len(), 10);
+    // Every episode on one running pipeline: the robot confirmed 9 scene resets (the
     // evaluator refuses to go on without the new episode's truth) and no stage failed.
     assert_eq!(json["pipelines_started"], 1, "{table}");
     assert!(table.contains("on one running pipeline"), "{table}");
@@ -185,6 +186,12 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
             "duration_s",
         ] {
             assert!(!e[key].is_null(), "{key} missing: {e}");
+        }
+        // The refined click: on this start view the button is whole, so tracking starts at
+        // its centre, not at the noisy click.
+        if e["task"] == "light-button" && e["method"] == "svm-tool-click" {
+            let first = e["pixel_error"]["first_px"].as_f64().unwrap_or(f64::NAN);
+            assert!(first < 2.0, "tracking started {first} px off: {e}");
         }
         if e["success"] == false {
             assert!(e["failure_category"].is_string(), "{e}");
