@@ -308,9 +308,14 @@ impl<'a> EpisodeObserver<'a> {
         }
     }
 
-    /// A 2D target: its stamp, a duplicate check, and its error against the true target's
-    /// projection at its capture stamp.
+    /// A 2D target of this episode's goal: its stamp, a duplicate check, and its error against
+    /// the true target's projection at its capture stamp. Another goal's (the previous
+    /// episode's, still queued at the reset) is ignored: judged against this scene's truth it
+    /// put the first pixel error of most episodes of an eval 40–140 px off.
     pub fn on_pixel(&mut self, p: &PixelTarget) {
+        if self.goal_sent.is_none_or(|(g, _)| g.goal_id != p.goal_id) {
+            return;
+        }
         if self.measuring() {
             self.safety.on_pixel(p);
             let at_capture = self.true_history.at(p.capture_ns);
@@ -942,6 +947,41 @@ mod tests {
             observer.on_frame(&frame(3, 1100)).expect("frame"),
             None,
             "one goal"
+        );
+    }
+
+    #[test]
+    fn only_the_goals_own_pixel_targets_are_judged() {
+        let (opts, world) = (options(), world());
+        let start = EpisodeStart {
+            goal_id: 7,
+            reset: None,
+        };
+        let mut observer =
+            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
+        observer.on_truth(&truth(&world, 0, 1000));
+        let Some(goal) = observer.on_frame(&frame(2, 1000)).expect("frame") else {
+            panic!("the goal")
+        };
+        let pixel = |goal_id: u64, u: f64, v: f64| PixelTarget {
+            goal_id,
+            frame_sequence: 2,
+            capture_ns: 1000,
+            u,
+            v,
+            status: TargetStatus::Valid.code(),
+            source: PixelSource::Tracker.code(),
+            ..PixelTarget::default()
+        };
+        // The previous episode's goal, far from this scene's target: not judged.
+        observer.on_pixel(&pixel(6, 10.0, 10.0));
+        assert!(observer.pixel_errors.is_empty());
+        observer.on_pixel(&pixel(goal.goal_id, goal.click_u, goal.click_v));
+        assert_eq!(observer.pixel_errors.len(), 1);
+        assert!(
+            observer.pixel_errors[0] < 20.0,
+            "{:?}",
+            observer.pixel_errors
         );
     }
 
