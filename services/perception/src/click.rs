@@ -107,23 +107,19 @@ pub struct ClickView<'a> {
     pub rgb: &'a [u8],
     /// Gripper mask, nonzero on the gripper.
     pub mask: &'a [u8],
-    /// Depth of the same pixels.
+    /// Depth of the same pixels; its camera gives the frame's size.
     pub depth: Depth<'a>,
-    /// Pixels per row.
-    pub width: usize,
-    /// Rows.
-    pub height: usize,
 }
 
 impl ClickView<'_> {
+    fn size(&self) -> (usize, usize) {
+        let c = &self.depth.camera;
+        (c.width as usize, c.height as usize)
+    }
+
     fn colour(&self, i: usize) -> [f32; 3] {
         let c = &self.rgb[3 * i..3 * i + 3];
         [c[0] as f32, c[1] as f32, c[2] as f32]
-    }
-
-    fn depth_m(&self, i: usize) -> Option<f64> {
-        let d = *self.depth.depth.get(i)?;
-        (d > 0).then_some(d as f64 * self.depth.scale_m)
     }
 }
 
@@ -139,7 +135,7 @@ struct Part {
 }
 
 fn grow(view: &ClickView<'_>, seed: usize, params: &ClickRefineParams) -> Part {
-    let (w, h) = (view.width, view.height);
+    let (w, h) = view.size();
     let (sx, sy) = (seed % w, seed / w);
     let x0 = sx.saturating_sub(params.window_px);
     let y0 = sy.saturating_sub(params.window_px);
@@ -185,7 +181,7 @@ fn grow(view: &ClickView<'_>, seed: usize, params: &ClickRefineParams) -> Part {
             {
                 continue;
             }
-            if let (Some(a), Some(b)) = (view.depth_m(i), view.depth_m(n)) {
+            if let (Some(a), Some(b)) = (view.depth.at_index(i), view.depth.at_index(n)) {
                 if (a - b).abs() > params.depth_step_m {
                     continue;
                 }
@@ -210,7 +206,7 @@ pub fn refine_click(
     click: [f32; 2],
     params: &ClickRefineParams,
 ) -> Result<RefinedClick, ClickRefineRefusal> {
-    let (w, h) = (view.width, view.height);
+    let (w, h) = view.size();
     let (cx, cy) = (click[0].round(), click[1].round());
     if !(cx >= 0.0 && cy >= 0.0 && (cx as usize) < w && (cy as usize) < h) {
         return Err(ClickRefineRefusal::NotOnScene);
@@ -452,8 +448,6 @@ mod tests {
                         cy: 60.0,
                     },
                 },
-                width: W,
-                height: H,
             }
         }
     }

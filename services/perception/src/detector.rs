@@ -900,6 +900,16 @@ fn planar_resize(
 mod tests {
     use super::*;
 
+    /// A 20 px detection centred at (u, v).
+    fn at(u: f32, v: f32) -> Detection {
+        Detection {
+            bbox: [u - 10.0, v - 10.0, u + 10.0, v + 10.0],
+            score: 0.8,
+            class: 0,
+            point: [u, v],
+        }
+    }
+
     fn wanted(classes: &[i64]) -> Wanted {
         Wanted {
             classes: classes.to_vec(),
@@ -1053,12 +1063,6 @@ mod tests {
     #[test]
     fn the_target_stays_the_object_seen_before() {
         let (w, h) = (640, 480);
-        let at = |u: f32, v: f32| Detection {
-            bbox: [u - 10.0, v - 10.0, u + 10.0, v + 10.0],
-            score: 0.8,
-            class: 0,
-            point: [u, v],
-        };
         // The neighbour is nearer the centre now, the target where it was last seen.
         let (neighbour, target) = (at(330.0, 250.0), at(420.0, 250.0));
         let both = [neighbour, target];
@@ -1081,12 +1085,6 @@ mod tests {
     #[test]
     fn a_missed_target_is_waited_for_before_the_centre_rule_chooses_again() {
         let (w, h) = (640, 480);
-        let at = |u: f32, v: f32| Detection {
-            bbox: [u - 10.0, v - 10.0, u + 10.0, v + 10.0],
-            score: 0.8,
-            class: 0,
-            point: [u, v],
-        };
         let (neighbour, target) = (at(330.0, 250.0), at(420.0, 250.0));
         let prior = Some(Prior {
             pixel: [418.0, 251.0],

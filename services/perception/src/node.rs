@@ -260,10 +260,10 @@ impl PerceptionNode {
     fn refined_click(
         &mut self,
         goal: &TaskGoal,
-        frame: &InpaintedFrame,
+        view: &ClickView<'_>,
         click: [f32; 2],
     ) -> [f32; 2] {
-        match self.click_refiner.start(&click_view(frame), click) {
+        match self.click_refiner.start(view, click) {
             Ok(r) => {
                 tracing::info!(
                     goal = goal.goal_id,
@@ -291,11 +291,10 @@ impl PerceptionNode {
     fn refined_later(
         &mut self,
         goal: &TaskGoal,
-        frame: &InpaintedFrame,
+        view: &ClickView<'_>,
         target: [f32; 2],
-        depth: Option<Depth<'_>>,
     ) -> [f32; 2] {
-        match self.click_refiner.retry(&click_view(frame), target) {
+        match self.click_refiner.retry(view, target) {
             Retry::Refined(r) => {
                 tracing::info!(
                     goal = goal.goal_id,
@@ -305,7 +304,7 @@ impl PerceptionNode {
                     "tracked click refined to the centre of its part, now seen whole"
                 );
                 if let Some(t) = self.tracker.as_mut() {
-                    t.move_target(r.pixel, depth);
+                    t.move_target(r.pixel, Some(view.depth));
                 }
                 r.pixel
             }
@@ -324,14 +323,9 @@ impl PerceptionNode {
     /// moved on. Nothing while there is nothing to start from (the servo holds).
     fn track(&mut self, goal: &TaskGoal, frame: &InpaintedFrame) -> Option<PixelTarget> {
         let h = frame.header;
-        let n = h.pixels();
         let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
-        let mask = &frame.mask[..n];
-        let depth = Some(Depth {
-            depth: &frame.depth[..n],
-            scale_m: h.depth_scale_m,
-            camera: Pinhole::from_header(&h),
-        });
+        let view = click_view(frame);
+        let (mask, depth) = (view.mask, Some(view.depth));
         let mut scene = (0, false);
         let (target, inliers, lost, occluded) = match self.tracker.as_mut() {
             None => {
@@ -339,7 +333,7 @@ impl PerceptionNode {
                 if goal.flags & GOAL_FLAG_REFINE_CLICK != 0
                     && reacquire::click_is_fresh(goal, h.capture_ns)
                 {
-                    click = self.refined_click(goal, frame, click);
+                    click = self.refined_click(goal, &view, click);
                 }
                 self.tracker = Some(PointTracker::new(
                     gray,
@@ -360,7 +354,7 @@ impl PerceptionNode {
         let target = if lost || occluded {
             target
         } else {
-            self.refined_later(goal, frame, target, depth)
+            self.refined_later(goal, &view, target)
         };
         tracing::debug!(
             seq = h.sequence,
@@ -398,7 +392,7 @@ impl PerceptionNode {
     }
 }
 
-/// An inpainted frame as the click refinement reads it.
+/// An inpainted frame's mask and depth as the tracker and the click refinement read them.
 fn click_view(frame: &InpaintedFrame) -> ClickView<'_> {
     let h = &frame.header;
     let n = h.pixels();
@@ -410,8 +404,6 @@ fn click_view(frame: &InpaintedFrame) -> ClickView<'_> {
             scale_m: h.depth_scale_m,
             camera: Pinhole::from_header(h),
         },
-        width: h.width as usize,
-        height: h.height as usize,
     }
 }
 

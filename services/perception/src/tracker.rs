@@ -26,7 +26,11 @@ impl Depth<'_> {
     }
 
     fn at(&self, p: [f32; 2], width: usize) -> Option<f64> {
-        let i = p[1].round() as usize * width + p[0].round() as usize;
+        self.at_index(p[1].round() as usize * width + p[0].round() as usize)
+    }
+
+    /// The depth of pixel `i` (row-major), if it has one (m).
+    pub fn at_index(&self, i: usize) -> Option<f64> {
         let d = *self.depth.get(i)?;
         (d > 0).then_some(d as f64 * self.scale_m)
     }

@@ -48,8 +48,6 @@ fn a_click_off_the_target_moves_to_the_centre_of_its_part() {
                         &world.intrinsics.intrinsics(),
                     ),
                 },
-                width: frame.width as usize,
-                height: frame.height as usize,
             };
             tried += 1;
             let r = refine_click(&view, click, &params);
