@@ -303,9 +303,23 @@ impl<'a> EpisodeObserver<'a> {
 
     /// A 3D target of this episode's goal.
     pub fn on_lifted(&mut self, p: &PointTarget) {
-        if usable(p.status) && self.goal_sent.is_some_and(|(g, _)| g.goal_id == p.goal_id) {
+        if self.goal_sent.is_none_or(|(g, _)| g.goal_id != p.goal_id) {
+            return;
+        }
+        // An occluded target without a point (the tracker could not move it) carries nothing
+        // the servo takes.
+        let untracked = p.status == TargetStatus::Occluded.code() && p.point_odom == [0.0; 3];
+        if usable(p.status) && !untracked && !self.primitive_began() {
             self.latest_lifted = Some(*p);
         }
+    }
+
+    /// The primitive began (or the episode ended): the servo acts on its committed estimate.
+    fn primitive_began(&self) -> bool {
+        matches!(
+            self.last_phase,
+            TaskPhase::Primitive | TaskPhase::Done | TaskPhase::Failed
+        )
     }
 
     /// A 2D target of this episode's goal: its stamp, a duplicate check, and its error against
@@ -318,8 +332,12 @@ impl<'a> EpisodeObserver<'a> {
         }
         if self.measuring() {
             self.safety.on_pixel(p);
+            // A hidden target the tracker could not move (no inliers) carries no position the
+            // servo takes; from the primitive on, the servo acts on the estimate it committed to.
+            let untracked = p.status == TargetStatus::Occluded.code() && p.inliers == 0;
+            let acted_on = usable(p.status) && !untracked && !self.primitive_began();
             let at_capture = self.true_history.at(p.capture_ns);
-            if let (true, Ok(joints)) = (usable(p.status), at_capture) {
+            if let (true, Ok(joints)) = (acted_on, at_capture) {
                 let target = &self.world.scene.target.point;
                 if let Some([u, v]) = self.world.project_for_true_joints(&joints, target) {
                     self.pixel_errors.push((p.u - u).hypot(p.v - v));
@@ -373,15 +391,13 @@ impl<'a> EpisodeObserver<'a> {
     /// begins: from then on the servo acts on the estimate it committed to, and the target is
     /// between the fingers, where no detector is expected to see it.
     fn judge_detection(&mut self, joints: &svm_kinematics::StretchJoints) {
+        if self.primitive_began() {
+            self.fresh_pixel = None;
+            return;
+        }
         let (Some(p), Some(hits)) = (self.fresh_pixel.take(), self.detector_hits.as_mut()) else {
             return;
         };
-        if matches!(
-            self.last_phase,
-            TaskPhase::Primitive | TaskPhase::Done | TaskPhase::Failed
-        ) {
-            return;
-        }
         hits.frames += 1;
         if p.status != TargetStatus::Valid.code() {
             return;

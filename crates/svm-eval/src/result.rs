@@ -96,9 +96,11 @@ pub struct DetectorHits {
 }
 
 /// How far the pipeline's pixel target was from the true target, over the valid and occluded
-/// pixel targets (those the servo acts on) from the goal to the end: the truth is the
-/// target's projection for the true joints at the pixel's capture stamp (the sim camera
-/// stamps a frame with the state it shows).
+/// pixel targets the servo acts on (an occluded one only where the tracker moved it), from the
+/// goal until the primitive begins: from then on the servo acts on the estimate it committed
+/// to, and what the tracker reports of the target behind the tool moves nothing. The truth is the target's projection for the true
+/// joints at the pixel's capture stamp (the sim camera stamps a frame with the state it
+/// shows).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct PixelErrors {
     /// Pixel targets judged.
@@ -176,8 +178,9 @@ pub struct EpisodeResult {
     pub detector: Option<DetectorHits>,
     /// The pixel target against the true target (none when no valid one arrived).
     pub pixel_error: Option<PixelErrors>,
-    /// The lifter's newest point when the primitive began (the one the servo commits to)
-    /// minus the true target, both in the camera frame at that point's capture (x right,
+    /// The lifter's newest point with a position before the primitive began (the one the
+    /// servo commits to, unless the target went behind the gripper untracked near the end of
+    /// the approach and the servo committed to an earlier one) minus the true target, both in the camera frame at that point's capture (x right,
     /// y down, z forward; the truth through the true camera pose): what perception got wrong,
     /// apart from the robot's kinematic errors. None when the primitive did not begin or no
     /// point had arrived.

@@ -35,6 +35,15 @@ pub struct TaskParams {
     pub arrive_tolerance_m: f64,
     /// How long the tool must stay within the tolerance (s).
     pub settle_s: f64,
+    /// A target that goes behind the gripper untracked commits the servo to its last
+    /// estimate only once the tool is within this of its standoff goal (m): the end of an
+    /// approach. Earlier (a target that starts behind the fingers, or one the fingers sweep
+    /// over on the way) the servo goes on towards the estimate it holds and takes the next
+    /// one when the target is seen again.
+    pub commit_hidden_within_m: f64,
+    /// The servo keeps the camera pointed at the target while the tool is further than this
+    /// from its standoff goal (m), and drives the position alone from there.
+    pub point_camera_beyond_m: f64,
     /// Push: speed (m/s) and how far past the observed surface to go before giving up (m).
     pub push_speed: f64,
     /// How far past the observed surface a push goes before giving up (m).
@@ -84,6 +93,8 @@ impl Default for TaskParams {
             grasp_standoff_m: 0.05,
             arrive_tolerance_m: 0.004,
             settle_s: 0.3,
+            commit_hidden_within_m: 0.03,
+            point_camera_beyond_m: 0.02,
             push_speed: 0.02,
             push_beyond_m: 0.03,
             retract_m: 0.03,
@@ -167,6 +178,8 @@ pub struct Task {
     /// The target is behind the gripper, or the primitive started: the last estimate is used
     /// until the end.
     committed: bool,
+    /// The servo phase's newest distance to its standoff goal (m; infinite before it).
+    servo_error_m: f64,
     /// The primitive's best distance to its goal so far and when it was reached: a primitive
     /// that stops making progress (a joint limit, a collision) fails instead of timing out.
     progress: (f64, u64),
@@ -194,6 +207,7 @@ impl Task {
             settled_since: None,
             reason: String::new(),
             committed: false,
+            servo_error_m: f64::INFINITY,
             progress: (f64::INFINITY, 0),
             gripper_correction: None,
         }
@@ -242,6 +256,7 @@ impl Task {
         self.settled_since = None;
         self.reason.clear();
         self.committed = false;
+        self.servo_error_m = f64::INFINITY;
         self.progress = (f64::INFINITY, now_ns);
         self.gripper_correction = None;
     }
@@ -259,16 +274,19 @@ impl Task {
                 UnitQuaternion::from_scaled_axis(Vector3::from(c.rotation_rad)),
             ));
         }
-        // The target went behind the gripper and could not be followed there: that is expected
-        // at the end of an approach, so commit to the last estimate (the object is static in
-        // odom) instead of holding; a lost or invalid target still holds the robot.
+        // The target went behind the gripper and could not be followed there. The object is
+        // static in odom, so the estimate held stays good (kept fresh) instead of holding the
+        // robot; at the end of an approach that is expected and the servo commits to it. A
+        // lost or invalid target still holds the robot.
         if TargetStatus::try_from(t.status).ok() == Some(TargetStatus::Occluded)
             && t.point_odom == [0.0; 3]
         {
             if let Some((_, stamp)) = self.target.as_mut() {
                 *stamp = t.capture_ns;
                 self.last_valid_ns = t.capture_ns;
-                self.committed = true;
+                if self.servo_error_m < self.params.commit_hidden_within_m {
+                    self.committed = true;
+                }
             }
             return;
         }
@@ -521,10 +539,17 @@ impl Task {
                             self.params.grasp_standoff_m
                         };
                         let goal = p + self.approach * standoff;
-                        let (v, e) =
-                            servo_step(kin, &self.pbvs, joints, &tool, &goal, Some(&p), dt);
+                        // The camera is kept on the target on the way only: near the goal the
+                        // target is in view anyway, and the pointing rows, traded against the
+                        // position ones, would leave the tool short of the goal wherever a
+                        // joint is at its limit (a high button with the lift at its top needs
+                        // the wrist to pitch the tool up, against the pointing).
+                        let look_at =
+                            (self.servo_error_m > self.params.point_camera_beyond_m).then_some(&p);
+                        let (v, e) = servo_step(kin, &self.pbvs, joints, &tool, &goal, look_at, dt);
                         out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                         out.error_m = e;
+                        self.servo_error_m = e;
                         if e < self.params.arrive_tolerance_m {
                             let since = *self.settled_since.get_or_insert(now_ns);
                             if (now_ns - since) as f64 * 1e-9 >= self.params.settle_s {
@@ -1007,6 +1032,43 @@ mod tests {
         );
     }
 
+    #[test]
+    fn a_target_hidden_far_from_the_goal_is_taken_again_once_seen_but_one_hidden_near_it_commits() {
+        let k = kin();
+        let j = within_reach();
+        let goal = TaskGoal {
+            goal_id: 5,
+            interaction: Interaction::Push.code(),
+            ..TaskGoal::default()
+        };
+        let seen = |capture_ns: u64, x: f64| PointTarget {
+            goal_id: 5,
+            capture_ns,
+            status: TargetStatus::Valid.code(),
+            point_odom: [x, 2.0, 3.0],
+            ..PointTarget::default()
+        };
+        let hidden = |capture_ns: u64| PointTarget {
+            goal_id: 5,
+            capture_ns,
+            status: TargetStatus::Occluded.code(),
+            ..PointTarget::default()
+        };
+        for (servo_error_m, committed) in [(0.2, false), (0.01, true)] {
+            let mut task = Task::new(TaskParams::default(), PbvsParams::default());
+            task.set_goal(&goal, 0, &k, &j);
+            task.on_target(&seen(1, 1.0));
+            task.servo_error_m = servo_error_m;
+            task.on_target(&hidden(2));
+            assert_eq!(task.committed, committed, "{servo_error_m} m from the goal");
+            // Kept fresh while hidden: the object is static in odom.
+            assert_eq!(task.target.map(|(_, stamp)| stamp), Some(2));
+            task.on_target(&seen(3, 1.5));
+            let want = if committed { 1.0 } else { 1.5 };
+            assert_eq!(task.target.map(|(p, _)| p.x), Some(want));
+        }
+    }
+
     /// Runs a grasp on an ideal robot (the commanded velocities integrated) until the gripper
     /// starts closing; returns the joints then and the grasp centre's largest distance from
     /// where the servo settled, while the wrist rolled.
@@ -1057,6 +1119,56 @@ mod tests {
             j.gripper += out.velocity[SERVO_DOFS] * 0.01;
         }
         panic!("the grasp never began to close: {:?}", task.step);
+    }
+
+    /// Servoes a push on an ideal robot towards a button 3 cm above what the push tip
+    /// reaches with the lift at its top; true when the servo settled (the push began).
+    fn settles_above_the_lifts_reach(params: TaskParams) -> bool {
+        let k = kin();
+        let mut task = Task::new(params, PbvsParams::default());
+        let mut j = StretchJoints {
+            lift: 1.09,
+            arm: 0.2,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 7,
+            interaction: Interaction::Push.code(),
+            ..TaskGoal::default()
+        };
+        task.set_goal(&goal, 0, &k, &j);
+        let top = StretchJoints { lift: 1.1, ..j };
+        let [x, y, z] = task.params.push_tip_in_grasp;
+        let tip_at_top = k.odom_from_link(&top, k.links.grasp_center) * Point3::new(x, y, z);
+        // The arm reaches along -y: the button is in front of the tip, above it.
+        let p = tip_at_top + Vector3::new(0.0, -task.params.push_standoff_m, 0.03);
+        for i in 1..3000u64 {
+            let now = i * 10_000_000;
+            task.on_target(&PointTarget {
+                goal_id: 7,
+                capture_ns: now,
+                status: TargetStatus::Valid.code(),
+                point_odom: p.coords.into(),
+                ..PointTarget::default()
+            });
+            let out = task.step(now, &k, &j, false, 0.01);
+            if matches!(task.step, Step::Push { .. }) {
+                return true;
+            }
+            assert!(out.phase != TaskPhase::Failed, "{out:?}");
+            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
+            j = StretchKinematics::step(&j, &delta);
+        }
+        false
+    }
+
+    #[test]
+    fn a_button_above_the_lifts_reach_is_reached_by_pitching_the_wrist() {
+        // The lift is held at its top, so only the wrist (and the pointing rows' absence near
+        // the goal) can take the tool the last 3 cm. (In this start the pointing rows alone do
+        // not hold the wrist back; on light-button seed 10002 they left the tool 9 mm short
+        // and the servo never settled.)
+        assert!(settles_above_the_lifts_reach(TaskParams::default()));
     }
 
     #[test]
