@@ -3,6 +3,7 @@
 //! tracks clicks too). A tracker that starts after its goal — restarted or swapped in —
 //! re-acquires the target from the lifter's last 3D point (see [`crate::reacquire`]).
 
+use nalgebra::Point3;
 use shm_types::{
     monotonic_ns, FrameHeader, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame,
     RobotState, TargetStatus, TaskGoal, GOAL_FLAG_REFINE_CLICK,
@@ -15,7 +16,7 @@ use svm_state::StateHistory;
 use crate::click::{ClickRefineParams, ClickRefiner, ClickView, Retry};
 use crate::detector::{Association, DetectError, Detection, Detector, FrameSource, Prior, Wanted};
 use crate::klt::Gray;
-use crate::reacquire;
+use crate::reacquire::{self, RunawayGuard, RUNAWAY_GATE_M};
 use crate::tracker::{Depth, PointTracker, TrackerParams};
 
 /// How far (px) from where the target was last seen a detection may be to be the target again.
@@ -44,6 +45,10 @@ pub struct PerceptionNode {
     wanted: Option<Wanted>,
     /// The detector's target held over frames.
     association: Association,
+    /// A clicked target's 3D estimates against its first one (see [`RunawayGuard`]).
+    runaway: RunawayGuard,
+    /// The anchor to start the tracker again from, on the next frame, after a runaway.
+    reseat_at: Option<Point3<f64>>,
 }
 
 impl PerceptionNode {
@@ -65,6 +70,8 @@ impl PerceptionNode {
             click_refiner: ClickRefiner::new(ClickRefineParams::default()),
             wanted: None,
             association: Association::new(ASSOCIATION_PATIENCE_S),
+            runaway: RunawayGuard::new(RUNAWAY_GATE_M),
+            reseat_at: None,
         }
     }
 
@@ -93,6 +100,8 @@ impl PerceptionNode {
         self.click_refiner = ClickRefiner::new(ClickRefineParams::default());
         self.wanted = None;
         self.association = Association::new(ASSOCIATION_PATIENCE_S);
+        self.runaway = RunawayGuard::new(RUNAWAY_GATE_M);
+        self.reseat_at = None;
         let label = g.label.as_str();
         if self.goal.is_none() || label.is_empty() {
             return;
@@ -124,11 +133,15 @@ impl PerceptionNode {
 
     /// A 3D target from the lifter: kept when it is an estimate of the running goal's target.
     pub fn on_lifted(&mut self, point: &PointTarget) {
-        if self
-            .goal
-            .is_some_and(|g| reacquire::odom_estimate(point, &g).is_some())
-        {
-            self.last_estimate = Some(*point);
+        let Some(estimate) = self.goal.and_then(|g| reacquire::odom_estimate(point, &g)) else {
+            return;
+        };
+        self.last_estimate = Some(*point);
+        // Only a track can run away; a detector finds the target anew on every frame.
+        if self.tracker.is_some() {
+            if let Some(anchor) = self.runaway.check(&estimate, point.capture_ns) {
+                self.reseat_at = Some(anchor);
+            }
         }
     }
 
@@ -321,14 +334,53 @@ impl PerceptionNode {
 
     /// The clicked target in `frame`: a new tracker at its start point, or the running one
     /// moved on. Nothing while there is nothing to start from (the servo holds).
+    /// After a runaway (see [`RunawayGuard`]): where the goal's first 3D estimate lies in this
+    /// frame, to start the tracker again from; `None` when there was no runaway, or the anchor
+    /// is off this frame (then the next frame is tried).
+    fn reseat_pixel(&mut self, goal: &TaskGoal, h: &FrameHeader) -> Option<[f32; 2]> {
+        let anchor = self.reseat_at?;
+        let pose = self
+            .states
+            .odom_from_camera_at(&self.kinematics, h.capture_ns)?;
+        let (w, ht) = (h.width as usize, h.height as usize);
+        let px = reacquire::project_into_frame(&anchor, &pose, &Pinhole::from_header(h), w, ht)?;
+        let ran_to = self.tracker.as_ref().map_or([f32::NAN; 2], |t| t.target());
+        tracing::warn!(
+            goal = goal.goal_id,
+            from_u = ran_to[0],
+            from_v = ran_to[1],
+            u = px[0],
+            v = px[1],
+            "the track ran away from the target's first 3D estimate (caught on something that moves with the camera): tracking again from there"
+        );
+        self.reseat_at = None;
+        self.runaway.reseated(h.capture_ns);
+        Some(px)
+    }
+
     fn track(&mut self, goal: &TaskGoal, frame: &InpaintedFrame) -> Option<PixelTarget> {
         let h = frame.header;
         let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
         let view = click_view(frame);
         let (mask, depth) = (view.mask, Some(view.depth));
         let mut scene = (0, false);
-        let (target, inliers, lost, occluded) = match self.tracker.as_mut() {
-            None => {
+        let reseat = self.reseat_pixel(goal, &h);
+        let (target, inliers, lost, occluded) = match (reseat, self.tracker.as_mut()) {
+            (Some(px), _) => {
+                self.tracker = Some(PointTracker::new(
+                    gray,
+                    px,
+                    self.params,
+                    goal.goal_id,
+                    Some(mask),
+                    depth,
+                ));
+                // Hidden, the pixel still says where the target is: the lifter carries its
+                // depth over (`inliers` > 0), and the servo takes it.
+                let hidden = mask_at(mask, h.width as usize, px);
+                (px, self.params.points as u32 + 1, false, hidden)
+            }
+            (None, None) => {
                 let mut click = self.start_point(goal, &h)?;
                 if goal.flags & GOAL_FLAG_REFINE_CLICK != 0
                     && reacquire::click_is_fresh(goal, h.capture_ns)
@@ -345,12 +397,13 @@ impl PerceptionNode {
                 ));
                 (click, self.params.points as u32 + 1, false, false)
             }
-            Some(t) => {
+            (None, Some(t)) => {
                 let u = t.update(gray, Some(mask), depth);
                 scene = (u.scene_inliers, u.from_scene_motion);
                 (u.target, u.inliers as u32, u.lost, u.occluded)
             }
         };
+
         let target = if lost || occluded {
             target
         } else {
@@ -405,6 +458,16 @@ fn click_view(frame: &InpaintedFrame) -> ClickView<'_> {
             camera: Pinhole::from_header(h),
         },
     }
+}
+
+/// Whether pixel `p` of a `width`-wide mask is on the gripper.
+fn mask_at(mask: &[u8], width: usize, p: [f32; 2]) -> bool {
+    let (x, y) = (p[0].round(), p[1].round());
+    x >= 0.0
+        && y >= 0.0
+        && mask
+            .get(y as usize * width + x as usize)
+            .is_some_and(|&m| m > 0)
 }
 
 /// A detector's answer for one frame: the chosen detection, or lost.
@@ -766,6 +829,74 @@ mod tests {
             (p.u - u).abs() < 1e-3 && (p.v - v).abs() < 1e-3,
             "{p:?} vs ({u}, {v})"
         );
+    }
+
+    #[test]
+    fn a_track_whose_3d_estimate_runs_away_is_started_again_at_the_first_estimate() {
+        let mut node = node();
+        let goal = click_goal(8, SECOND, [150.0, 100.0], 1);
+        node.on_goal(&goal);
+        let mut state = RobotState {
+            stamp_ns: SECOND - 5_000_000,
+            ..RobotState::default()
+        };
+        state.position[3] = 0.8;
+        node.on_state(&state);
+        state.stamp_ns = 3 * SECOND;
+        node.on_state(&state);
+        let joints = svm_state::joints(&state.position);
+        let odom_from_camera = node
+            .kinematics
+            .odom_from_link(&joints, node.kinematics.links.camera);
+        let estimate = |goal_id: u64, capture_ns: u64, in_camera: Point3<f64>| PointTarget {
+            goal_id,
+            capture_ns,
+            status: TargetStatus::Valid.code(),
+            point_odom: (odom_from_camera * in_camera).coords.into(),
+            ..PointTarget::default()
+        };
+        assert!(node
+            .on_frame(&frame(1, SECOND))
+            .expect("no detector")
+            .is_some());
+        let first = Point3::new(0.02, -0.01, 0.4);
+        node.on_lifted(&estimate(8, SECOND, first));
+        // 2 cm off the first: honest drift, the track goes on from where it is.
+        node.on_lifted(&estimate(
+            8,
+            SECOND + 30_000_000,
+            Point3::new(0.04, -0.01, 0.4),
+        ));
+        let f = frame(2, SECOND + 60_000_000);
+        let Some(p) = node.on_frame(&f).expect("no detector") else {
+            panic!("tracked")
+        };
+        assert!((p.u - 150.0).abs() < 1.0, "{p:?}");
+        // 8 cm off: the track rides on something that moves with the camera.
+        node.on_lifted(&estimate(
+            8,
+            SECOND + 60_000_000,
+            Point3::new(0.1, -0.01, 0.4),
+        ));
+        let f = frame(3, SECOND + 90_000_000);
+        let Some(p) = node.on_frame(&f).expect("no detector") else {
+            panic!("tracked")
+        };
+        let Some([u, v]) = Pinhole::from_header(&f.header).project(&first) else {
+            panic!("in front of the camera")
+        };
+        assert!(
+            (p.u - u).abs() < 1e-3 && (p.v - v).abs() < 1e-3,
+            "{p:?} vs ({u}, {v})"
+        );
+        assert_eq!(p.status, TargetStatus::Valid.code());
+        // The old track's estimates, still on their way, do not start it again.
+        node.on_lifted(&estimate(
+            8,
+            SECOND + 80_000_000,
+            Point3::new(0.1, -0.01, 0.4),
+        ));
+        assert!(node.reseat_at.is_none());
     }
 
     #[test]

@@ -30,6 +30,59 @@ pub fn frame_serves_goal(goal: &TaskGoal, header: &FrameHeader) -> bool {
     }
 }
 
+/// How far (m) a clicked target's 3D estimate may move from the first one before the track is
+/// taken to have run away. The object is static in odom: depth noise, the depth scale bias and
+/// odometry errors move an honest estimate by 1–2 cm over an approach; a track caught on
+/// something that moves with the camera moves it by the robot's travel.
+pub const RUNAWAY_GATE_M: f64 = 0.05;
+
+/// Watches a clicked target's 3D estimates for the one failure the 2D tracker cannot see by
+/// itself: its points caught on something that moves with the camera (the push tool's tip
+/// where the gripper mask does not cover it, a finger's edge), so that the target moves with
+/// the robot and the servo chases it. The first estimate of the goal is the anchor; an estimate
+/// further than the gate from it, captured after the last re-seat, says the track ran away,
+/// and the tracker is started again where the anchor lies in the newest frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunawayGuard {
+    gate_m: f64,
+    anchor: Option<Point3<f64>>,
+    /// Estimates captured up to here came from the track before the last re-seat.
+    reseated_ns: u64,
+}
+
+impl RunawayGuard {
+    /// A guard with no anchor yet.
+    pub fn new(gate_m: f64) -> Self {
+        Self {
+            gate_m,
+            anchor: None,
+            reseated_ns: 0,
+        }
+    }
+
+    /// The first estimate of the goal, if one arrived.
+    pub fn anchor(&self) -> Option<Point3<f64>> {
+        self.anchor
+    }
+
+    /// Takes the lifter's estimate (odom) of a frame captured at `capture_ns`; returns the
+    /// anchor when this estimate ran away from it.
+    pub fn check(&mut self, estimate: &Point3<f64>, capture_ns: u64) -> Option<Point3<f64>> {
+        let Some(anchor) = self.anchor else {
+            self.anchor = Some(*estimate);
+            return None;
+        };
+        (capture_ns > self.reseated_ns && (estimate - anchor).norm() > self.gate_m)
+            .then_some(anchor)
+    }
+
+    /// The tracker was started again on a frame captured at `capture_ns`: estimates from
+    /// frames up to it still come from the old track.
+    pub fn reseated(&mut self, capture_ns: u64) {
+        self.reseated_ns = self.reseated_ns.max(capture_ns);
+    }
+}
+
 /// The lifter's estimate of the target of `goal`, if it has one in odom.
 pub fn odom_estimate(point: &PointTarget, goal: &TaskGoal) -> Option<Point3<f64>> {
     let usable = matches!(
@@ -56,6 +109,23 @@ pub fn project_into_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_estimate_that_runs_away_from_the_first_one_is_caught_once_per_reseat() {
+        let mut guard = RunawayGuard::new(RUNAWAY_GATE_M);
+        let first = Point3::new(0.1, -0.8, 1.0);
+        assert_eq!(guard.check(&first, 10), None);
+        assert_eq!(guard.anchor(), Some(first));
+        // Honest drift (depth noise, odometry) stays inside the gate.
+        assert_eq!(guard.check(&Point3::new(0.12, -0.79, 1.01), 20), None);
+        // A track riding on the tool: the estimate moves with the robot.
+        let away = Point3::new(0.1, -0.8, 1.07);
+        assert_eq!(guard.check(&away, 30), Some(first));
+        guard.reseated(35);
+        // Estimates of frames before the re-seat are the old track's, not a new runaway.
+        assert_eq!(guard.check(&away, 33), None);
+        assert_eq!(guard.check(&away, 40), Some(first));
+    }
 
     #[test]
     fn frames_before_the_goal_are_not_used_for_it() {
