@@ -1002,6 +1002,47 @@ mod tests {
     }
 
     #[test]
+    fn pixel_targets_the_servo_does_not_act_on_are_not_judged() {
+        let (opts, world) = (options(), world());
+        let start = EpisodeStart {
+            goal_id: 8,
+            reset: None,
+        };
+        let mut observer =
+            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
+        observer.on_truth(&truth(&world, 0, 1000));
+        let Some(goal) = observer.on_frame(&frame(2, 1000)).expect("frame") else {
+            panic!("the goal")
+        };
+        let pixel = |status: TargetStatus, inliers: u32| PixelTarget {
+            goal_id: goal.goal_id,
+            frame_sequence: 2,
+            capture_ns: 1000,
+            u: goal.click_u,
+            v: goal.click_v,
+            status: status.code(),
+            inliers,
+            source: PixelSource::Tracker.code(),
+            ..PixelTarget::default()
+        };
+        observer.on_pixel(&pixel(TargetStatus::Valid, 41));
+        // Hidden and moved by the tracker: the servo takes it.
+        observer.on_pixel(&pixel(TargetStatus::Occluded, 12));
+        assert_eq!(observer.pixel_errors.len(), 2);
+        // Hidden and not moved: no position the servo takes.
+        observer.on_pixel(&pixel(TargetStatus::Occluded, 0));
+        assert_eq!(observer.pixel_errors.len(), 2);
+        // From the primitive on the servo acts on its committed estimate.
+        observer.on_status(&TaskStatus {
+            goal_id: goal.goal_id,
+            phase: TaskPhase::Primitive.code(),
+            ..TaskStatus::default()
+        });
+        observer.on_pixel(&pixel(TargetStatus::Valid, 41));
+        assert_eq!(observer.pixel_errors.len(), 2);
+    }
+
+    #[test]
     fn after_a_reset_no_frame_of_the_previous_scene_is_clicked() {
         let (opts, world) = (options(), world());
         let reset = SimReset {
