@@ -966,19 +966,29 @@ mod tests {
         );
     }
 
-    #[test]
-    fn only_the_goals_own_pixel_targets_are_judged() {
-        let (opts, world) = (options(), world());
+    /// An observer of goal `goal_id` that has seen a truth and made its goal on frame 2.
+    fn observer_with_goal<'a>(
+        opts: &'a EpisodeOptions,
+        world: &'a World,
+        goal_id: u64,
+    ) -> (EpisodeObserver<'a>, TaskGoal) {
         let start = EpisodeStart {
-            goal_id: 7,
+            goal_id,
             reset: None,
         };
         let mut observer =
-            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
-        observer.on_truth(&truth(&world, 0, 1000));
+            EpisodeObserver::new(opts, world, Vec::new(), servo(), start).expect("observer");
+        observer.on_truth(&truth(world, 0, 1000));
         let Some(goal) = observer.on_frame(&frame(2, 1000)).expect("frame") else {
             panic!("the goal")
         };
+        (observer, goal)
+    }
+
+    #[test]
+    fn only_the_goals_own_pixel_targets_are_judged() {
+        let (opts, world) = (options(), world());
+        let (mut observer, goal) = observer_with_goal(&opts, &world, 7);
         let pixel = |goal_id: u64, u: f64, v: f64| PixelTarget {
             goal_id,
             frame_sequence: 2,
@@ -1004,16 +1014,7 @@ mod tests {
     #[test]
     fn pixel_targets_the_servo_does_not_act_on_are_not_judged() {
         let (opts, world) = (options(), world());
-        let start = EpisodeStart {
-            goal_id: 8,
-            reset: None,
-        };
-        let mut observer =
-            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
-        observer.on_truth(&truth(&world, 0, 1000));
-        let Some(goal) = observer.on_frame(&frame(2, 1000)).expect("frame") else {
-            panic!("the goal")
-        };
+        let (mut observer, goal) = observer_with_goal(&opts, &world, 8);
         let pixel = |status: TargetStatus, inliers: u32| PixelTarget {
             goal_id: goal.goal_id,
             frame_sequence: 2,

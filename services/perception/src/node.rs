@@ -188,26 +188,20 @@ impl PerceptionNode {
         rgb: &[u8],
         mask: Option<&[u8]>,
     ) -> Result<Option<PixelTarget>, DetectError> {
+        // The lifter's last point of this goal, where this frame's camera sees it.
+        let prior = self
+            .last_estimate
+            .and_then(|p| reacquire::odom_estimate(&p, goal))
+            .and_then(|p| self.pixel_in_frame(&p, header))
+            .map(|pixel| Prior {
+                pixel,
+                gate_px: ASSOCIATION_GATE_PX,
+            });
         let (Some(detector), Some(wanted)) = (self.detector.as_mut(), self.wanted.as_ref()) else {
             return Ok(None);
         };
         let (w, h) = (header.width as usize, header.height as usize);
         let detections = detector.detect_wanted(&rgb[..3 * w * h], w, h, wanted)?;
-        // The lifter's last point of this goal, where this frame's camera sees it.
-        let prior = self
-            .last_estimate
-            .and_then(|p| reacquire::odom_estimate(&p, goal))
-            .zip(
-                self.states
-                    .odom_from_camera_at(&self.kinematics, header.capture_ns),
-            )
-            .and_then(|(p, pose)| {
-                reacquire::project_into_frame(&p, &pose, &Pinhole::from_header(header), w, h)
-            })
-            .map(|pixel| Prior {
-                pixel,
-                gate_px: ASSOCIATION_GATE_PX,
-            });
         let target = self.association.choose(
             &detections,
             mask,
@@ -238,17 +232,10 @@ impl PerceptionNode {
         if reacquire::click_is_fresh(goal, header.capture_ns) {
             return Some([goal.click_u as f32, goal.click_v as f32]);
         }
-        let estimate = self
+        let pixel = self
             .last_estimate
-            .and_then(|p| reacquire::odom_estimate(&p, goal));
-        let pose = self
-            .states
-            .odom_from_camera_at(&self.kinematics, header.capture_ns);
-        let camera = Pinhole::from_header(header);
-        let pixel = estimate.zip(pose).and_then(|(p, pose)| {
-            let (w, h) = (header.width as usize, header.height as usize);
-            reacquire::project_into_frame(&p, &pose, &camera, w, h)
-        });
+            .and_then(|p| reacquire::odom_estimate(&p, goal))
+            .and_then(|p| self.pixel_in_frame(&p, header));
         match pixel {
             Some(px) => tracing::info!(
                 goal = goal.goal_id,
@@ -334,16 +321,21 @@ impl PerceptionNode {
 
     /// The clicked target in `frame`: a new tracker at its start point, or the running one
     /// moved on. Nothing while there is nothing to start from (the servo holds).
+    /// Where an odom point lies in the frame of `header`, through the camera pose at its
+    /// capture; `None` without a robot state for it, behind the camera or off the image.
+    fn pixel_in_frame(&self, point_odom: &Point3<f64>, header: &FrameHeader) -> Option<[f32; 2]> {
+        let pose = self
+            .states
+            .odom_from_camera_at(&self.kinematics, header.capture_ns)?;
+        let (w, h) = (header.width as usize, header.height as usize);
+        reacquire::project_into_frame(point_odom, &pose, &Pinhole::from_header(header), w, h)
+    }
+
     /// After a runaway (see [`RunawayGuard`]): where the goal's first 3D estimate lies in this
     /// frame, to start the tracker again from; `None` when there was no runaway, or the anchor
     /// is off this frame (then the next frame is tried).
     fn reseat_pixel(&mut self, goal: &TaskGoal, h: &FrameHeader) -> Option<[f32; 2]> {
-        let anchor = self.reseat_at?;
-        let pose = self
-            .states
-            .odom_from_camera_at(&self.kinematics, h.capture_ns)?;
-        let (w, ht) = (h.width as usize, h.height as usize);
-        let px = reacquire::project_into_frame(&anchor, &pose, &Pinhole::from_header(h), w, ht)?;
+        let px = self.pixel_in_frame(&self.reseat_at?, h)?;
         let ran_to = self.tracker.as_ref().map_or([f32::NAN; 2], |t| t.target());
         tracing::warn!(
             goal = goal.goal_id,
@@ -377,7 +369,10 @@ impl PerceptionNode {
                 ));
                 // Hidden, the pixel still says where the target is: the lifter carries its
                 // depth over (`inliers` > 0), and the servo takes it.
-                let hidden = mask_at(mask, h.width as usize, px);
+                let hidden = self
+                    .tracker
+                    .as_ref()
+                    .is_some_and(|t| t.target_in_mask(mask));
                 (px, self.params.points as u32 + 1, false, hidden)
             }
             (None, None) => {
@@ -458,16 +453,6 @@ fn click_view(frame: &InpaintedFrame) -> ClickView<'_> {
             camera: Pinhole::from_header(h),
         },
     }
-}
-
-/// Whether pixel `p` of a `width`-wide mask is on the gripper.
-fn mask_at(mask: &[u8], width: usize, p: [f32; 2]) -> bool {
-    let (x, y) = (p[0].round(), p[1].round());
-    x >= 0.0
-        && y >= 0.0
-        && mask
-            .get(y as usize * width + x as usize)
-            .is_some_and(|&m| m > 0)
 }
 
 /// A detector's answer for one frame: the chosen detection, or lost.

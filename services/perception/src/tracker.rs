@@ -341,6 +341,11 @@ impl PointTracker {
         }
     }
 
+    /// Whether the target pixel lies in the gripper `mask`.
+    pub fn target_in_mask(&self, mask: &[u8]) -> bool {
+        self.in_mask(Some(mask), self.target)
+    }
+
     /// The target pixel.
     pub fn target(&self) -> [f32; 2] {
         self.target
