@@ -82,6 +82,10 @@ pub struct BudgetRow {
     pub trials: usize,
     /// The median final error over every episode (mm).
     pub median_error_mm: f64,
+    /// The median final error per task (mm), in the options' task order: a grasp's final
+    /// error holds the offset from the face point to where the fingers close, the same in
+    /// every row, so a source shows against **none** per family, not in the pooled median.
+    pub median_error_mm_per_task: Vec<f64>,
 }
 
 /// The error budget.
@@ -182,6 +186,10 @@ fn row_of(name: &str, scenes: PathBuf, report: &EvalReport, tasks: &[TaskFamily]
         successes,
         trials,
         median_error_mm: table::median_error_mm(report.entries.iter()),
+        median_error_mm_per_task: tasks
+            .iter()
+            .map(|&t| table::median_error_mm(report.entries.iter().filter(|e| e.task == t)))
+            .collect(),
     }
 }
 
@@ -206,11 +214,7 @@ pub fn markdown(report: &BudgetReport) -> String {
     }
     s.push_str("---|---|\n");
     for row in &report.rows {
-        let name = match row.name.as_str() {
-            "all" | "none" => format!("**{}**", row.name),
-            key => format!("only `{key}`"),
-        };
-        s.push_str(&format!("| {name} |"));
+        s.push_str(&format!("| {} |", row_label(&row.name)));
         for (_, ok, n) in &row.per_task {
             s.push_str(&format!(" {ok}/{n} |"));
         }
@@ -220,8 +224,32 @@ pub fn markdown(report: &BudgetReport) -> String {
             table::format_mm(row.median_error_mm)
         ));
     }
+    s.push_str("\nMedian final error (mm) per task and row:\n\n| imperfections |");
+    for t in &report.tasks {
+        s.push_str(&format!(" {t} |"));
+    }
+    s.push_str("\n|---|");
+    for _ in &report.tasks {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    for row in &report.rows {
+        s.push_str(&format!("| {} |", row_label(&row.name)));
+        for mm in &row.median_error_mm_per_task {
+            s.push_str(&format!(" {} |", table::format_mm(*mm)));
+        }
+        s.push('\n');
+    }
     s.push_str(&format!("\n{:.0} s in all.\n", report.wall_s));
     s
+}
+
+/// `**all**`, `**none**` or ``only `key` ``.
+fn row_label(name: &str) -> String {
+    match name {
+        "all" | "none" => format!("**{name}**"),
+        key => format!("only `{key}`"),
+    }
 }
 
 /// Writes `budget.md` and `budget.json` into `out`.

@@ -423,6 +423,13 @@ impl<'a> EpisodeObserver<'a> {
         joints: &svm_kinematics::StretchJoints,
     ) -> Result<TaskGoal> {
         let family = self.opts.task;
+        if let Some(hits) = self.detector_hits.as_mut() {
+            let camera_from_odom = self.world.camera_for_true_joints(joints).inverse();
+            hits.start_label_margin_px = self
+                .world
+                .scene
+                .label_margin_px(&camera_from_odom, &self.world.intrinsics);
+        }
         let (label, click_uv) = if family.semantic() {
             (Text64::new(family.label()), [f64::NAN; 2])
         } else {

@@ -93,6 +93,12 @@ pub struct DetectorHits {
     pub detected: u64,
     /// Outputs whose chosen box held the true target.
     pub hits: u64,
+    /// How much nearer the image centre the target lay than the nearest other object of its
+    /// label on the goal's frame, in the true camera (px, [`svm_sim::Scene::label_margin_px`]):
+    /// negative where the paper's nearest-to-centre rule takes that neighbour, so the scene's
+    /// start is ambiguous (the scene generator checks it in the nominal camera). `None` with
+    /// no other object of the label in the scene.
+    pub start_label_margin_px: Option<f64>,
 }
 
 /// How far the pipeline's pixel target was from the true target, over the valid and occluded

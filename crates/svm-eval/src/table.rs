@@ -415,6 +415,12 @@ pub fn markdown(report: &EvalReport) -> String {
     if !any {
         s.push_str("| — | — | none | 0 |\n");
     }
+    let ambiguous = ambiguous_starts(&report.entries);
+    if ambiguous > 0 {
+        s.push_str(&format!(
+            "\nOf the misdetections, {ambiguous} began from an ambiguous start: another object of the target's label lay nearer the image centre than the target in the true start view (`start_label_margin_px` < 0 in results.json), so the paper's nearest-to-centre rule takes it.\n"
+        ));
+    }
     let seeds = if report.episodes_per_cell == 1 {
         format!("seed {}", report.first_seed)
     } else {
@@ -466,9 +472,60 @@ pub(crate) fn write_report<T: Serialize>(
     Ok(())
 }
 
+/// Misdetections whose goal frame showed another object of the target's label nearer the
+/// image centre than the target, in the true camera (the world's, not the pipeline's, fault).
+pub fn ambiguous_starts(entries: &[EvalEntry]) -> usize {
+    entries
+        .iter()
+        .filter(|e| e.failure_category == Some(FailureCategory::Misdetection))
+        .filter(|e| {
+            e.detector
+                .and_then(|d| d.start_label_margin_px)
+                .is_some_and(|m| m < 0.0)
+        })
+        .count()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_misdetection_from_a_start_where_a_neighbour_lay_nearer_the_centre_is_counted_ambiguous() {
+        let entry = |category: Option<FailureCategory>, margin| EvalEntry {
+            task: TaskFamily::HandleCabinet,
+            method: Method::OpenLoop,
+            seed: 1,
+            success: category.is_none(),
+            failure_reason: None,
+            failure_category: category,
+            judgement: String::new(),
+            final_error_m: 0.1,
+            offset_m: [0.0; 3],
+            duration_s: 1.0,
+            wall_s: 1.0,
+            detector: Some(DetectorHits {
+                frames: 10,
+                detected: 10,
+                hits: 0,
+                start_label_margin_px: margin,
+            }),
+            pixel_error: None,
+            lifted_error_at_primitive_m: None,
+            tool_offset_at_primitive_m: None,
+            picture: None,
+            supervision: Vec::new(),
+        };
+        let miss = Some(FailureCategory::Misdetection);
+        let entries = [
+            entry(miss, Some(-12.0)), // the neighbour nearer: ambiguous
+            entry(miss, Some(110.0)), // the target nearer: the detector's miss
+            entry(miss, None),        // no neighbour of the label
+            entry(None, Some(-3.0)),  // a success from a near tie
+            entry(Some(FailureCategory::Imprecise), Some(-5.0)),
+        ];
+        assert_eq!(ambiguous_starts(&entries), 1);
+    }
 
     #[test]
     fn failures_fall_into_the_papers_categories() {
@@ -476,6 +533,7 @@ mod tests {
             frames,
             detected: frames,
             hits,
+            start_label_margin_px: None,
         };
         let c = |task, reason, judgement, d: Option<DetectorHits>| {
             categorize(task, reason, judgement, d.as_ref())

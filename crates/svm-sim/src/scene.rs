@@ -9,6 +9,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use svm_camera_model::Pinhole;
 use svm_kinematics::{StretchJoints, StretchKinematics};
 
 use crate::geometry::{Role, Shape, Solid};
@@ -1385,10 +1386,24 @@ impl Scene {
         spec: &SceneSpec,
         kinematics: &StretchKinematics,
     ) -> bool {
-        let camera = crate::render::camera_of(&spec.camera);
         let camera_from_odom = kinematics
             .odom_from_link(&self.start, kinematics.links.camera)
             .inverse();
+        self.label_margin_px(&camera_from_odom, &crate::render::camera_of(&spec.camera))
+            .is_none_or(|margin| margin >= 0.0)
+    }
+
+    /// How much nearer the image centre the target projects than the nearest other object
+    /// of its label (px; each object at the mean of its solids), seen from `camera_from_odom`:
+    /// negative when the paper's nearest-to-centre rule picks that neighbour. `None` without
+    /// such a neighbour. [`Scene::generate`] checks it in the nominal start view; the
+    /// evaluator reports it in the true one, where the camera's and the joints' errors can
+    /// turn a near tie around.
+    pub fn label_margin_px(
+        &self,
+        camera_from_odom: &Isometry3<f64>,
+        camera: &Pinhole,
+    ) -> Option<f64> {
         let off_centre = |object: usize| {
             let (sum, n) = self
                 .solids
@@ -1404,19 +1419,24 @@ impl Scene {
                 .project(&(camera_from_odom * Point3::from(sum / n)))
                 .map_or(f64::INFINITY, |[u, v]| (u - camera.cx).hypot(v - camera.cy))
         };
-        let Some(label) = self
+        let label = self
             .objects
             .iter()
             .find(|o| o.id == self.target.object)
-            .map(|o| o.label)
-        else {
-            return true;
-        };
+            .map(|o| o.label)?;
         let target = off_centre(self.target.object);
-        self.objects
+        let nearest_other = self
+            .objects
             .iter()
             .filter(|o| o.id != self.target.object && o.label == label)
-            .all(|o| off_centre(o.id) >= target)
+            .map(|o| off_centre(o.id))
+            .reduce(f64::min)?;
+        // Both off the image (infinite): no neighbour is nearer.
+        Some(if nearest_other == target {
+            0.0
+        } else {
+            nearest_other - target
+        })
     }
 
     fn generate_attempt(

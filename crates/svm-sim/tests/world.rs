@@ -943,3 +943,53 @@ fn a_semantic_target_is_the_nearest_of_its_label_at_the_start() {
         }
     }
 }
+
+/// The margin the evaluator reports for an ambiguous start: in the nominal start view the
+/// target is at least as near the image centre as any other object of its label, and a camera
+/// turned to look straight at a neighbour sees that neighbour nearer (a negative margin).
+#[test]
+fn the_label_margin_turns_negative_when_the_camera_looks_at_a_neighbour() {
+    let (k, _) = robot();
+    let spec = spec();
+    let camera = camera_of(&spec.camera);
+    let mut checked = 0;
+    for seed in 0..40 {
+        let scene = Scene::generate(&spec, TaskFamily::HandleCabinet, seed, &k).unwrap();
+        let odom_from_camera = k.odom_from_link(&scene.start, k.links.camera);
+        let Some(margin) = scene.label_margin_px(&odom_from_camera.inverse(), &camera) else {
+            continue;
+        };
+        assert!(margin >= 0.0, "seed {seed}: nominal margin {margin}");
+        let label = scene
+            .objects
+            .iter()
+            .find(|o| o.id == scene.target.object)
+            .unwrap()
+            .label;
+        let neighbour = scene
+            .objects
+            .iter()
+            .find(|o| o.id != scene.target.object && o.label == label)
+            .unwrap();
+        let solids: Vec<_> = scene
+            .solids
+            .iter()
+            .filter(|s| s.object == neighbour.id)
+            .map(|s| s.odom_from_solid.translation.vector)
+            .collect();
+        let centre = Point3::from(solids.iter().sum::<Vector3<f64>>() / solids.len() as f64);
+        // The same camera centre, its optical axis (+z) through the neighbour.
+        let eye = odom_from_camera.translation.vector;
+        let axis = (centre.coords - eye).normalize();
+        let down = odom_from_camera.rotation * Vector3::y();
+        let rotation = UnitQuaternion::face_towards(&axis, &down);
+        let looking = Isometry3::from_parts(Translation3::from(eye), rotation);
+        let turned = scene.label_margin_px(&looking.inverse(), &camera).unwrap();
+        assert!(
+            turned < 0.0,
+            "seed {seed}: margin {turned} looking at the neighbour"
+        );
+        checked += 1;
+    }
+    assert!(checked >= 5, "only {checked} scenes with two handles");
+}

@@ -235,6 +235,11 @@ fn a_short_error_budget_runs_all_none_and_one_imperfection_alone() {
     for row in &rows {
         assert_eq!(row["trials"], 1, "{row}");
         assert!(row["median_error_mm"].is_number(), "{row}");
+        let per_task = row["median_error_mm_per_task"].as_array().cloned();
+        assert!(
+            per_task.is_some_and(|m| m.len() == 1 && m[0].is_number()),
+            "{row}"
+        );
     }
     // Each row's world is its own scene file: none has every imperfection at zero, the
     // single row only its own.
@@ -254,5 +259,9 @@ fn a_short_error_budget_runs_all_none_and_one_imperfection_alone() {
     );
     assert!(table.contains("only `camera_translation_m`"), "{table}");
     assert!(table.contains("95 % CI"), "{table}");
+    assert!(
+        table.contains("Median final error (mm) per task and row"),
+        "{table}"
+    );
     let _ = std::fs::remove_dir_all(&out_dir);
 }
