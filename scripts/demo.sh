@@ -8,7 +8,10 @@
 # Usage: scripts/demo.sh [SEED] [OUT_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-seed="${1:-0}"
+# Seed 1 by default: its episodes succeed in every run we made (light-button 4 of 4, knob 2 of
+# 2). Seed 0's button is a marginal case for svm+tool+click (pushed the plate 18–24 mm off in 3
+# of 4 runs; the pipeline's timing differs from run to run), a fair picture of a failure.
+seed="${1:-1}"
 out="${2:-out/demo}"
 
 mkdir -p "$(dirname "$out")"
