@@ -196,7 +196,7 @@ fn row_of(name: &str, scenes: PathBuf, report: &EvalReport, tasks: &[TaskFamily]
 /// The budget as a Markdown table.
 pub fn markdown(report: &BudgetReport) -> String {
     let mut s = format!(
-        "Error budget of {} ({} episode(s) per task and row, seeds from {}, scenes {}):\n\n| imperfections |",
+        "Error budget of {} ({} episode(s) per task and row, seeds from {}, scenes {}):\n\n",
         report.method.paper_name(),
         report.episodes,
         report.first_seed,
@@ -205,14 +205,11 @@ pub fn markdown(report: &BudgetReport) -> String {
             .as_deref()
             .map_or("default".to_string(), |p| p.display().to_string()),
     );
-    for t in &report.tasks {
-        s.push_str(&format!(" {t} |"));
-    }
-    s.push_str(" total | median error (mm) |\n|---|");
-    for _ in &report.tasks {
-        s.push_str("---|");
-    }
-    s.push_str("---|---|\n");
+    s.push_str(&table::task_table_header(
+        "imperfections",
+        &report.tasks,
+        &["total", "median error (mm)"],
+    ));
     for row in &report.rows {
         s.push_str(&format!("| {} |", row_label(&row.name)));
         for (_, ok, n) in &row.per_task {
@@ -224,15 +221,12 @@ pub fn markdown(report: &BudgetReport) -> String {
             table::format_mm(row.median_error_mm)
         ));
     }
-    s.push_str("\nMedian final error (mm) per task and row:\n\n| imperfections |");
-    for t in &report.tasks {
-        s.push_str(&format!(" {t} |"));
-    }
-    s.push_str("\n|---|");
-    for _ in &report.tasks {
-        s.push_str("---|");
-    }
-    s.push('\n');
+    s.push_str("\nMedian final error (mm) per task and row:\n\n");
+    s.push_str(&table::task_table_header(
+        "imperfections",
+        &report.tasks,
+        &[],
+    ));
     for row in &report.rows {
         s.push_str(&format!("| {} |", row_label(&row.name)));
         for mm in &row.median_error_mm_per_task {

@@ -341,19 +341,27 @@ fn clock(s: f64) -> String {
     format!("{}:{:02}", s / 60, s % 60)
 }
 
+/// A Markdown table's header and rule: `first`, a column per task, then `extra` columns.
+pub(crate) fn task_table_header(first: &str, tasks: &[TaskFamily], extra: &[&str]) -> String {
+    let mut s = format!("| {first} |");
+    for t in tasks {
+        s.push_str(&format!(" {t} |"));
+    }
+    for e in extra {
+        s.push_str(&format!(" {e} |"));
+    }
+    s.push_str("\n|---|");
+    for _ in 0..tasks.len() + extra.len() {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    s
+}
+
 /// The table in the paper's layout (methods as rows, tasks as columns, successes/trials) and
 /// the failure breakdown, as Markdown.
 pub fn markdown(report: &EvalReport) -> String {
-    let mut s = String::new();
-    s.push_str("| method |");
-    for t in &report.tasks {
-        s.push_str(&format!(" {t} |"));
-    }
-    s.push_str(" total |\n|---|");
-    for _ in &report.tasks {
-        s.push_str("---|");
-    }
-    s.push_str("---|\n");
+    let mut s = task_table_header("method", &report.tasks, &["total"]);
     for &m in &report.methods {
         s.push_str(&format!("| {} |", m.paper_name()));
         let mut all = (0, 0);
@@ -370,15 +378,8 @@ pub fn markdown(report: &EvalReport) -> String {
         }
         s.push_str(&format!(" **{}** |\n", rate_with_interval(all.0, all.1)));
     }
-    s.push_str("\nMedian final error (mm) per cell — the judged contact or grasp centre to the target point:\n\n| method |");
-    for t in &report.tasks {
-        s.push_str(&format!(" {t} |"));
-    }
-    s.push_str("\n|---|");
-    for _ in &report.tasks {
-        s.push_str("---|");
-    }
-    s.push('\n');
+    s.push_str("\nMedian final error (mm) per cell — the judged contact or grasp centre to the target point:\n\n");
+    s.push_str(&task_table_header("method", &report.tasks, &[]));
     for &m in &report.methods {
         s.push_str(&format!("| {} |", m.paper_name()));
         for &t in &report.tasks {

@@ -319,8 +319,6 @@ impl PerceptionNode {
         }
     }
 
-    /// The clicked target in `frame`: a new tracker at its start point, or the running one
-    /// moved on. Nothing while there is nothing to start from (the servo holds).
     /// Where an odom point lies in the frame of `header`, through the camera pose at its
     /// capture; `None` without a robot state for it, behind the camera or off the image.
     fn pixel_in_frame(&self, point_odom: &Point3<f64>, header: &FrameHeader) -> Option<[f32; 2]> {
@@ -350,6 +348,9 @@ impl PerceptionNode {
         Some(px)
     }
 
+    /// The clicked target in `frame`: a new tracker at its start point (or where a runaway
+    /// re-seats it), or the running one moved on. Nothing while there is nothing to start
+    /// from (the servo holds).
     fn track(&mut self, goal: &TaskGoal, frame: &InpaintedFrame) -> Option<PixelTarget> {
         let h = frame.header;
         let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
@@ -398,7 +399,6 @@ impl PerceptionNode {
                 (u.target, u.inliers as u32, u.lost, u.occluded)
             }
         };
-
         let target = if lost || occluded {
             target
         } else {
@@ -807,7 +807,12 @@ mod tests {
         let Some(p) = node.on_frame(&f).expect("no detector") else {
             panic!("re-acquired")
         };
-        let Some([u, v]) = Pinhole::from_header(&f.header).project(&in_camera) else {
+        assert_at_projection(&p, &f, &in_camera);
+    }
+
+    /// The pixel target lies where `in_camera` (camera frame) projects in `f`.
+    fn assert_at_projection(p: &PixelTarget, f: &InpaintedFrame, in_camera: &Point3<f64>) {
+        let Some([u, v]) = Pinhole::from_header(&f.header).project(in_camera) else {
             panic!("in front of the camera")
         };
         assert!(
@@ -867,13 +872,7 @@ mod tests {
         let Some(p) = node.on_frame(&f).expect("no detector") else {
             panic!("tracked")
         };
-        let Some([u, v]) = Pinhole::from_header(&f.header).project(&first) else {
-            panic!("in front of the camera")
-        };
-        assert!(
-            (p.u - u).abs() < 1e-3 && (p.v - v).abs() < 1e-3,
-            "{p:?} vs ({u}, {v})"
-        );
+        assert_at_projection(&p, &f, &first);
         assert_eq!(p.status, TargetStatus::Valid.code());
         // The old track's estimates, still on their way, do not start it again.
         node.on_lifted(&estimate(
