@@ -9,6 +9,19 @@
 - yolo_wrong_input.onnx: a YOLO-layout model whose input is called `input` (not `images`).
 - yolo_wrong_output.onnx: input `images` [1, 3, 64, 64], output `output0` [1, 3, 16]
   (fewer than 4 + 1 channels).
+- migan_tiny.onnx: exactly the MI-GAN ONNX pipeline's signature (layout `migan`): inputs
+  `image` uint8 [1, 3, H, W] and `mask` uint8 [1, 1, H, W] (255 = known), output `result`
+  uint8 [1, 3, H, W], H and W dynamic. It keeps the known pixels and paints every hole in the
+  mean colour of the known ones, so a test can tell mask polarity, value range and which crop
+  the stage sent.
+- lama_tiny.onnx: the LaMa export's signature (layout `lama`): `image` float32
+  [1, 3, 512, 512] in [0, 1], `mask` float32 [1, 1, 512, 512] (1 = hole), output `output`
+  float32 [1, 3, 512, 512] in 0-255; the same mean-colour fill.
+- migan_wrong_mask.onnx: the MI-GAN signature with a float32 `mask` (refused at load, naming
+  the tensor).
+
+New models are written with IR version 10 and opset 17 (ONNX Runtime 1.31 refuses newer IR
+versions).
 
     python scripts/make_test_models.py   (needs the `onnx` and `numpy` packages)
 """
@@ -26,9 +39,9 @@ def const(name, array):
     return helper.make_node("Constant", [], [name], value=numpy_helper.from_array(array, name + "_value"))
 
 
-def save(graph, name):
+def save(graph, name, ir_version=8):
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="svm make_test_models")
-    model.ir_version = 8
+    model.ir_version = ir_version
     onnx.checker.check_model(model)
     onnx.save(model, os.path.join(OUT, name))
 
@@ -79,9 +92,69 @@ def yolo(name, input_name, out_channels):
     save(graph, name + ".onnx")
 
 
+def mean_fill(known, image):
+    """Nodes: `filled` = image where known (1.0) else the mean colour of the known pixels."""
+    return [
+        const("axes_hw", np.array([2, 3], np.int64)),
+        const("one", np.array(1.0, np.float32)),
+        helper.make_node("Mul", [image, known], ["known_image"]),
+        helper.make_node("ReduceSum", ["known_image", "axes_hw"], ["colour_sum"], keepdims=1),
+        helper.make_node("ReduceSum", [known, "axes_hw"], ["known_count"], keepdims=1),
+        helper.make_node("Max", ["known_count", "one"], ["known_count_1"]),
+        helper.make_node("Div", ["colour_sum", "known_count_1"], ["mean_colour"]),
+        helper.make_node("Sub", ["one", known], ["hole"]),
+        helper.make_node("Mul", ["mean_colour", "hole"], ["hole_fill"]),
+        helper.make_node("Add", ["known_image", "hole_fill"], ["filled"]),
+    ]
+
+
+def migan(name="migan_tiny", mask_type=TensorProto.UINT8):
+    nodes = [
+        helper.make_node("Cast", ["image"], ["image_f"], to=TensorProto.FLOAT),
+        helper.make_node("Cast", ["mask"], ["mask_f"], to=TensorProto.FLOAT),
+        const("full", np.array(255.0, np.float32)),
+        helper.make_node("Equal", ["mask_f", "full"], ["known_b"]),
+        helper.make_node("Cast", ["known_b"], ["known"], to=TensorProto.FLOAT),
+        *mean_fill("known", "image_f"),
+        helper.make_node("Round", ["filled"], ["rounded"]),
+        helper.make_node("Cast", ["rounded"], ["result"], to=TensorProto.UINT8),
+    ]
+    graph = helper.make_graph(
+        nodes, name,
+        [
+            helper.make_tensor_value_info("image", TensorProto.UINT8, [1, 3, "height", "width"]),
+            helper.make_tensor_value_info("mask", mask_type, [1, 1, "height", "width"]),
+        ],
+        [helper.make_tensor_value_info("result", TensorProto.UINT8, [1, 3, "height", "width"])],
+    )
+    save(graph, name + ".onnx", ir_version=10)
+
+
+def lama():
+    nodes = [
+        const("one_l", np.array(1.0, np.float32)),
+        helper.make_node("Sub", ["one_l", "mask"], ["known"]),
+        *mean_fill("known", "image"),
+        const("scale", np.array(255.0, np.float32)),
+        helper.make_node("Mul", ["filled", "scale"], ["output"]),
+    ]
+    graph = helper.make_graph(
+        nodes, "lama_tiny",
+        [
+            helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, 512, 512]),
+            helper.make_tensor_value_info("mask", TensorProto.FLOAT, [1, 1, 512, 512]),
+        ],
+        [helper.make_tensor_value_info("output", TensorProto.FLOAT, [1, 3, 512, 512])],
+    )
+    save(graph, "lama_tiny.onnx", ir_version=10)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     detic()
     yolo("yolo_wrong_input", "input", 6)
     yolo("yolo_wrong_output", "images", 3)
+    migan()
+    migan("migan_wrong_mask", TensorProto.FLOAT)
+    lama()
     print("wrote", sorted(os.listdir(OUT)))

@@ -94,7 +94,7 @@ pub struct DetectorBench {
 
 /// The joints that put the true grasp centre `standoff_m` in front of the target along its
 /// normal: Newton steps on arm, lift and base forward (numeric Jacobian).
-fn pregrasp(world: &World, start: &StretchJoints, standoff_m: f64) -> StretchJoints {
+pub(crate) fn pregrasp(world: &World, start: &StretchJoints, standoff_m: f64) -> StretchJoints {
     let goal = world.scene.target.point + world.scene.target.normal * standoff_m;
     let mut j = *start;
     let apply = |j: &StretchJoints, d: [f64; 3]| {
@@ -126,7 +126,7 @@ fn pregrasp(world: &World, start: &StretchJoints, standoff_m: f64) -> StretchJoi
     j
 }
 
-fn lerp(a: &StretchJoints, b: &StretchJoints, t: f64) -> StretchJoints {
+pub(crate) fn lerp(a: &StretchJoints, b: &StretchJoints, t: f64) -> StretchJoints {
     let l = |x: f64, y: f64| x + (y - x) * t;
     StretchJoints {
         base_x: l(a.base_x, b.base_x),
@@ -182,7 +182,7 @@ fn tile(
     img
 }
 
-fn sheet(tiles: &[image::RgbImage], columns: usize) -> image::RgbImage {
+pub(crate) fn sheet(tiles: &[image::RgbImage], columns: usize) -> image::RgbImage {
     let (tw, th) = (tiles[0].width(), tiles[0].height());
     let rows = tiles.len().div_ceil(columns) as u32;
     let mut out = image::RgbImage::new(tw * columns as u32, th * rows);
@@ -193,7 +193,7 @@ fn sheet(tiles: &[image::RgbImage], columns: usize) -> image::RgbImage {
     out
 }
 
-fn contains(bbox: [f32; 4], [u, v]: [f64; 2]) -> bool {
+pub(crate) fn contains(bbox: [f32; 4], [u, v]: [f64; 2]) -> bool {
     let b = bbox.map(f64::from);
     u >= b[0] && u <= b[2] && v >= b[1] && v <= b[3]
 }

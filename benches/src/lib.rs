@@ -7,9 +7,12 @@
 //! - [`pipeline`]: the running pipeline — per-stage time, capture → command latency, servo
 //!   jitter, drops, CPU.
 //! - [`detector`]: the shipped (or any) detector on raw, inpainted and robot-free views.
+//! - [`models`]: the inpainting backends (classical and learned) side by side on the same
+//!   views: PSNR against the gripper-free render, the detector's hit rate, time per frame.
 //! - [`swap`]: what a hot swap and a restart cost the running pipeline.
 
 pub mod detector;
+pub mod models;
 pub mod pipeline;
 pub mod plots;
 pub mod render;

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use shm_types::TaskFamily;
-use svm_bench::{detector, pipeline, plots, render, swap, transport};
+use svm_bench::{detector, models, pipeline, plots, render, swap, transport};
 
 #[derive(Parser)]
 #[command(name = "svm bench", about = "Benchmarks that print numbers and ratios")]
@@ -83,6 +83,35 @@ enum Bench {
         #[arg(long)]
         scenes: Option<PathBuf>,
         /// Write detector.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The inpainting backends side by side on the same approach views — none, reproject,
+    /// onnx (the learned model) and reproject+onnx: PSNR against the gripper-free render, the
+    /// detector's hit rate on each output, time per frame.
+    Models {
+        /// Inpainter file of the onnx backends; default: the shipped config/inpainters/sim.toml.
+        #[arg(long)]
+        inpainter: Option<PathBuf>,
+        /// Detector file; default: the shipped config/detectors/sim.toml.
+        #[arg(long)]
+        detector: Option<PathBuf>,
+        /// Comma-separated families, or `all`.
+        #[arg(long, default_value = "all")]
+        tasks: String,
+        /// First seed (fresh scenes: the inpainter trained on seeds from 2 000 000).
+        #[arg(long, default_value_t = 300)]
+        seed: u64,
+        /// Approaches (scenes) per task.
+        #[arg(long, default_value_t = 5)]
+        episodes: u64,
+        /// Views per approach.
+        #[arg(long, default_value_t = 12)]
+        views: usize,
+        /// Scene-distribution spec (TOML).
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// Write models.json and inpaint_<task>.png here.
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -166,6 +195,48 @@ fn run(bench: Bench) -> Result<()> {
                 std::fs::create_dir_all(&dir)
                     .with_context(|| format!("create {}", dir.display()))?;
                 let path = dir.join("detector.json");
+                std::fs::write(&path, serde_json::to_string_pretty(&result)?)
+                    .with_context(|| format!("write {}", path.display()))?;
+                println!("wrote {}", path.display());
+            }
+            Ok(())
+        }
+        Bench::Models {
+            inpainter,
+            detector: detector_file,
+            tasks,
+            seed,
+            episodes,
+            views,
+            scenes,
+            out,
+        } => {
+            let inpainter =
+                inpainter.unwrap_or_else(|| svm_paths::shipped("config/inpainters/sim.toml"));
+            let detector_file =
+                detector_file.unwrap_or_else(|| svm_paths::shipped("config/detectors/sim.toml"));
+            let tasks = if tasks == "all" {
+                TaskFamily::ALL.to_vec()
+            } else {
+                tasks
+                    .split(',')
+                    .map(|t| t.trim().parse::<TaskFamily>())
+                    .collect::<Result<Vec<_>, _>>()?
+            };
+            let result = models::run(&models::ModelsBenchOptions {
+                inpainter: &inpainter,
+                detector: &detector_file,
+                tasks,
+                seeds: seed..seed + episodes,
+                views,
+                scenes: scenes.as_deref(),
+                pictures: out.as_deref(),
+            })?;
+            print!("{}", models::markdown(&result));
+            if let Some(dir) = out {
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("create {}", dir.display()))?;
+                let path = dir.join("models.json");
                 std::fs::write(&path, serde_json::to_string_pretty(&result)?)
                     .with_context(|| format!("write {}", path.display()))?;
                 println!("wrote {}", path.display());

@@ -301,6 +301,7 @@ pub fn measure(
     while aggregate.seconds() < seconds {
         let options = svm_eval::EpisodeOptions {
             config: config.to_path_buf(),
+            backends: Vec::new(),
             scenes: None,
             task: family,
             seed: next_seed,

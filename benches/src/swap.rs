@@ -57,6 +57,7 @@ pub fn run(config: &Path, task: TaskFamily, seed: u64) -> Result<Vec<SwapRow>> {
         let parsed: Fault = fault.parse().map_err(|e: String| anyhow::anyhow!(e))?;
         let options = EpisodeOptions {
             config: config.to_path_buf(),
+            backends: Vec::new(),
             scenes: None,
             task,
             seed,

@@ -102,6 +102,43 @@ fn bench_detector_writes_hit_rates() {
 }
 
 #[test]
+fn bench_models_compares_the_inpainters_on_the_same_views() {
+    let dir = temp_dir("bench-models");
+    let out = bench(&[
+        "models",
+        "--tasks",
+        "knob-cabinet,light-button",
+        "--episodes",
+        "1",
+        "--views",
+        "4",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("| reproject+onnx | 8 |"), "{stdout}");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("models.json")).expect("models.json"),
+    )
+    .expect("json");
+    let rows = json["backends"].as_array().expect("backends");
+    let names: Vec<&str> = rows.iter().filter_map(|r| r["backend"].as_str()).collect();
+    assert_eq!(names, ["none", "reproject", "onnx", "reproject+onnx"]);
+    let psnr = |k: usize| rows[k]["psnr_mask_db"].as_f64().expect("psnr");
+    // Painting the gripper out brings the masked pixels nearer the gripper-free render than
+    // the gripper itself is, whichever backend paints.
+    for k in 1..4 {
+        assert!(psnr(k) > psnr(0), "{json}");
+    }
+    // Only the knob family has a detector label: 4 views judged per backend.
+    assert_eq!(rows[2]["detector_views"], 4, "{json}");
+    assert!(rows[2]["ms_p50"].as_f64().is_some_and(|v| v > 0.0));
+    assert!(dir.join("inpaint_light-button.png").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn bench_pipeline_writes_well_formed_results() {
     let dir = std::env::temp_dir().join(format!("svm-it-bench-{}", std::process::id()));
     let output = Command::new(env!("CARGO_BIN_EXE_svm-bench"))

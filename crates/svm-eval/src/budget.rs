@@ -147,6 +147,7 @@ pub fn run(opts: &BudgetOptions) -> Result<BudgetReport> {
         let scenes = write_spec(&row_spec, &row_dir.join("scenes.toml"))?;
         let report = table::run(&EvalOptions {
             config: opts.config.clone(),
+            backends: Vec::new(),
             scenes: Some(scenes.clone()),
             tasks: opts.tasks.clone(),
             methods: vec![opts.method],

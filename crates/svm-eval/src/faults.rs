@@ -63,20 +63,15 @@ impl std::str::FromStr for Fault {
             "hang" => (rest.to_string(), FaultAction::Hang),
             "mark" => (rest.to_string(), FaultAction::Mark),
             "swap" => {
-                let (stage, target) = rest.split_once('=').ok_or_else(usage)?;
-                let mut parts = target.split(',');
-                let backend = parts.next().unwrap_or_default().to_string();
-                let settings = parts
-                    .map(|kv| {
-                        kv.split_once('=')
-                            .map(|(k, v)| (k.to_string(), v.to_string()))
-                            .ok_or_else(usage)
-                    })
-                    .collect::<Result<Vec<_>, _>>()?;
-                if backend.is_empty() {
-                    return Err(usage());
-                }
-                (stage.to_string(), FaultAction::Swap { backend, settings })
+                let choice: svm_supervisor::BackendChoice =
+                    rest.parse().map_err(|e| format!("fault `{text}`: {e}"))?;
+                (
+                    choice.stage,
+                    FaultAction::Swap {
+                        backend: choice.backend,
+                        settings: choice.settings,
+                    },
+                )
             }
             _ => return Err(usage()),
         };

@@ -18,5 +18,5 @@ pub mod table;
 pub mod telemetry;
 
 pub use faults::{Fault, FaultAction, FaultRecord, SafetyReport};
-pub use result::{DetectorHits, EpisodeResult, Method, PhaseMark, PixelErrors};
+pub use result::{DetectorHits, EpisodeResult, InpaintedCounts, Method, PhaseMark, PixelErrors};
 pub use runner::{run_episode, EpisodeOptions, EpisodeRunner, RunnerOptions};

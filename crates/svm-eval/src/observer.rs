@@ -178,6 +178,7 @@ pub struct EpisodeObserver<'a> {
     fresh_pixel: Option<PixelTarget>,
     detector_hits: Option<DetectorHits>,
     frames_seen: u64,
+    inpainted_frames: crate::result::InpaintedCounts,
     click: [f64; 2],
     started: Instant,
     done_at: Option<Instant>,
@@ -245,6 +246,7 @@ impl<'a> EpisodeObserver<'a> {
             fresh_pixel: None,
             detector_hits: opts.task.semantic().then(DetectorHits::default),
             frames_seen: 0,
+            inpainted_frames: crate::result::InpaintedCounts::default(),
             click: [f64::NAN; 2],
             started: Instant::now(),
             done_at: None,
@@ -357,6 +359,12 @@ impl<'a> EpisodeObserver<'a> {
             return;
         }
         self.scene.inpainter_caught_up = true;
+        let counts = &mut self.inpainted_frames;
+        match f.inpainted {
+            0 => counts.passthrough += 1,
+            1 => counts.fill += 1,
+            _ => counts.model += 1,
+        }
         let n = f.header.pixels();
         self.sheet.latest_inpainted = Some((f.rgb[..3 * n].to_vec(), f.mask[..n].to_vec()));
     }
@@ -656,6 +664,7 @@ impl<'a> EpisodeObserver<'a> {
             click_px: self.click,
             picture,
             frames_seen: self.frames_seen,
+            inpainted_frames: self.inpainted_frames,
             detector: self.detector_hits,
             pixel_error: PixelErrors::of(&self.pixel_errors),
             lifted_error_at_primitive_m: self.lifted_error_at_primitive,
@@ -891,6 +900,7 @@ mod tests {
     fn options() -> EpisodeOptions {
         EpisodeOptions {
             config: svm_supervisor::default_config(),
+            backends: Vec::new(),
             scenes: None,
             task: TaskFamily::LightButton,
             seed: 3,

@@ -151,6 +151,17 @@ pub struct PhaseMark {
     pub t_s: f64,
 }
 
+/// How the inpainter's frames of an episode were painted (`InpaintedFrame::inpainted`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct InpaintedCounts {
+    /// Passed through (no inpainting, or no camera pose at capture).
+    pub passthrough: u64,
+    /// Painted; what no earlier frame saw by the edge-inwards fill.
+    pub fill: u64,
+    /// Painted; what no earlier frame saw (or the whole mask) by an inpainting model.
+    pub model: u64,
+}
+
 /// The result printed by `svm run`.
 #[derive(Clone, Debug, Serialize)]
 pub struct EpisodeResult {
@@ -180,6 +191,8 @@ pub struct EpisodeResult {
     pub picture: PathBuf,
     /// Camera frames seen from the start of the episode.
     pub frames_seen: u64,
+    /// The inpainter's frames of the episode by how they were painted.
+    pub inpainted_frames: InpaintedCounts,
     /// Semantic tasks: the detector's outputs during the episode.
     pub detector: Option<DetectorHits>,
     /// The pixel target against the true target (none when no valid one arrived).

@@ -22,6 +22,8 @@ use crate::result::{EpisodeResult, Method};
 pub struct EpisodeOptions {
     /// The pipeline config.
     pub config: PathBuf,
+    /// Stages run on other backends than the config says (`--backend`).
+    pub backends: Vec<svm_supervisor::BackendChoice>,
     /// The scene-distribution spec (`None`: the shipped one).
     pub scenes: Option<PathBuf>,
     /// The task family.
@@ -49,6 +51,7 @@ pub struct EpisodeOptions {
 pub fn run_episode(opts: &EpisodeOptions) -> Result<EpisodeResult> {
     let mut runner = EpisodeRunner::start(&RunnerOptions {
         config: opts.config.clone(),
+        backends: opts.backends.clone(),
         scenes: opts.scenes.clone(),
         task: opts.task,
         seed: opts.seed,
@@ -62,6 +65,8 @@ pub fn run_episode(opts: &EpisodeOptions) -> Result<EpisodeResult> {
 pub struct RunnerOptions {
     /// The pipeline config.
     pub config: PathBuf,
+    /// Stages run on other backends than the config says.
+    pub backends: Vec<svm_supervisor::BackendChoice>,
     /// The scene-distribution spec (`None`: the shipped one).
     pub scenes: Option<PathBuf>,
     /// The scene the robot process starts in (the first episode needs no reset then).
@@ -106,7 +111,12 @@ impl EpisodeRunner {
     /// Starts the pipeline (under a private prefix and domain) and waits until every stage
     /// runs.
     pub fn start(options: &RunnerOptions) -> Result<Self> {
-        let config = PipelineConfig::load(&options.config)?;
+        let mut config = PipelineConfig::load(&options.config)?;
+        for choice in &options.backends {
+            config
+                .choose_backend(choice)
+                .map_err(|e| anyhow::anyhow!("--backend {choice}: {e}"))?;
+        }
         let spec = SceneSpec::load_or_default(options.scenes.as_deref())?;
         let (kinematics, gripper) = svm_sim::shipped_robot()?;
         // A private prefix and domain per runner: runs never see each other, and cleaning up

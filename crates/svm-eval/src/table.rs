@@ -17,6 +17,8 @@ use crate::runner::{EpisodeOptions, EpisodeRunner, RunnerOptions};
 pub struct EvalOptions {
     /// The pipeline config.
     pub config: PathBuf,
+    /// Stages run on other backends than the config says (`--backend`).
+    pub backends: Vec<svm_supervisor::BackendChoice>,
     /// The scene-distribution spec (`None`: the shipped one).
     pub scenes: Option<PathBuf>,
     /// The task families (Table I's columns).
@@ -152,6 +154,8 @@ pub struct EvalEntry {
     pub detector: Option<DetectorHits>,
     /// The pixel target against the true target's projection (px).
     pub pixel_error: Option<PixelErrors>,
+    /// The inpainter's frames by how they were painted.
+    pub inpainted_frames: crate::result::InpaintedCounts,
     /// The lifted point the primitive began with, minus the true target (m, camera frame).
     pub lifted_error_at_primitive_m: Option<[f64; 3]>,
     /// The true tool point against the target (region u, v, normal; m) when the primitive
@@ -184,6 +188,7 @@ impl EvalEntry {
             wall_s,
             detector: r.detector,
             pixel_error: r.pixel_error,
+            inpainted_frames: r.inpainted_frames,
             lifted_error_at_primitive_m: r.lifted_error_at_primitive_m,
             tool_offset_at_primitive_m: r.tool_offset_at_primitive_m,
             picture: (!r.success).then(|| r.picture.clone()),
@@ -205,6 +210,8 @@ pub struct EvalReport {
     pub first_seed: u64,
     /// The scene-distribution spec (`None`: the shipped one).
     pub scenes: Option<PathBuf>,
+    /// Stages run on other backends than the config says (`--backend`).
+    pub backends: Vec<String>,
     /// Wall-clock seconds of the whole evaluation.
     pub wall_s: f64,
     /// Simulated seconds per wall-clock second: 1, the robot and camera processes step in real
@@ -235,6 +242,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
     // One pipeline for every episode: the simulator resets the scene in between.
     let mut runner = EpisodeRunner::start(&RunnerOptions {
         config: opts.config.clone(),
+        backends: opts.backends.clone(),
         scenes: opts.scenes.clone(),
         task: first_task,
         seed: opts.seed,
@@ -250,6 +258,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
                 let result = runner
                     .run(&EpisodeOptions {
                         config: opts.config.clone(),
+                        backends: opts.backends.clone(),
                         scenes: opts.scenes.clone(),
                         task,
                         seed,
@@ -296,6 +305,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
         episodes_per_cell: opts.episodes,
         first_seed: opts.seed,
         scenes: opts.scenes.clone(),
+        backends: opts.backends.iter().map(ToString::to_string).collect(),
         wall_s,
         speed: 1.0,
         mean_episode_s,
@@ -361,7 +371,15 @@ pub(crate) fn task_table_header(first: &str, tasks: &[TaskFamily], extra: &[&str
 /// The table in the paper's layout (methods as rows, tasks as columns, successes/trials) and
 /// the failure breakdown, as Markdown.
 pub fn markdown(report: &EvalReport) -> String {
-    let mut s = task_table_header("method", &report.tasks, &["total"]);
+    let mut s = if report.backends.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "Stages on other backends than the config's: {}.\n\n",
+            report.backends.join(", ")
+        )
+    };
+    s.push_str(&task_table_header("method", &report.tasks, &["total"]));
     for &m in &report.methods {
         s.push_str(&format!("| {} |", m.paper_name()));
         let mut all = (0, 0);
@@ -512,6 +530,7 @@ mod tests {
                 start_label_margin_px: margin,
             }),
             pixel_error: None,
+            inpainted_frames: Default::default(),
             lifted_error_at_primitive_m: None,
             tool_offset_at_primitive_m: None,
             picture: None,

@@ -13,10 +13,16 @@ use svm_supervisor::{StageLogs, SupervisorEvent};
 
 /// One book-push episode (a clicked target) with `fault` injected 1 s into the servo phase.
 fn episode_with(fault: &str) -> EpisodeResult {
-    let fault: Fault = fault.parse().expect("fault");
+    episode_with_faults(&[fault])
+}
+
+/// One book-push episode with `faults` injected during the servo phase.
+fn episode_with_faults(faults: &[&str]) -> EpisodeResult {
+    let faults: Vec<Fault> = faults.iter().map(|f| f.parse().expect("fault")).collect();
     let out = std::env::temp_dir().join(format!("svm-faults-{}", std::process::id()));
     let options = EpisodeOptions {
         config: config_path(),
+        backends: Vec::new(),
         scenes: None,
         task: TaskFamily::BookPush,
         seed: 2,
@@ -24,7 +30,7 @@ fn episode_with(fault: &str) -> EpisodeResult {
         out: out.clone(),
         timeout_s: 60.0,
         log_stages: StageLogs::Quiet,
-        faults: vec![fault],
+        faults,
         record: None,
         telemetry: false,
     };
@@ -131,6 +137,33 @@ fn a_hot_swap_mid_servo_hands_over_with_one_publisher_and_the_episode_finishes()
     // The control loop does not wait for perception: no command gap near a stall (the
     // per-period accounting is `svm bench swap`'s, on a quiet machine).
     assert!(result.faults[0].command_gap_ms < 100.0, "{summary}");
+    assert_eq!(result.safety.moving_on_stale_target, 0, "{summary}");
+    assert_ran_to_the_end_on_the_target(&result, &summary);
+}
+
+#[test]
+fn the_inpainter_swaps_to_the_learned_model_and_back_mid_servo() {
+    // The shipped config's inpainter file (models/sim-inpainter, the learned model).
+    let result = episode_with_faults(&[
+        "swap:inpainter=reproject+onnx@0.5",
+        "swap:inpainter=reproject@2.5",
+    ]);
+    let summary = serde_json::to_string_pretty(&result).unwrap_or_default();
+    for (from, to) in [
+        ("reproject", "reproject+onnx"),
+        ("reproject+onnx", "reproject"),
+    ] {
+        let swapped = result.supervision.iter().any(|e| {
+            matches!(e, SupervisorEvent::Swapped { stage, from: f, to: t, .. }
+                if stage == "inpainter" && f == from && t == to)
+        });
+        assert!(swapped, "no swap {from} → {to}: {summary}");
+    }
+    // Frames painted both ways reached the evaluator: the model ran in the pipeline.
+    let counts = result.inpainted_frames;
+    assert!(counts.model > 0 && counts.fill > 0, "{summary}");
+    assert!(result.faults[0].command_gap_ms < 100.0, "{summary}");
+    assert!(result.faults[1].command_gap_ms < 100.0, "{summary}");
     assert_eq!(result.safety.moving_on_stale_target, 0, "{summary}");
     assert_ran_to_the_end_on_the_target(&result, &summary);
 }

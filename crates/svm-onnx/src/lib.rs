@@ -10,6 +10,8 @@
 //! - [`check_signature`]: the model's inputs and outputs against the names, element types and
 //!   shapes a stage expects, so a wrong export is refused when the stage starts, naming the
 //!   tensor.
+//! - [`RuntimeSection`]: the `[runtime]` table every model file (detector, inpainter) shares,
+//!   and [`output_tensor`]: one named output of a run, typed, or an error naming it.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -238,6 +240,55 @@ fn register_provider(
             feature: "tensorrt",
         }),
     }
+}
+
+/// `[runtime]` of a model file (`config/detectors/*.toml`, `config/inpainters/*.toml`).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeSection {
+    /// libonnxruntime.so, relative to the model file; empty: `ORT_DYLIB_PATH`, then `.ort/lib`
+    /// of the workspace.
+    pub library: String,
+    /// `cpu`, `cuda` or `tensorrt`.
+    pub provider: String,
+    /// ONNX Runtime's intra-op threads (1: six processes share the cores).
+    pub intra_threads: usize,
+}
+
+impl Default for RuntimeSection {
+    fn default() -> Self {
+        Self {
+            library: String::new(),
+            provider: "cpu".into(),
+            intra_threads: 1,
+        }
+    }
+}
+
+impl RuntimeSection {
+    /// The runtime this section asks for, its library relative to `file` (the model file it
+    /// is part of); the error is the `provider` key's.
+    pub fn config(&self, file: &Path) -> Result<RuntimeConfig, String> {
+        let base = file.parent().unwrap_or(Path::new("."));
+        Ok(RuntimeConfig {
+            library: (!self.library.is_empty()).then(|| base.join(&self.library)),
+            provider: self.provider.parse()?,
+            intra_threads: self.intra_threads,
+        })
+    }
+}
+
+/// The output `name` of a run as a typed slice with its shape, borrowed from the outputs; the
+/// error says what is wrong with that tensor.
+pub fn output_tensor<'o, T: ort::value::PrimitiveTensorElementType>(
+    outputs: &'o ort::session::SessionOutputs<'_>,
+    name: &str,
+) -> Result<(&'o [i64], &'o [T]), String> {
+    let value = outputs
+        .get(name)
+        .ok_or_else(|| "missing from the outputs".to_string())?;
+    let (shape, data) = value.try_extract_tensor::<T>().map_err(|e| e.to_string())?;
+    Ok((&shape[..], data))
 }
 
 /// One dimension of an expected tensor.

@@ -137,7 +137,7 @@ pub fn visible_boxes(
 }
 
 /// A viewpoint around the scene's start pose: turned, raised, closer or farther, wrist tilted.
-fn sample_view(
+pub fn sample_view(
     start: &StretchJoints,
     kinematics: &StretchKinematics,
     rng: &mut ChaCha8Rng,

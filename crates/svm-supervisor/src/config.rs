@@ -225,6 +225,61 @@ impl StageSection {
     }
 }
 
+/// A stage run on another backend than its config says: `STAGE=BACKEND[,key=value…]`
+/// (`svm run --backend`, `svm eval --backend`, and the `swap:` fault), the settings as
+/// [`StageSection::apply_settings`] takes them.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BackendChoice {
+    /// The stage.
+    pub stage: String,
+    /// Its backend.
+    pub backend: String,
+    /// `key=value` settings.
+    pub settings: Vec<(String, String)>,
+}
+
+impl std::str::FromStr for BackendChoice {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        let usage = || format!("`{text}`: expected STAGE=BACKEND[,key=value…]");
+        let (stage, target) = text.split_once('=').ok_or_else(usage)?;
+        let mut parts = target.split(',');
+        let backend = parts.next().unwrap_or_default().trim().to_string();
+        let settings = parts
+            .map(|kv| {
+                kv.split_once('=')
+                    .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+                    .ok_or_else(usage)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        if backend.is_empty() {
+            return Err(usage());
+        }
+        let stage = stage.trim();
+        if !STAGES.contains(&stage) {
+            return Err(format!(
+                "`{text}`: unknown stage `{stage}`; stages: {}",
+                STAGES.join(", ")
+            ));
+        }
+        Ok(Self {
+            stage: stage.to_string(),
+            backend,
+            settings,
+        })
+    }
+}
+
+impl std::fmt::Display for BackendChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}={}", self.stage, self.backend)?;
+        for (k, v) in &self.settings {
+            write!(f, ",{k}={v}")?;
+        }
+        Ok(())
+    }
+}
+
 /// A pipeline config file.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -298,6 +353,20 @@ impl PipelineConfig {
             iceoryx2_config: self.pipeline.iceoryx2_config.clone(),
             start: svm_stage::StartMode::Active,
         }
+    }
+
+    /// Runs `choice.stage` on `choice.backend` with its settings; an error when the config has
+    /// no such stage.
+    pub fn choose_backend(&mut self, choice: &BackendChoice) -> Result<(), String> {
+        let Some(stage) = self.stages.iter_mut().find(|s| s.name == choice.stage) else {
+            return Err(format!(
+                "the pipeline config has no stage `{}`",
+                choice.stage
+            ));
+        };
+        stage.backend = choice.backend.clone();
+        stage.apply_settings(&choice.settings);
+        Ok(())
     }
 
     /// The supervision of stage `index`: defaults, then `[supervision]`, then the stage's own.
@@ -425,6 +494,42 @@ mod tests {
             ]
         );
         assert_eq!(s.files["detector"], PathBuf::from("b.toml"));
+    }
+
+    #[test]
+    fn a_backend_choice_names_stage_backend_and_settings_and_applies_them() {
+        let choice: BackendChoice = "inpainter=reproject+onnx,model=m.toml,history=5"
+            .parse()
+            .expect("parses");
+        assert_eq!(choice.stage, "inpainter");
+        assert_eq!(choice.backend, "reproject+onnx");
+        assert_eq!(
+            choice.settings,
+            [
+                ("model".to_string(), "m.toml".to_string()),
+                ("history".to_string(), "5".to_string())
+            ]
+        );
+        assert_eq!(
+            choice.to_string(),
+            "inpainter=reproject+onnx,model=m.toml,history=5"
+        );
+        let msg = "painter=onnx".parse::<BackendChoice>().unwrap_err();
+        assert!(msg.contains("unknown stage `painter`"), "{msg}");
+        assert!("inpainter=".parse::<BackendChoice>().is_err());
+        assert!("inpainter=onnx,model".parse::<BackendChoice>().is_err());
+        let mut config = PipelineConfig::load(&crate::default_config()).expect("shipped config");
+        config.choose_backend(&choice).expect("has an inpainter");
+        let inpainter = config
+            .stages
+            .iter()
+            .find(|s| s.name == "inpainter")
+            .expect("inpainter");
+        assert_eq!(inpainter.backend, "reproject+onnx");
+        assert_eq!(inpainter.files["model"], PathBuf::from("m.toml"));
+        assert!(inpainter.args.windows(2).any(|w| w == ["--history", "5"]));
+        config.stages.retain(|s| s.name != "inpainter");
+        assert!(config.choose_backend(&choice).is_err(), "no such stage");
     }
 
     #[test]

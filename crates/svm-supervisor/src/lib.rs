@@ -14,8 +14,8 @@ mod supervisor;
 use std::path::{Path, PathBuf};
 
 pub use config::{
-    Endpoint, ExtraArgs, PipelineConfig, PipelineError, RestartPolicy, StageSection, Supervision,
-    STAGES, SWAPPABLE,
+    BackendChoice, Endpoint, ExtraArgs, PipelineConfig, PipelineError, RestartPolicy, StageSection,
+    Supervision, STAGES, SWAPPABLE,
 };
 pub use domain::PrivateDomain;
 pub use supervisor::{Pipeline, StageLogs, StageReport, SupervisorEvent};

@@ -1,7 +1,10 @@
 //! The inpainter stage's library: the coarse, hand-made gripper mask (as in the paper, never
-//! simulator truth) and the inpainting backends.
+//! simulator truth) and the inpainting backends: reprojection from earlier frames
+//! ([`reproject`]) and an ONNX inpainting model ([`learned`]), alone or over what
+//! reprojection could not see.
 
 pub mod fingers;
+pub mod learned;
 pub mod mask;
 pub mod node;
 pub mod reproject;

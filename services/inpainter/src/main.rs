@@ -1,5 +1,9 @@
 //! `svm-inpainter`: the inpainter stage. Backends: `passthrough` (the frame unchanged, with
-//! the coarse gripper mask attached) and `reproject` (the mask painted from earlier frames).
+//! the coarse gripper mask attached), `reproject` (the mask painted from earlier frames),
+//! `onnx` (painted by the inpainting model of `--model FILE`) and `reproject+onnx` (earlier
+//! frames first, the model where none saw).
+
+use std::path::PathBuf;
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Parser;
@@ -7,16 +11,21 @@ use shm_types::MAX_INPAINT_SOURCES;
 use svm_inpainter::fingers::{
     FingerModel, FingerObserver, FitParams, PushToolModel, RodFitParams, RodShape,
 };
-use svm_inpainter::node::{InpainterBackend, InpainterNode, InpainterStage};
+use svm_inpainter::learned::OnnxInpainter;
+use svm_inpainter::node::{InpainterBackend, InpainterNode, InpainterStage, Painter};
 use svm_kinematics::StretchKinematics;
 use svm_stage::{Stage, StageArgs};
 
 #[derive(Parser)]
 #[command(name = "svm-inpainter", about = "SVM inpainter stage")]
 struct Args {
-    /// Backend: `passthrough` or `reproject`.
+    /// Backend: `passthrough`, `reproject`, `onnx` or `reproject+onnx`.
     #[arg(long, default_value = "reproject")]
     backend: String,
+    /// Inpainter file (TOML: model, layout, tensors, input size; `config/inpainters/`), needed
+    /// by `onnx` and `reproject+onnx`; the other backends do not load it.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Frames kept for `reproject` (the paper: 10).
     #[arg(long, default_value_t = 10)]
     history: usize,
@@ -41,6 +50,17 @@ fn run(args: Args) -> Result<()> {
             args.history
         );
     }
+    let painter = match (backend, &args.model) {
+        (InpainterBackend::Passthrough, _) => Painter::Passthrough,
+        (InpainterBackend::Reproject, _) => Painter::Reproject,
+        (_, None) => bail!("backend {} needs --model FILE", args.backend),
+        (InpainterBackend::Onnx, Some(path)) => {
+            Painter::Model(Box::new(OnnxInpainter::load(path)?))
+        }
+        (InpainterBackend::ReprojectOnnx, Some(path)) => {
+            Painter::ReprojectThenModel(Box::new(OnnxInpainter::load(path)?))
+        }
+    };
     let kinematics = StretchKinematics::load_default()?;
     let fingers = FingerObserver::new(
         FingerModel::load(&kinematics, FINGER_SPACING_M)?,
@@ -50,7 +70,7 @@ fn run(args: Args) -> Result<()> {
         PushToolModel::rod(&kinematics, RodShape::SHIPPED, ROD_SPACING_M),
         RodFitParams::default(),
     );
-    let node = InpainterNode::new(backend, args.history, kinematics, fingers);
+    let node = InpainterNode::new(painter, args.history, kinematics, fingers);
     let mut stage =
         Stage::start(args.stage.config("inpainter", &args.backend)).context("inpainter stage")?;
     let (mut inpainter, wakes) = InpainterStage::open(&stage, node)?;

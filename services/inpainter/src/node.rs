@@ -12,17 +12,32 @@ use svm_stage::{Handled, Input, Never, Output, Stage, StageError, Wakes};
 use svm_state::StateHistory;
 
 use crate::fingers::FingerObserver;
+use crate::learned::OnnxInpainter;
 use crate::mask::{GripperMask, MaskConfig};
-use crate::reproject::{KeptFrame, Reprojector};
+use crate::reproject::{fill_holes, KeptFrame, Reprojector};
 use crate::GoalWatch;
 
-/// How the masked pixels are filled.
+/// How the masked pixels are filled (the stage's `--backend`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InpainterBackend {
     /// Not at all: the frame passes through with its mask attached.
     Passthrough,
     /// From the recent frames, warped by depth and kinematics; then an edge-inwards fill.
     Reproject,
+    /// By an inpainting model (`--model FILE`) over the whole mask; no frame history.
+    Onnx,
+    /// From the recent frames, then the model over what none of them saw.
+    ReprojectOnnx,
+}
+
+impl InpainterBackend {
+    /// Every backend, as `--backend` spells it.
+    pub const NAMES: [&'static str; 4] = ["passthrough", "reproject", "onnx", "reproject+onnx"];
+
+    /// Whether the backend runs an inpainting model.
+    pub fn needs_model(self) -> bool {
+        matches!(self, Self::Onnx | Self::ReprojectOnnx)
+    }
 }
 
 impl std::str::FromStr for InpainterBackend {
@@ -31,16 +46,49 @@ impl std::str::FromStr for InpainterBackend {
         match s {
             "passthrough" => Ok(Self::Passthrough),
             "reproject" => Ok(Self::Reproject),
+            "onnx" => Ok(Self::Onnx),
+            "reproject+onnx" => Ok(Self::ReprojectOnnx),
             other => Err(format!(
-                "unknown inpainter backend `{other}`; available: passthrough, reproject"
+                "unknown inpainter backend `{other}`; available: {}",
+                Self::NAMES.join(", ")
             )),
         }
     }
 }
 
+/// A backend with the model it runs, where it runs one.
+pub enum Painter {
+    /// [`InpainterBackend::Passthrough`].
+    Passthrough,
+    /// [`InpainterBackend::Reproject`].
+    Reproject,
+    /// [`InpainterBackend::Onnx`].
+    Model(Box<OnnxInpainter>),
+    /// [`InpainterBackend::ReprojectOnnx`].
+    ReprojectThenModel(Box<OnnxInpainter>),
+}
+
+impl Painter {
+    /// Which backend this is.
+    pub fn backend(&self) -> InpainterBackend {
+        match self {
+            Painter::Passthrough => InpainterBackend::Passthrough,
+            Painter::Reproject => InpainterBackend::Reproject,
+            Painter::Model(_) => InpainterBackend::Onnx,
+            Painter::ReprojectThenModel(_) => InpainterBackend::ReprojectOnnx,
+        }
+    }
+}
+
+/// Why a model run failed and the frame kept the edge-inwards fill: logged for the first
+/// failure and then every this many.
+const MODEL_FAILURE_LOG_EVERY: u64 = 100;
+
 /// The inpainter's state between frames.
 pub struct InpainterNode {
-    backend: InpainterBackend,
+    painter: Painter,
+    /// Model runs that failed (the frame kept the edge-inwards fill).
+    model_failures: u64,
     kinematics: StretchKinematics,
     reprojector: Reprojector,
     history: StateHistory,
@@ -57,13 +105,14 @@ pub struct InpainterNode {
 impl InpainterNode {
     /// An inpainter keeping `history` frames (the paper: 10).
     pub fn new(
-        backend: InpainterBackend,
+        painter: Painter,
         history: usize,
         kinematics: StretchKinematics,
         fingers: FingerObserver,
     ) -> Self {
         Self {
-            backend,
+            painter,
+            model_failures: 0,
             kinematics,
             reprojector: Reprojector::new(history),
             history: StateHistory::new(300),
@@ -96,7 +145,7 @@ impl InpainterNode {
 
     /// Whether frames are painted now (the backend, and the goal's no-inpaint flag).
     pub fn painting(&self) -> bool {
-        self.backend == InpainterBackend::Reproject && self.goal_watch.inpaint()
+        !matches!(self.painter, Painter::Passthrough) && self.goal_watch.inpaint()
     }
 
     /// Writes `frame` into `out` (a zeroed, loaned sample) with the gripper mask, painted
@@ -126,7 +175,11 @@ impl InpainterNode {
             .at(h.capture_ns)
             .map_or(self.gripper, |joints| joints.gripper);
         let mask = masks.for_gripper(gripper);
-        let kept = if self.painting() {
+        let reprojecting = matches!(
+            self.painter,
+            Painter::Reproject | Painter::ReprojectThenModel(_)
+        );
+        let kept = if self.painting() && reprojecting {
             match self
                 .history
                 .odom_from_camera_at(&self.kinematics, h.capture_ns)
@@ -166,6 +219,34 @@ impl InpainterNode {
             out.source_count = sources.len().min(MAX_INPAINT_SOURCES) as u32;
             for (slot, seq) in out.source_sequences.iter_mut().zip(&sources) {
                 *slot = *seq;
+            }
+            if let Painter::ReprojectThenModel(model) = &mut self.painter {
+                let unseen = self.reprojector.unseen();
+                if report.by_fallback > 0 && unseen.len() == n {
+                    let (w, hh) = (h.width as usize, h.height as usize);
+                    match model.inpaint(&mut out.rgb[..3 * n], unseen, w, hh) {
+                        Ok(_) => out.inpainted = 2,
+                        Err(e) => log_model_failure(&mut self.model_failures, &e),
+                    }
+                }
+            }
+        } else if self.painting() {
+            if let Painter::Model(model) = &mut self.painter {
+                // The model paints the colour; depth gets the edge-inwards fill.
+                let mut filled = vec![false; n];
+                out.filled_by_fallback = fill_holes(
+                    &mask[..n],
+                    h.width as usize,
+                    &mut filled,
+                    &mut out.rgb[..3 * n],
+                    &mut out.depth[..n],
+                );
+                out.inpainted = 1;
+                let (w, hh) = (h.width as usize, h.height as usize);
+                match model.inpaint(&mut out.rgb[..3 * n], &mask[..n], w, hh) {
+                    Ok(_) => out.inpainted = 2,
+                    Err(e) => log_model_failure(&mut self.model_failures, &e),
+                }
             }
         }
         out.gripper_correction = if observe_tool {
@@ -224,6 +305,16 @@ impl InpainterNode {
             );
         }
     }
+}
+
+fn log_model_failure(failures: &mut u64, error: &crate::learned::InpaintModelError) {
+    if failures.is_multiple_of(MODEL_FAILURE_LOG_EVERY) {
+        tracing::warn!(
+            failures = *failures + 1,
+            "{error}; the frame keeps the edge-inwards fill"
+        );
+    }
+    *failures += 1;
 }
 
 /// What wakes the inpainter.
@@ -294,7 +385,7 @@ mod tests {
     const W: u32 = 640;
     const H: u32 = 480;
 
-    fn node(backend: InpainterBackend) -> InpainterNode {
+    fn node(painter: Painter) -> InpainterNode {
         let kinematics = StretchKinematics::load_default().expect("the shipped URDF");
         let model = crate::fingers::FingerModel::load(&kinematics, 0.003).expect("finger meshes");
         let fingers = FingerObserver::new(model, crate::fingers::FitParams::default())
@@ -306,7 +397,7 @@ mod tests {
                 ),
                 crate::fingers::RodFitParams::default(),
             );
-        InpainterNode::new(backend, 10, kinematics, fingers)
+        InpainterNode::new(painter, 10, kinematics, fingers)
     }
 
     fn frame(sequence: u64, capture_ns: u64) -> Box<RgbdFrame> {
@@ -348,7 +439,7 @@ mod tests {
 
     #[test]
     fn passthrough_attaches_the_mask_and_leaves_the_pixels() {
-        let mut node = node(InpainterBackend::Passthrough);
+        let mut node = node(Painter::Passthrough);
         let f = frame(1, 1000);
         let out = run(&mut node, &f);
         let n = (W * H) as usize;
@@ -365,7 +456,7 @@ mod tests {
 
     #[test]
     fn reproject_paints_the_mask_and_a_new_goal_drops_the_history() {
-        let mut node = node(InpainterBackend::Reproject);
+        let mut node = node(Painter::Reproject);
         node.on_state(&state(900));
         node.on_state(&state(1200));
         let first = run(&mut node, &frame(1, 1000));
@@ -388,7 +479,7 @@ mod tests {
 
     #[test]
     fn the_mask_follows_the_gripper_at_capture_not_the_newest_state() {
-        let mut node = node(InpainterBackend::Passthrough);
+        let mut node = node(Painter::Passthrough);
         node.on_state(&state(900));
         node.on_state(&state(1000));
         let mut closed = state(2000);
@@ -407,7 +498,7 @@ mod tests {
 
     #[test]
     fn a_no_inpaint_goal_passes_frames_through_and_so_does_a_frame_without_a_pose() {
-        let mut node = node(InpainterBackend::Reproject);
+        let mut node = node(Painter::Reproject);
         let no_pose = run(&mut node, &frame(1, 1000));
         assert_eq!(no_pose.inpainted, 0, "no robot state at the capture stamp");
         node.on_state(&state(900));

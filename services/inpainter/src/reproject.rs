@@ -61,6 +61,7 @@ pub struct Reprojector {
     history: VecDeque<KeptFrame>,
     capacity: usize,
     zbuffer: Vec<f32>,
+    unseen: Vec<u8>,
 }
 
 impl Reprojector {
@@ -70,12 +71,19 @@ impl Reprojector {
             history: VecDeque::with_capacity(capacity),
             capacity: capacity.max(1),
             zbuffer: Vec::new(),
+            unseen: Vec::new(),
         }
     }
 
     /// Forgets every kept frame (a new task: see [`crate::GoalWatch`]).
     pub fn clear(&mut self) {
         self.history.clear();
+    }
+
+    /// The masked pixels of the last [`Reprojector::inpaint`] that no kept frame saw (255;
+    /// the edge-inwards fill painted them), one byte per pixel.
+    pub fn unseen(&self) -> &[u8] {
+        &self.unseen
     }
 
     /// Sequence numbers of the kept frames, most recent first.
@@ -177,7 +185,17 @@ impl Reprojector {
             }
         }
         report.from_sources = filled_count;
-        report.by_fallback = fill_holes(current, &mut filled, rgb, depth);
+        // What no kept frame saw: the edge-inwards fill paints it, and it is kept as
+        // `unseen` for a model to paint over (`reproject+onnx`).
+        self.unseen.clear();
+        self.unseen
+            .extend(
+                current.mask[..n]
+                    .iter()
+                    .zip(&filled)
+                    .map(|(&m, &f)| if m > 0 && !f { 255u8 } else { 0 }),
+            );
+        report.by_fallback = fill_holes(&current.mask[..n], w, &mut filled, rgb, depth);
 
         if self.history.len() == self.capacity {
             self.history.pop_front();
@@ -265,10 +283,17 @@ fn source_window(
     (x1 > x0 && y1 > y0).then_some((x0, y0, x1, y1))
 }
 
-/// Fills masked pixels not yet `filled`, from the edge inwards; returns how many it filled.
-fn fill_holes(current: &KeptFrame, filled: &mut [bool], rgb: &mut [u8], depth: &mut [u16]) -> u32 {
-    let (w, h) = (current.width(), current.height());
-    let known = |i: usize, filled: &[bool]| current.mask[i] == 0 || filled[i];
+/// Fills the pixels of `mask` (non-zero) not yet `filled` in a `w`-wide image, rgb and
+/// depth, from the edge inwards; returns how many it filled.
+pub fn fill_holes(
+    mask: &[u8],
+    w: usize,
+    filled: &mut [bool],
+    rgb: &mut [u8],
+    depth: &mut [u16],
+) -> u32 {
+    let h = filled.len() / w.max(1);
+    let known = |i: usize, filled: &[bool]| mask[i] == 0 || filled[i];
     let mut frontier: Vec<usize> = Vec::new();
     for y in 0..h {
         for x in 0..w {

@@ -21,7 +21,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use svm_onnx::ort::session::Session;
 use svm_onnx::ort::value::TensorRef;
-use svm_onnx::{Dim, Provider, RuntimeConfig, TensorElementType, TensorSpec};
+pub use svm_onnx::RuntimeSection;
+use svm_onnx::{Dim, RuntimeConfig, TensorElementType, TensorSpec};
 
 /// Which export layout the model has.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -91,28 +92,6 @@ impl Default for TensorNames {
             scores: "scores".into(),
             classes: "classes".into(),
             masks: "masks".into(),
-        }
-    }
-}
-
-/// `[runtime]` of a detector file.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RuntimeSection {
-    /// libonnxruntime.so; empty: `ORT_DYLIB_PATH`, then `.ort/lib` of the workspace.
-    pub library: String,
-    /// `cpu`, `cuda` or `tensorrt`.
-    pub provider: String,
-    /// ONNX Runtime's intra-op threads (1: six processes share the cores).
-    pub intra_threads: usize,
-}
-
-impl Default for RuntimeSection {
-    fn default() -> Self {
-        Self {
-            library: String::new(),
-            provider: "cpu".into(),
-            intra_threads: 1,
         }
     }
 }
@@ -610,20 +589,15 @@ impl DetectorFile {
             }
         }
         file.runtime
-            .provider
-            .parse::<Provider>()
+            .config(path)
             .map_err(|e| invalid(path, "runtime.provider", e))?;
         Ok(file)
     }
 
-    /// The runtime this file asks for (library relative to the file).
+    /// The runtime this file asks for (library relative to the file; the provider was
+    /// checked by [`DetectorFile::load`]).
     pub fn runtime_config(&self, path: &Path) -> RuntimeConfig {
-        let base = path.parent().unwrap_or(Path::new("."));
-        RuntimeConfig {
-            library: (!self.runtime.library.is_empty()).then(|| base.join(&self.runtime.library)),
-            provider: self.runtime.provider.parse().unwrap_or_default(),
-            intra_threads: self.runtime.intra_threads,
-        }
+        self.runtime.config(path).unwrap_or_default()
     }
 
     /// What to keep for `label`.
@@ -846,18 +820,11 @@ fn output_tensor<'o, T: svm_onnx::ort::value::PrimitiveTensorElementType>(
     model: &Path,
     name: &str,
 ) -> Result<(&'o [i64], &'o [T]), DetectError> {
-    let error = |message: String| DetectError::Output {
+    svm_onnx::output_tensor(outputs, name).map_err(|message| DetectError::Output {
         path: model.to_path_buf(),
         tensor: name.to_string(),
         message,
-    };
-    let value = outputs
-        .get(name)
-        .ok_or_else(|| error("missing from the outputs".into()))?;
-    let (shape, data) = value
-        .try_extract_tensor::<T>()
-        .map_err(|e| error(e.to_string()))?;
-    Ok((&shape[..], data))
+    })
 }
 
 /// Resizes interleaved RGB8 to a planar `[3, h, w]` float buffer in 0–255 (nearest pixel; a

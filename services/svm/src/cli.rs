@@ -124,6 +124,11 @@ pub struct EpisodeArgs {
     /// the servo phase began. The result's `faults` and `safety` say what followed.
     #[arg(long = "fault", value_name = "FAULT")]
     pub faults: Vec<svm_eval::Fault>,
+    /// Run a stage on another backend than the config says (repeatable):
+    /// STAGE=BACKEND[,key=value…], e.g. inpainter=reproject+onnx or
+    /// perception=tracker:klt,points=30 (the settings as `svm swap --set` takes them).
+    #[arg(long = "backend", value_name = "STAGE=BACKEND")]
+    pub backends: Vec<svm_supervisor::BackendChoice>,
     #[command(flatten)]
     pub imperfections: ImperfectionArgs,
 }
@@ -228,6 +233,10 @@ pub struct EvalArgs {
     /// Where table.md, results.json and pictures/ go.
     #[arg(long, default_value = "out/eval")]
     pub out: PathBuf,
+    /// Run a stage on another backend than the config says (repeatable):
+    /// STAGE=BACKEND[,key=value…], e.g. inpainter=reproject+onnx.
+    #[arg(long = "backend", value_name = "STAGE=BACKEND")]
+    pub backends: Vec<svm_supervisor::BackendChoice>,
     #[command(flatten)]
     pub imperfections: ImperfectionArgs,
 }
@@ -266,6 +275,29 @@ pub enum SimCommand {
         /// Labels to box, comma-separated, in class-id order.
         #[arg(long, default_value = "knob,handle")]
         classes: String,
+        /// Scene-distribution spec (TOML).
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// The output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Inpainter training crops, cut as `inpainter:onnx` cuts them: per crop the raw frame
+    /// (holes black), the gripper mask (255 = known) and the gripper-free render of the same
+    /// true camera, `size`×`size` PNGs, and index.json.
+    InpaintDataset {
+        /// Number of views (the families take turns; one or two crops each).
+        #[arg(long, default_value_t = 2000)]
+        n: usize,
+        /// First scene seed; the default keeps training scenes apart from evaluation seeds.
+        #[arg(long, default_value_t = 2_000_000)]
+        seed: u64,
+        /// Crop side after resizing (the inpainter file's `input_size`).
+        #[arg(long, default_value_t = 256)]
+        size: usize,
+        /// Context around each hole region (the inpainter file's `crop_margin_px`).
+        #[arg(long, default_value_t = 24)]
+        margin: usize,
         /// Scene-distribution spec (TOML).
         #[arg(long)]
         scenes: Option<PathBuf>,

@@ -22,6 +22,7 @@ pub fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Resul
     let scenes = resolved_scenes(episode.scenes.as_deref(), &overrides, &out)?;
     let options = EpisodeOptions {
         config,
+        backends: episode.backends,
         scenes,
         task: episode.task.parse()?,
         seed: episode.seed,
@@ -118,6 +119,7 @@ fn table(args: EvalArgs) -> Result<()> {
     let scenes = resolved_scenes(args.scenes.as_deref(), &overrides, &args.out)?;
     let opts = EvalOptions {
         config,
+        backends: args.backends.clone(),
         scenes,
         tasks,
         methods,

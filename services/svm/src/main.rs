@@ -52,6 +52,14 @@ fn dispatch(command: Command) -> Result<()> {
             scenes,
             out,
         }) => sim::dataset(n, seed, &classes, scenes.as_deref(), &out),
+        Command::Sim(SimCommand::InpaintDataset {
+            n,
+            seed,
+            size,
+            margin,
+            scenes,
+            out,
+        }) => sim::inpaint_dataset(n, seed, size, margin, scenes.as_deref(), &out),
         Command::Bench { args } => bench(&args),
     }
 }

@@ -1,5 +1,5 @@
 //! `svm sim …`: the simulated world looked at directly — scenes rendered from any joint
-//! state, detector training data, forward kinematics of any URDF link.
+//! state, detector and inpainter training data, forward kinematics of any URDF link.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -151,5 +151,111 @@ pub fn fk(joints: &str, frame: &str) -> Result<()> {
         "base_from_frame": export::matrix_rows(&poses[link.0]),
     });
     println!("{out}");
+    Ok(())
+}
+
+/// `svm sim inpaint-dataset`: training crops for an inpainting model, exactly as
+/// `inpainter:onnx` cuts them. Each view is rendered twice from the same true camera — with
+/// the robot and without it — and the stage's hand-drawn gripper mask (for the reported
+/// gripper opening) is cut into the stage's crops ([`svm_inpainter::learned::crop_boxes`],
+/// [`svm_inpainter::learned::model_input`]), resized to `size`. Writes per crop
+/// `NNNNNN_image.png` (the raw frame, holes black), `NNNNNN_mask.png` (255 = known, 0 = hole)
+/// and `NNNNNN_target.png` (the gripper-free render), and `index.json`.
+pub fn inpaint_dataset(
+    views: usize,
+    seed: u64,
+    size: usize,
+    margin: usize,
+    scenes: Option<&Path>,
+    out: &Path,
+) -> Result<()> {
+    use rand::{Rng, SeedableRng};
+    use svm_inpainter::learned::{crop_boxes, model_input, CropBox};
+    use svm_inpainter::mask::{GripperMask, MaskConfig};
+
+    if views == 0 || !(32..=1024).contains(&size) {
+        bail!("--n must be at least 1 and --size within [32, 1024]");
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let spec = SceneSpec::load_or_default(scenes)?;
+    let (kinematics, gripper) = svm_sim::shipped_robot()?;
+    let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
+    let masks = GripperMask::new(&MaskConfig::default(), w, h);
+    let mut raw = Frame::new(
+        spec.camera.width,
+        spec.camera.height,
+        spec.camera.depth_scale_m,
+    );
+    let mut clean = raw.clone();
+    let save = |planar: &[f32], path: &Path| -> Result<()> {
+        let plane = size * size;
+        let img = image::RgbImage::from_fn(size as u32, size as u32, |x, y| {
+            let o = y as usize * size + x as usize;
+            image::Rgb([0, 1, 2].map(|c| planar[c * plane + o].round().clamp(0.0, 255.0) as u8))
+        });
+        img.save(path)
+            .with_context(|| format!("cannot write {}", path.display()))
+    };
+    let no_hole = vec![0u8; w * h];
+    let mut index = Vec::new();
+    let started = std::time::Instant::now();
+    for view in 0..views {
+        let family = TaskFamily::ALL[view % TaskFamily::ALL.len()];
+        let scene_seed = seed + view as u64;
+        let mut world = World::new(
+            &spec,
+            family,
+            scene_seed,
+            kinematics.clone(),
+            gripper.clone(),
+        )?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(scene_seed ^ 0x1a9a_1d7e);
+        let mut joints = svm_sim::dataset::sample_view(&world.scene.start, &kinematics, &mut rng);
+        // Open, closed and in between: the mask has one shape for each side of its threshold.
+        joints.gripper = rng.random_range(-0.01..0.5);
+        world.set_joints(joints)?;
+        world.render(&mut raw);
+        world.render_without_robot(&mut clean);
+        let mask = masks.for_gripper(joints.gripper);
+        for (k, crop) in crop_boxes(mask, w, h, margin).into_iter().enumerate() {
+            let CropBox { x0, y0, x1, y1 } = crop;
+            let (image, holes) = model_input(&raw.rgb, mask, w, crop, size, size);
+            let (target, _) = model_input(&clean.rgb, &no_hole, w, crop, size, size);
+            let name = format!("{view:06}_{k}");
+            save(&image, &out.join(format!("{name}_image.png")))?;
+            save(&target, &out.join(format!("{name}_target.png")))?;
+            let known = image::GrayImage::from_fn(size as u32, size as u32, |x, y| {
+                image::Luma([if holes[y as usize * size + x as usize] {
+                    0
+                } else {
+                    255
+                }])
+            });
+            let mask_path = out.join(format!("{name}_mask.png"));
+            known
+                .save(&mask_path)
+                .with_context(|| format!("cannot write {}", mask_path.display()))?;
+            index.push(serde_json::json!({
+                "name": name, "scene": world.scene.id, "family": family.to_string(),
+                "crop": [x0, y0, x1, y1], "gripper": joints.gripper,
+            }));
+        }
+        if (view + 1) % 200 == 0 || view + 1 == views {
+            eprintln!(
+                "{}/{views} views, {} crops ({:.0} s)",
+                view + 1,
+                index.len(),
+                started.elapsed().as_secs_f64()
+            );
+        }
+    }
+    let index_path = out.join("index.json");
+    std::fs::write(&index_path, serde_json::to_string_pretty(&index)?)
+        .with_context(|| format!("cannot write {}", index_path.display()))?;
+    println!(
+        "wrote {} crops of {views} views to {}",
+        index.len(),
+        out.display()
+    );
     Ok(())
 }

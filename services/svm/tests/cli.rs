@@ -461,6 +461,50 @@ fn sim_dataset_writes_images_and_yolo_labels() {
 }
 
 #[test]
+fn sim_inpaint_dataset_writes_crops_cut_as_the_stage_cuts_them() {
+    let dir = temp_dir("inpaint-dataset");
+    let out = svm(&[
+        "sim",
+        "inpaint-dataset",
+        "--n",
+        "3",
+        "--size",
+        "64",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).expect("index.json"))
+            .expect("json");
+    let crops = index.as_array().expect("a list");
+    assert!(crops.len() >= 3, "one or two crops per view: {index}");
+    for crop in crops {
+        let name = crop["name"].as_str().expect("name");
+        for kind in ["image", "mask", "target"] {
+            let path = dir.join(format!("{name}_{kind}.png"));
+            let img = image::open(&path).expect("a png");
+            assert_eq!((img.width(), img.height()), (64, 64), "{}", path.display());
+        }
+        // The mask has holes and known pixels; the raw image is black in the holes.
+        let mask = image::open(dir.join(format!("{name}_mask.png")))
+            .expect("mask")
+            .to_luma8();
+        let holes = mask.pixels().filter(|p| p[0] == 0).count();
+        assert!(holes > 0 && holes < 64 * 64, "{name}: {holes} holes");
+        let image = image::open(dir.join(format!("{name}_image.png")))
+            .expect("image")
+            .to_rgb8();
+        for (m, px) in mask.pixels().zip(image.pixels()) {
+            if m[0] == 0 {
+                assert_eq!(px.0, [0, 0, 0], "{name}: a hole pixel carries the gripper");
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn svm_bench_hands_over_to_the_bench_binary() {
     let out = svm(&["bench", "render", "--frames", "1"]);
     assert!(out.status.success(), "{}", stderr(&out));

@@ -1,0 +1,374 @@
+//! `svm bench models`: the inpainting backends side by side on the same views.
+//!
+//! Views follow the detector bench's scripted approach (start pose → 3 cm in front of the
+//! target, the gripper covering more of the scene as it closes in). Each view is rendered with
+//! the robot (what the camera sees) and without it from the same true camera (what the
+//! inpainter should produce). Every backend gets the same raw frames with the reported robot
+//! state and the hand-drawn gripper mask, as the stage does:
+//! - `none`: the raw frame (the gripper left in);
+//! - `reproject`: earlier frames warped in, then the edge-inwards fill;
+//! - `onnx`: the inpainting model over the whole mask;
+//! - `reproject+onnx`: earlier frames, then the model over what none saw.
+//!
+//! Per backend: PSNR against the gripper-free render over the mask's pixels, and over the
+//! mask's pixels that no earlier frame saw (where `reproject` and `reproject+onnx` differ);
+//! the detector's hit rate on its output (the families with a detector label; the chosen box
+//! must hold the true target pixel, as in `svm bench detector`); and its time per frame.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use svm_inpainter::learned::OnnxInpainter;
+use svm_inpainter::mask::{GripperMask, MaskConfig};
+use svm_inpainter::reproject::{KeptFrame, Reprojector};
+use svm_perception::detector::{select_target, Detector};
+use svm_sim::{Frame, SceneSpec, TaskFamily, World};
+
+use crate::detector::{contains, lerp, pregrasp, sheet};
+
+/// What to measure.
+pub struct ModelsBenchOptions<'a> {
+    /// The inpainter file of the `onnx` backends.
+    pub inpainter: &'a Path,
+    /// The detector file whose hit rate is measured on each backend's output.
+    pub detector: &'a Path,
+    /// The task families whose approaches are scripted.
+    pub tasks: Vec<TaskFamily>,
+    /// Scene seeds, one approach each.
+    pub seeds: std::ops::Range<u64>,
+    /// Views per approach.
+    pub views: usize,
+    /// The scene-distribution spec (`None`: the shipped one).
+    pub scenes: Option<&'a Path>,
+    /// Write `inpaint_<task>.png` (the first scene: per view raw, each backend, the
+    /// gripper-free render) here.
+    pub pictures: Option<&'a Path>,
+}
+
+/// The backends, in table order.
+pub const BACKENDS: [&str; 4] = ["none", "reproject", "onnx", "reproject+onnx"];
+
+#[derive(Clone, Debug, Default)]
+struct Accumulator {
+    views: usize,
+    mask_sq_err: f64,
+    mask_values: u64,
+    unseen_sq_err: f64,
+    unseen_values: u64,
+    detector_views: usize,
+    detector_hits: usize,
+    ms: Vec<f64>,
+}
+
+impl Accumulator {
+    fn add_error(&mut self, out: &[u8], clean: &[u8], mask: &[u8], unseen: &[u8]) {
+        for (i, (&m, &u)) in mask.iter().zip(unseen).enumerate() {
+            if m == 0 {
+                continue;
+            }
+            let e: f64 = (0..3)
+                .map(|c| {
+                    let d = out[3 * i + c] as f64 - clean[3 * i + c] as f64;
+                    d * d
+                })
+                .sum();
+            self.mask_sq_err += e;
+            self.mask_values += 3;
+            if u != 0 {
+                self.unseen_sq_err += e;
+                self.unseen_values += 3;
+            }
+        }
+    }
+}
+
+fn psnr(sq_err: f64, values: u64) -> Option<f64> {
+    (values > 0).then(|| 10.0 * (255.0f64.powi(2) / (sq_err / values as f64).max(1e-9)).log10())
+}
+
+/// One backend's numbers.
+#[derive(Clone, Debug, Serialize)]
+pub struct BackendRow {
+    /// The backend.
+    pub backend: String,
+    /// Views.
+    pub views: usize,
+    /// PSNR over the mask's pixels against the gripper-free render (dB).
+    pub psnr_mask_db: Option<f64>,
+    /// PSNR over the mask's pixels no earlier frame saw (dB).
+    pub psnr_unseen_db: Option<f64>,
+    /// Views of families the detector has a label for.
+    pub detector_views: usize,
+    /// Of those, views whose chosen box holds the true target pixel.
+    pub detector_hits: usize,
+    /// Median time per frame (ms), this machine, one thread.
+    pub ms_p50: f64,
+    /// 99th percentile (ms).
+    pub ms_p99: f64,
+}
+
+/// One task's PSNRs per backend.
+#[derive(Clone, Debug, Serialize)]
+pub struct TaskPsnr {
+    /// The family.
+    pub task: TaskFamily,
+    /// PSNR over the mask per backend (dB), in [`BACKENDS`] order.
+    pub psnr_mask_db: Vec<Option<f64>>,
+    /// PSNR over the unseen pixels per backend (dB).
+    pub psnr_unseen_db: Vec<Option<f64>>,
+}
+
+/// The whole result.
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelsBench {
+    /// The inpainter file.
+    pub inpainter: String,
+    /// The detector file.
+    pub detector: String,
+    /// One row per backend, over all tasks.
+    pub backends: Vec<BackendRow>,
+    /// The detector on the gripper-free renders: hits and views (the ceiling).
+    pub detector_gripper_free: (usize, usize),
+    /// Per task.
+    pub tasks: Vec<TaskPsnr>,
+    /// Fraction of masked pixels no earlier frame saw, over all views.
+    pub unseen_fraction: f64,
+}
+
+/// Runs the benchmark.
+pub fn run(opts: &ModelsBenchOptions<'_>) -> Result<ModelsBench> {
+    let mut model = OnnxInpainter::load(opts.inpainter)?;
+    let mut detector = Detector::load(opts.detector)?;
+    let spec = SceneSpec::load_or_default(opts.scenes)?;
+    let (kinematics, gripper) = svm_sim::shipped_robot()?;
+    let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
+    let n = w * h;
+    let masks = GripperMask::new(&MaskConfig::default(), w, h);
+    let mut raw = Frame::new(
+        spec.camera.width,
+        spec.camera.height,
+        spec.camera.depth_scale_m,
+    );
+    let mut clean = raw.clone();
+    let mut total: Vec<Accumulator> = vec![Accumulator::default(); BACKENDS.len()];
+    let mut gripper_free = (0, 0);
+    let mut tasks = Vec::new();
+    let (mut unseen_px, mut masked_px) = (0u64, 0u64);
+    for &task in &opts.tasks {
+        let wanted = detector
+            .file
+            .labels
+            .contains_key(task.label())
+            .then(|| detector.file.wanted(&detector.path, task.label()))
+            .transpose()?;
+        let mut per_task: Vec<Accumulator> = vec![Accumulator::default(); BACKENDS.len()];
+        for seed in opts.seeds.clone() {
+            let mut world = World::new(&spec, task, seed, kinematics.clone(), gripper.clone())
+                .with_context(|| format!("{task} seed {seed}"))?;
+            let start = world.scene.start;
+            let mut end = pregrasp(&world, &start, 0.03);
+            end.gripper = start.gripper;
+            // `reproject` and `reproject+onnx` keep the same raw frames: one history each.
+            let mut reprojectors = [Reprojector::new(10), Reprojector::new(10)];
+            let mut tiles: Vec<image::RgbImage> = Vec::new();
+            for view in 0..opts.views {
+                let t = view as f64 / (opts.views.max(2) - 1) as f64 * 0.95;
+                let reported = lerp(&start, &end, t);
+                world.set_joints(reported)?;
+                world.render(&mut raw);
+                world.render_without_robot(&mut clean);
+                let truth = world
+                    .target_pixel()
+                    .filter(|uv| world.intrinsics.contains(*uv));
+                let mask = &masks.for_gripper(reported.gripper)[..n];
+                let kept = KeptFrame {
+                    sequence: view as u64,
+                    rgb: raw.rgb.clone(),
+                    depth: raw.depth.clone(),
+                    mask: mask.to_vec(),
+                    depth_scale_m: raw.depth_scale_m,
+                    camera: world.intrinsics,
+                    odom_from_camera: kinematics.odom_from_link(&reported, kinematics.links.camera),
+                };
+                let mut outputs: Vec<Vec<u8>> = Vec::with_capacity(BACKENDS.len());
+                let mut times = [0.0; BACKENDS.len()];
+                outputs.push(raw.rgb.clone());
+                // reproject
+                let (mut rgb, mut depth) = (raw.rgb.clone(), raw.depth.clone());
+                let started = Instant::now();
+                reprojectors[0].inpaint(&kept, &mut rgb, &mut depth);
+                times[1] = started.elapsed().as_secs_f64() * 1e3;
+                let unseen = reprojectors[0].unseen().to_vec();
+                outputs.push(rgb);
+                // onnx
+                let mut rgb = raw.rgb.clone();
+                let started = Instant::now();
+                model.inpaint(&mut rgb, mask, w, h)?;
+                times[2] = started.elapsed().as_secs_f64() * 1e3;
+                outputs.push(rgb);
+                // reproject+onnx
+                let (mut rgb, mut depth) = (raw.rgb.clone(), raw.depth.clone());
+                let started = Instant::now();
+                reprojectors[1].inpaint(&kept, &mut rgb, &mut depth);
+                let hybrid_unseen = reprojectors[1].unseen().to_vec();
+                if hybrid_unseen.iter().any(|&u| u != 0) {
+                    model.inpaint(&mut rgb, &hybrid_unseen, w, h)?;
+                }
+                times[3] = started.elapsed().as_secs_f64() * 1e3;
+                outputs.push(rgb);
+
+                masked_px += mask.iter().filter(|&&m| m != 0).count() as u64;
+                unseen_px += unseen.iter().filter(|&&u| u != 0).count() as u64;
+                for (k, out) in outputs.iter().enumerate() {
+                    for acc in [&mut per_task[k], &mut total[k]] {
+                        acc.views += 1;
+                        acc.add_error(out, &clean.rgb, mask, &unseen);
+                        if k > 0 {
+                            acc.ms.push(times[k]);
+                        }
+                    }
+                }
+                if let (Some(wanted), Some(truth)) = (&wanted, truth) {
+                    let mut judge = |rgb: &[u8]| -> Result<bool> {
+                        let detections = detector.detect_wanted(rgb, w, h, wanted)?;
+                        let chosen = select_target(
+                            &detections,
+                            Some(mask),
+                            w,
+                            h,
+                            detector.file.max_box_on_mask,
+                            None,
+                        );
+                        Ok(chosen.is_some_and(|d| contains(d.bbox, truth)))
+                    };
+                    for (k, out) in outputs.iter().enumerate() {
+                        let hit = judge(out)?;
+                        total[k].detector_views += 1;
+                        total[k].detector_hits += usize::from(hit);
+                    }
+                    let hit = judge(&clean.rgb)?;
+                    gripper_free.1 += 1;
+                    gripper_free.0 += usize::from(hit);
+                }
+                let picture_view = view == 0 || view == opts.views / 2 || view + 1 == opts.views;
+                if opts.pictures.is_some() && seed == opts.seeds.start && picture_view {
+                    for out in outputs.iter().chain([&clean.rgb]) {
+                        tiles.push(half_tile(out, w, h));
+                    }
+                }
+            }
+            if let (Some(dir), false) = (opts.pictures, tiles.is_empty()) {
+                std::fs::create_dir_all(dir)?;
+                let path = dir.join(format!("inpaint_{task}.png"));
+                sheet(&tiles, BACKENDS.len() + 1)
+                    .save(&path)
+                    .with_context(|| format!("write {}", path.display()))?;
+            }
+        }
+        tasks.push(TaskPsnr {
+            task,
+            psnr_mask_db: per_task
+                .iter()
+                .map(|a| psnr(a.mask_sq_err, a.mask_values))
+                .collect(),
+            psnr_unseen_db: per_task
+                .iter()
+                .map(|a| psnr(a.unseen_sq_err, a.unseen_values))
+                .collect(),
+        });
+    }
+    let backends = BACKENDS
+        .iter()
+        .zip(&mut total)
+        .map(|(name, a)| {
+            a.ms.sort_by(f64::total_cmp);
+            BackendRow {
+                backend: name.to_string(),
+                views: a.views,
+                psnr_mask_db: psnr(a.mask_sq_err, a.mask_values),
+                psnr_unseen_db: psnr(a.unseen_sq_err, a.unseen_values),
+                detector_views: a.detector_views,
+                detector_hits: a.detector_hits,
+                ms_p50: svm_eval::stats::percentile(&a.ms, 0.5),
+                ms_p99: svm_eval::stats::percentile(&a.ms, 0.99),
+            }
+        })
+        .collect();
+    Ok(ModelsBench {
+        inpainter: opts.inpainter.display().to_string(),
+        detector: opts.detector.display().to_string(),
+        backends,
+        detector_gripper_free: gripper_free,
+        tasks,
+        unseen_fraction: unseen_px as f64 / masked_px.max(1) as f64,
+    })
+}
+
+fn half_tile(rgb: &[u8], w: usize, h: usize) -> image::RgbImage {
+    image::RgbImage::from_fn((w / 2) as u32, (h / 2) as u32, |x, y| {
+        let i = 3 * ((2 * y as usize) * w + 2 * x as usize);
+        image::Rgb([rgb[i], rgb[i + 1], rgb[i + 2]])
+    })
+}
+
+/// The Markdown tables of a result.
+pub fn markdown(b: &ModelsBench) -> String {
+    let db = |v: Option<f64>| v.map_or("–".into(), |v| format!("{v:.1}"));
+    let mut s = String::from(
+        "| inpainter | views | PSNR over the mask (dB) | PSNR where no earlier frame saw (dB) | detector hits | ms per frame p50 / p99 |\n|---|---|---|---|---|---|\n",
+    );
+    for r in &b.backends {
+        let hits = if r.detector_views > 0 {
+            format!(
+                "{}/{} ({:.0} %)",
+                r.detector_hits,
+                r.detector_views,
+                100.0 * r.detector_hits as f64 / r.detector_views as f64
+            )
+        } else {
+            "–".into()
+        };
+        let ms = if r.backend == "none" {
+            "–".into()
+        } else {
+            format!("{:.1} / {:.1}", r.ms_p50, r.ms_p99)
+        };
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {hits} | {ms} |\n",
+            r.backend,
+            r.views,
+            db(r.psnr_mask_db),
+            db(r.psnr_unseen_db),
+        ));
+    }
+    let (hits, views) = b.detector_gripper_free;
+    s.push_str(&format!(
+        "| gripper-free render | | | | {hits}/{views} ({:.0} %) | |\n",
+        100.0 * hits as f64 / views.max(1) as f64
+    ));
+    s.push_str(
+        "\nPSNR over the mask per task (dB; where no earlier frame saw in brackets):\n\n| task |",
+    );
+    for name in BACKENDS {
+        s.push_str(&format!(" {name} |"));
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---|".repeat(BACKENDS.len()));
+    s.push('\n');
+    for t in &b.tasks {
+        s.push_str(&format!("| {} |", t.task));
+        for (m, u) in t.psnr_mask_db.iter().zip(&t.psnr_unseen_db) {
+            s.push_str(&format!(" {} ({}) |", db(*m), db(*u)));
+        }
+        s.push('\n');
+    }
+    s.push_str(&format!(
+        "\n{:.0} % of the masked pixels were seen by no earlier frame. Inpainter `{}`, detector `{}`; times on this machine, one ONNX Runtime thread.\n",
+        100.0 * b.unseen_fraction,
+        b.inpainter,
+        b.detector
+    ));
+    s
+}
