@@ -19,6 +19,10 @@
   float32 [1, 3, 512, 512] in 0-255; the same mean-colour fill.
 - migan_wrong_mask.onnx: the MI-GAN signature with a float32 `mask` (refused at load, naming
   the tensor).
+- video_tiny.onnx: the `video` layout: `frames` uint8 [1, 4, 3, H, W] (oldest first, the
+  current frame last), `masks` uint8 [1, 4, 1, H, W] (255 = known), output `result` uint8
+  [1, 3, H, W]: the current frame where known, elsewhere the mean of the earlier frames' known
+  pixels at the same place (0 where none knew it), so a test can tell the frames' order.
 
 New models are written with IR version 10 and opset 17 (ONNX Runtime 1.31 refuses newer IR
 versions).
@@ -149,6 +153,46 @@ def lama():
     save(graph, "lama_tiny.onnx", ir_version=10)
 
 
+def video(frames=4):
+    t_prev = frames - 1
+    nodes = [
+        helper.make_node("Cast", ["frames"], ["frames_f"], to=TensorProto.FLOAT),
+        helper.make_node("Cast", ["masks"], ["masks_f"], to=TensorProto.FLOAT),
+        const("full_v", np.array(255.0, np.float32)),
+        helper.make_node("Equal", ["masks_f", "full_v"], ["known_vb"]),
+        helper.make_node("Cast", ["known_vb"], ["known_v"], to=TensorProto.FLOAT),
+        const("start0", np.array([0], np.int64)), const("end_prev", np.array([t_prev], np.int64)),
+        const("end_all", np.array([frames], np.int64)), const("axis1", np.array([1], np.int64)),
+        helper.make_node("Slice", ["frames_f", "start0", "end_prev", "axis1"], ["prev"]),
+        helper.make_node("Slice", ["known_v", "start0", "end_prev", "axis1"], ["prev_known"]),
+        helper.make_node("Slice", ["frames_f", "end_prev", "end_all", "axis1"], ["cur5"]),
+        helper.make_node("Slice", ["known_v", "end_prev", "end_all", "axis1"], ["cur_known5"]),
+        helper.make_node("Squeeze", ["cur5", "axis1"], ["cur"]),
+        helper.make_node("Squeeze", ["cur_known5", "axis1"], ["cur_known"]),
+        helper.make_node("Mul", ["prev", "prev_known"], ["prev_masked"]),
+        helper.make_node("ReduceSum", ["prev_masked", "axis1"], ["prev_sum"], keepdims=0),
+        helper.make_node("ReduceSum", ["prev_known", "axis1"], ["prev_count"], keepdims=0),
+        const("one_v", np.array(1.0, np.float32)),
+        helper.make_node("Max", ["prev_count", "one_v"], ["prev_count_1"]),
+        helper.make_node("Div", ["prev_sum", "prev_count_1"], ["prev_mean"]),
+        helper.make_node("Mul", ["cur", "cur_known"], ["cur_keep"]),
+        helper.make_node("Sub", ["one_v", "cur_known"], ["cur_hole"]),
+        helper.make_node("Mul", ["prev_mean", "cur_hole"], ["fill"]),
+        helper.make_node("Add", ["cur_keep", "fill"], ["filled_v"]),
+        helper.make_node("Round", ["filled_v"], ["rounded_v"]),
+        helper.make_node("Cast", ["rounded_v"], ["result"], to=TensorProto.UINT8),
+    ]
+    graph = helper.make_graph(
+        nodes, "video_tiny",
+        [
+            helper.make_tensor_value_info("frames", TensorProto.UINT8, [1, frames, 3, "height", "width"]),
+            helper.make_tensor_value_info("masks", TensorProto.UINT8, [1, frames, 1, "height", "width"]),
+        ],
+        [helper.make_tensor_value_info("result", TensorProto.UINT8, [1, 3, "height", "width"])],
+    )
+    save(graph, "video_tiny.onnx", ir_version=10)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     detic()
@@ -157,4 +201,5 @@ if __name__ == "__main__":
     migan()
     migan("migan_wrong_mask", TensorProto.FLOAT)
     lama()
+    video()
     print("wrote", sorted(os.listdir(OUT)))

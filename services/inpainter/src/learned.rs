@@ -7,6 +7,12 @@
 //! - [`ModelLayout::Lama`] — the usual LaMa exports: `image` float32 `[1, 3, S, S]` RGB in
 //!   [0, 1] and `mask` float32 `[1, 1, S, S]` with 1 = hole; output `output` float32
 //!   `[1, 3, S, S]` in 0–255 (S = 512 in the common export).
+//! - [`ModelLayout::Video`] — a video inpainter in the way of ProPainter (which has no ONNX
+//!   export itself): `frames` uint8 `[1, T, 3, H, W]` RGB, oldest first and the current frame
+//!   last, `masks` uint8 `[1, T, 1, H, W]` with 255 = known, output `result` uint8
+//!   `[1, 3, H, W]`, the current frame painted. The earlier frames are the raw frames the
+//!   stage saw before, with their gripper masks (the paper: 10 of them, T = 11), cut at the
+//!   current frame's crop.
 //!
 //! The holes of a 640×480 wrist frame are two finger-sized regions, or one: each connected
 //! region, grown by a context margin and made as square as the frame allows, is one crop
@@ -16,6 +22,7 @@
 //!
 //! A TOML file describes the model (`config/inpainters/`, [`InpainterFile`]).
 
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -31,6 +38,9 @@ pub enum ModelLayout {
     Migan,
     /// LaMa: float image in [0, 1], float mask (1 = hole), float output in 0–255.
     Lama,
+    /// A video inpainter: T uint8 frames and masks (255 = known), the current one last; the
+    /// current frame painted.
+    Video,
 }
 
 impl ModelLayout {
@@ -38,12 +48,13 @@ impl ModelLayout {
         match self {
             ModelLayout::Migan => ["image", "mask", "result"],
             ModelLayout::Lama => ["image", "mask", "output"],
+            ModelLayout::Video => ["frames", "masks", "result"],
         }
     }
 
     fn element(self) -> TensorElementType {
         match self {
-            ModelLayout::Migan => TensorElementType::Uint8,
+            ModelLayout::Migan | ModelLayout::Video => TensorElementType::Uint8,
             ModelLayout::Lama => TensorElementType::Float32,
         }
     }
@@ -76,6 +87,10 @@ pub struct InpainterFile {
     /// Context around each hole region in the crop (frame pixels).
     #[serde(default = "default_margin")]
     pub crop_margin_px: usize,
+    /// `video`: frames given to a model whose frame count is dynamic, the current one
+    /// included (a fixed count is read from the model).
+    #[serde(default = "default_window")]
+    pub window: usize,
     /// Tensor names.
     #[serde(default)]
     pub tensors: InpainterTensors,
@@ -89,6 +104,9 @@ fn default_input_size() -> usize {
 }
 fn default_margin() -> usize {
     24
+}
+fn default_window() -> usize {
+    11
 }
 
 /// Why an inpainter could not be loaded.
@@ -147,6 +165,9 @@ impl InpainterFile {
         };
         if file.input_size > 2048 {
             return Err(invalid("input_size", "must be at most 2048".into()));
+        }
+        if !(2..=32).contains(&file.window) {
+            return Err(invalid("window", "must lie in [2, 32]".into()));
         }
         file.runtime
             .config(path)
@@ -403,6 +424,11 @@ pub struct OnnxInpainter {
     names: [String; 3],
     /// The model's fixed input size `[h, w]`, if it has one.
     fixed_hw: Option<[usize; 2]>,
+    /// Frames per run: 1 for the image layouts, T for `video`.
+    window: usize,
+    /// `video`: the raw frames seen before the current one and their masks, oldest first
+    /// (at most `window - 1`).
+    history: VecDeque<(Vec<u8>, Vec<u8>)>,
 }
 
 impl OnnxInpainter {
@@ -415,12 +441,23 @@ impl OnnxInpainter {
         let names = file.names();
         let element = file.layout.element();
         let image_dims = [Dim::Fixed(1), Dim::Fixed(3), Dim::Any, Dim::Any];
-        let mask_dims = [Dim::Fixed(1), Dim::Fixed(1), Dim::Any, Dim::Any];
-        let (ins, outs) = svm_onnx::check_signature(
+        let video = file.layout == ModelLayout::Video;
+        let (frames_dims, mask_dims) = if video {
+            (
+                vec![Dim::Fixed(1), Dim::Any, Dim::Fixed(3), Dim::Any, Dim::Any],
+                vec![Dim::Fixed(1), Dim::Any, Dim::Fixed(1), Dim::Any, Dim::Any],
+            )
+        } else {
+            (
+                image_dims.to_vec(),
+                vec![Dim::Fixed(1), Dim::Fixed(1), Dim::Any, Dim::Any],
+            )
+        };
+        let (mut ins, outs) = svm_onnx::check_signature(
             &model_path,
             &session,
             &[
-                TensorSpec::new(&names[0], element, &image_dims),
+                TensorSpec::new(&names[0], element, &frames_dims),
                 TensorSpec::new(&names[1], element, &mask_dims),
             ],
             &[TensorSpec::new(&names[2], element, &image_dims)],
@@ -433,6 +470,30 @@ impl OnnxInpainter {
                 expected: expected.to_string(),
                 found: format!("{found:?}"),
             };
+        let mut window = 1;
+        if video {
+            // The frame count: the model's, else the file's; the masks must agree.
+            window = match ins[0][1] {
+                t if t > 0 => t as usize,
+                _ => file.window,
+            };
+            if ins[1][1] > 0 && ins[1][1] != window as i64 {
+                let expected = format!("[1, {window}, 1, H, W] (the frames of `{}`)", names[0]);
+                return Err(
+                    shape_error(svm_onnx::Side::Input, &names[1], &expected, &ins[1]).into(),
+                );
+            }
+            if window < 2 {
+                let expected = "[1, T, 3, H, W] with T ≥ 2 (the current frame and earlier ones)";
+                return Err(
+                    shape_error(svm_onnx::Side::Input, &names[0], expected, &ins[0]).into(),
+                );
+            }
+            // From here on the frames and masks read as one frame's image and mask.
+            for shape in &mut ins {
+                shape.remove(1);
+            }
+        }
         let fixed_hw = match (ins[0][2], ins[0][3]) {
             (h, w) if h > 0 && w > 0 => Some([h as usize, w as usize]),
             (h, w) if h < 0 && w < 0 => None,
@@ -467,6 +528,7 @@ impl OnnxInpainter {
             model = %model_path.display(),
             layout = ?file.layout,
             input = ?fixed_hw.map_or([file.input_size; 2], |hw| hw),
+            frames = window,
             "inpainting model loaded"
         );
         Ok(Self {
@@ -476,7 +538,31 @@ impl OnnxInpainter {
             session,
             names,
             fixed_hw,
+            window,
+            history: VecDeque::new(),
         })
+    }
+
+    /// Keeps a raw frame and its gripper mask for the frames after it (`video` only; the
+    /// image layouts keep nothing).
+    pub fn remember(&mut self, rgb: &[u8], mask: &[u8]) {
+        if self.window < 2 {
+            return;
+        }
+        if self.history.len() == self.window - 1 {
+            self.history.pop_front();
+        }
+        self.history.push_back((rgb.to_vec(), mask.to_vec()));
+    }
+
+    /// Forgets the kept frames (a new task).
+    pub fn forget(&mut self) {
+        self.history.clear();
+    }
+
+    /// Frames kept for a `video` model.
+    pub fn remembered(&self) -> usize {
+        self.history.len()
     }
 
     /// The model's input `[h, w]` for a crop.
@@ -498,7 +584,32 @@ impl OnnxInpainter {
         let mut report = ModelReport::default();
         for crop in crop_boxes(&hole[..w * h], w, h, self.file.crop_margin_px) {
             let [mh, mw] = self.input_hw(crop);
-            let (planar, holes) = model_input(rgb, hole, w, crop, mw, mh);
+            let (mut planar, mut holes) = model_input(rgb, hole, w, crop, mw, mh);
+            if self.window > 1 {
+                // Oldest first, the current frame last; too short a history repeats its
+                // oldest frame (or the current one) at the front.
+                let mut sequence: Vec<(Vec<f32>, Vec<bool>)> = self
+                    .history
+                    .iter()
+                    .map(|(past, mask)| model_input(past, mask, w, crop, mw, mh))
+                    .collect();
+                let filler = sequence
+                    .first()
+                    .cloned()
+                    .unwrap_or_else(|| (planar.clone(), holes.clone()));
+                while sequence.len() < self.window - 1 {
+                    sequence.insert(0, filler.clone());
+                }
+                sequence.push((planar, holes));
+                planar = sequence
+                    .iter()
+                    .flat_map(|(p, _)| p.iter().copied())
+                    .collect();
+                holes = sequence
+                    .iter()
+                    .flat_map(|(_, m)| m.iter().copied())
+                    .collect();
+            }
             let output = self.run(&planar, &holes, mw, mh)?;
             report.filled += composite(&output, mw, mh, hole, w, crop, rgb);
             report.crops += 1;
@@ -537,6 +648,22 @@ impl OnnxInpainter {
         let image_shape = [1usize, 3, mh, mw];
         let mask_shape = [1usize, 1, mh, mw];
         let values: Vec<f32> = match self.file.layout {
+            ModelLayout::Video => {
+                let frames_u8: Vec<u8> = planar.iter().map(|&v| v.round() as u8).collect();
+                let masks_u8: Vec<u8> = holes.iter().map(|&h| if h { 0 } else { 255 }).collect();
+                let t = self.window;
+                let outputs = self
+                    .session
+                    .run(svm_onnx::ort::inputs![
+                        image.as_str() => TensorRef::from_array_view(([1usize, t, 3, mh, mw], &frames_u8[..])).map_err(run_error)?,
+                        mask.as_str() => TensorRef::from_array_view(([1usize, t, 1, mh, mw], &masks_u8[..])).map_err(run_error)?,
+                    ])
+                    .map_err(run_error)?;
+                let (shape, data) =
+                    svm_onnx::output_tensor::<u8>(&outputs, output).map_err(output_error)?;
+                check_shape(shape)?;
+                data.iter().map(|&v| v as f32).collect()
+            }
             ModelLayout::Migan => {
                 let image_u8: Vec<u8> = planar.iter().map(|&v| v.round() as u8).collect();
                 let mask_u8: Vec<u8> = holes.iter().map(|&h| if h { 0 } else { 255 }).collect();

@@ -135,6 +135,9 @@ impl InpainterNode {
         if self.goal_watch.on_goal(goal) {
             self.reprojector.clear();
             self.fingers.reset();
+            if let Painter::Model(model) | Painter::ReprojectThenModel(model) = &mut self.painter {
+                model.forget();
+            }
             tracing::info!(
                 goal = goal.goal_id,
                 inpaint = self.painting(),
@@ -247,6 +250,12 @@ impl InpainterNode {
                     Ok(_) => out.inpainted = 2,
                     Err(e) => log_model_failure(&mut self.model_failures, &e),
                 }
+            }
+        }
+        // A video model gets this raw frame among the earlier ones of the frames after it.
+        if self.painting() {
+            if let Painter::Model(model) | Painter::ReprojectThenModel(model) = &mut self.painter {
+                model.remember(&frame.rgb[..3 * n], &mask[..n]);
             }
         }
         out.gripper_correction = if observe_tool {

@@ -136,6 +136,56 @@ fn the_lama_layout_gets_unit_range_and_hole_ones_and_returns_0_to_255() {
 }
 
 #[test]
+fn the_video_layout_gets_the_earlier_frames_oldest_first_and_the_current_one_last() {
+    let dir = temp_dir("video");
+    let file = inpainter_file(
+        &dir,
+        "video_tiny.onnx",
+        "layout = \"video\"\ninput_size = 64\n",
+    );
+    let mut model = OnnxInpainter::load(&file).expect("video_tiny");
+    // The current frame: red with a green "gripper" in a masked square.
+    let mut current = vec![0u8; 3 * W * H];
+    let mut hole = vec![0u8; W * H];
+    for (i, px) in current.chunks_mut(3).enumerate() {
+        let (x, y) = (i % W, i / W);
+        let inside = (200..260).contains(&x) && (200..260).contains(&y);
+        px.copy_from_slice(if inside { &GRIPPER } else { &LEFT });
+        hole[i] = if inside { 255 } else { 0 };
+    }
+    // Nothing seen before: the model has no earlier frame that knew the hole (it paints 0).
+    let mut rgb = current.clone();
+    model.inpaint(&mut rgb, &hole, W, H).expect("inpaint");
+    let centre = 3 * (230 * W + 230);
+    assert_eq!(&rgb[centre..centre + 3], &[0, 0, 0]);
+    // Two earlier frames, blue and unmasked: the hole gets their colour, the known pixels
+    // stay the current frame's (a reversed order would hand the model a blue "current" frame).
+    let blue = vec![RIGHT; W * H].concat();
+    let none = vec![0u8; W * H];
+    model.remember(&blue, &none);
+    model.remember(&blue, &none);
+    assert_eq!(model.remembered(), 2);
+    let mut rgb = current.clone();
+    model.inpaint(&mut rgb, &hole, W, H).expect("inpaint");
+    for i in 0..W * H {
+        let px = &rgb[3 * i..3 * i + 3];
+        if hole[i] != 0 {
+            assert_eq!(px, &RIGHT, "hole pixel {i}");
+        } else {
+            assert_eq!(px, &current[3 * i..3 * i + 3], "known pixel {i}");
+        }
+    }
+    // At most three earlier frames are kept (the model takes four), and a new task forgets.
+    for _ in 0..5 {
+        model.remember(&blue, &none);
+    }
+    assert_eq!(model.remembered(), 3);
+    model.forget();
+    assert_eq!(model.remembered(), 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn models_whose_tensors_do_not_match_their_layout_are_refused_naming_the_tensor() {
     let dir = temp_dir("wrong");
     let float_mask = inpainter_file(&dir, "migan_wrong_mask.onnx", "layout = \"migan\"\n");
@@ -166,6 +216,12 @@ fn models_whose_tensors_do_not_match_their_layout_are_refused_naming_the_tensor(
         msg.contains("`image`") && msg.contains("is f32, expected u8"),
         "{msg}"
     );
+    let image_as_video = inpainter_file(&dir, "migan_tiny.onnx", "layout = \"video\"\n");
+    let msg = OnnxInpainter::load(&image_as_video)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(msg.contains("`frames`") && msg.contains("`image`"), "{msg}");
     let missing = dir.join("missing.toml");
     std::fs::write(&missing, "model = \"nope.onnx\"\nlayout = \"migan\"\n").unwrap();
     let msg = OnnxInpainter::load(&missing)
