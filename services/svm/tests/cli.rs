@@ -292,6 +292,16 @@ fn bad_pipeline_input_gives_one_clear_error() {
                 "/../../config/detectors/sim.toml"
             )
         ),
+    )
+    .replace(
+        "\"inpainters/sim.toml\"",
+        &format!(
+            "{:?}",
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../config/inpainters/sim.toml"
+            )
+        ),
     );
     let write = |name: &str, text: String| {
         let path = dir.join(name);

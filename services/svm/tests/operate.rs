@@ -92,6 +92,10 @@ fn private_config(dir: &Path, tag: &str) -> PathBuf {
         .replace(
             "detectors/sim.toml",
             &config_dir.join("detectors/sim.toml").display().to_string(),
+        )
+        .replace(
+            "inpainters/sim.toml",
+            &config_dir.join("inpainters/sim.toml").display().to_string(),
         );
     let path = dir.join("pipeline.toml");
     std::fs::write(&path, text).expect("write config");
@@ -252,6 +256,13 @@ fn up_and_down_on_the_config_files_domain_leave_nothing_behind() {
             "detectors/sim.toml",
             &repo()
                 .join("config/detectors/sim.toml")
+                .display()
+                .to_string(),
+        )
+        .replace(
+            "inpainters/sim.toml",
+            &repo()
+                .join("config/inpainters/sim.toml")
                 .display()
                 .to_string(),
         );
