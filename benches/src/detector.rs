@@ -12,11 +12,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
-use svm_inpainter::mask::{GripperMask, MaskConfig};
-use svm_inpainter::reproject::{KeptFrame, Reprojector};
-use svm_kinematics::StretchJoints;
-use svm_perception::detector::{masked_fraction, select_target, Detector};
-use svm_sim::{Frame, SceneSpec, TaskFamily, World};
+use svm_perception::detector::{masked_fraction, select_target, Detection, Detector};
+use svm_sim::TaskFamily;
+
+use crate::approach::Approaches;
 
 /// What to measure.
 pub struct DetectorBenchOptions<'a> {
@@ -92,55 +91,6 @@ pub struct DetectorBench {
     pub inferences: usize,
 }
 
-/// The joints that put the true grasp centre `standoff_m` in front of the target along its
-/// normal: Newton steps on arm, lift and base forward (numeric Jacobian).
-pub(crate) fn pregrasp(world: &World, start: &StretchJoints, standoff_m: f64) -> StretchJoints {
-    let goal = world.scene.target.point + world.scene.target.normal * standoff_m;
-    let mut j = *start;
-    let apply = |j: &StretchJoints, d: [f64; 3]| {
-        let mut k = *j;
-        k.arm += d[0];
-        k.lift += d[1];
-        k.base_x += d[2] * j.base_theta.cos();
-        k.base_y += d[2] * j.base_theta.sin();
-        k
-    };
-    for _ in 0..8 {
-        let p = world.grasp_center_for_true_joints(&j);
-        let r = goal - p;
-        if r.norm() < 1e-4 {
-            break;
-        }
-        let mut jac = nalgebra::Matrix3::zeros();
-        for c in 0..3 {
-            let mut d = [0.0; 3];
-            d[c] = 1e-4;
-            let q = world.grasp_center_for_true_joints(&apply(&j, d));
-            jac.set_column(c, &((q - p) / 1e-4));
-        }
-        let Some(step) = jac.pseudo_inverse(1e-9).ok().map(|inv| inv * r) else {
-            break;
-        };
-        j = apply(&j, [step[0], step[1], step[2]]);
-    }
-    j
-}
-
-pub(crate) fn lerp(a: &StretchJoints, b: &StretchJoints, t: f64) -> StretchJoints {
-    let l = |x: f64, y: f64| x + (y - x) * t;
-    StretchJoints {
-        base_x: l(a.base_x, b.base_x),
-        base_y: l(a.base_y, b.base_y),
-        base_theta: l(a.base_theta, b.base_theta),
-        lift: l(a.lift, b.lift),
-        arm: l(a.arm, b.arm),
-        wrist_yaw: l(a.wrist_yaw, b.wrist_yaw),
-        wrist_pitch: l(a.wrist_pitch, b.wrist_pitch),
-        wrist_roll: l(a.wrist_roll, b.wrist_roll),
-        gripper: l(a.gripper, b.gripper),
-    }
-}
-
 /// A half-size tile with the chosen box (yellow) and the true target (green cross).
 fn tile(
     rgb: &[u8],
@@ -193,6 +143,26 @@ pub(crate) fn sheet(tiles: &[image::RgbImage], columns: usize) -> image::RgbImag
     out
 }
 
+/// The pipeline's rule on a goal's first frame: boxes mostly on the (hand-drawn) mask dropped,
+/// then the one nearest the centre (no prior sighting yet); the mask is what the stage gets
+/// with every frame.
+pub(crate) fn choose(
+    detector: &Detector,
+    detections: &[Detection],
+    mask: &[u8],
+    w: usize,
+    h: usize,
+) -> Option<Detection> {
+    select_target(
+        detections,
+        Some(mask),
+        w,
+        h,
+        detector.file.max_box_on_mask,
+        None,
+    )
+}
+
 pub(crate) fn contains(bbox: [f32; 4], [u, v]: [f64; 2]) -> bool {
     let b = bbox.map(f64::from);
     u >= b[0] && u <= b[2] && v >= b[1] && v <= b[3]
@@ -201,16 +171,8 @@ pub(crate) fn contains(bbox: [f32; 4], [u, v]: [f64; 2]) -> bool {
 /// Runs the benchmark.
 pub fn run(opts: &DetectorBenchOptions<'_>) -> Result<DetectorBench> {
     let mut detector = Detector::load(opts.detector)?;
-    let spec = SceneSpec::load_or_default(opts.scenes)?;
-    let (kinematics, gripper) = svm_sim::shipped_robot()?;
-    let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
-    let masks = GripperMask::new(&MaskConfig::default(), w, h);
-    let mut raw = Frame::new(
-        spec.camera.width,
-        spec.camera.height,
-        spec.camera.depth_scale_m,
-    );
-    let mut clean = raw.clone();
+    let approaches = Approaches::new(opts.scenes)?;
+    let (w, h) = approaches.size();
     let mut inference_ms = Vec::new();
     let mut rows = Vec::new();
     for &task in &opts.tasks {
@@ -223,68 +185,30 @@ pub fn run(opts: &DetectorBenchOptions<'_>) -> Result<DetectorBench> {
             target_behind_gripper: 0,
         };
         for seed in opts.seeds.clone() {
-            let mut world = World::new(&spec, task, seed, kinematics.clone(), gripper.clone())
-                .with_context(|| format!("{task} seed {seed}"))?;
-            let start = world.scene.start;
-            let mut end = pregrasp(&world, &start, 0.03);
-            end.gripper = start.gripper;
-            let mut reprojector = Reprojector::new(10);
             let mut tiles: Vec<image::RgbImage> = Vec::new();
-            for view in 0..opts.views {
-                let t = view as f64 / (opts.views.max(2) - 1) as f64 * 0.95;
-                let reported = lerp(&start, &end, t);
-                world.set_joints(reported)?;
-                world.render(&mut raw);
-                world.render_without_robot(&mut clean);
-                let Some(truth) = world
-                    .target_pixel()
-                    .filter(|uv| world.intrinsics.contains(*uv))
-                else {
-                    continue;
+            approaches.run(task, seed, opts.views, |v| {
+                let Some(truth) = v.truth else {
+                    return Ok(());
                 };
                 let ti = truth[1] as usize * w + truth[0] as usize;
-                if raw.gripper_mask[ti] > 0 {
+                if v.raw.gripper_mask[ti] > 0 {
                     row.target_behind_gripper += 1;
                 }
-                // The inpainter sees what the pipeline's would: the reported camera pose.
-                let mask = masks.for_gripper(reported.gripper);
-                let kept = KeptFrame {
-                    sequence: view as u64,
-                    rgb: raw.rgb.clone(),
-                    depth: raw.depth.clone(),
-                    mask: mask.to_vec(),
-                    depth_scale_m: raw.depth_scale_m,
-                    camera: world.intrinsics,
-                    odom_from_camera: kinematics.odom_from_link(&reported, kinematics.links.camera),
-                };
-                let mut inpainted_rgb = raw.rgb.clone();
-                let mut inpainted_depth = raw.depth.clone();
-                reprojector.inpaint(&kept, &mut inpainted_rgb, &mut inpainted_depth);
                 for (rgb, tally) in [
-                    (&raw.rgb, &mut row.raw),
-                    (&inpainted_rgb, &mut row.inpainted),
-                    (&clean.rgb, &mut row.gripper_free),
+                    (&v.raw.rgb[..], &mut row.raw),
+                    (v.reprojected, &mut row.inpainted),
+                    (&v.clean.rgb[..], &mut row.gripper_free),
                 ] {
                     let started = Instant::now();
                     let detections = detector.detect_wanted(rgb, w, h, &wanted)?;
                     inference_ms.push(started.elapsed().as_secs_f64() * 1e3);
-                    // The pipeline's rule on a goal's first frame: boxes on the (hand-drawn)
-                    // mask dropped, then the one nearest the centre (no prior sighting yet);
-                    // the mask is what the stage gets with every frame.
-                    let chosen = select_target(
-                        &detections,
-                        Some(mask),
-                        w,
-                        h,
-                        detector.file.max_box_on_mask,
-                        None,
-                    );
+                    let chosen = choose(&detector, &detections, v.mask, w, h);
                     if opts.pictures.is_some() && seed == opts.seeds.start {
                         tiles.push(tile(rgb, w, h, chosen.map(|d| d.bbox), truth));
                     }
                     let on_gripper = detections
                         .iter()
-                        .filter(|d| masked_fraction(d.bbox, &raw.gripper_mask, w, h) > 0.5)
+                        .filter(|d| masked_fraction(d.bbox, &v.raw.gripper_mask, w, h) > 0.5)
                         .count();
                     tally.add(
                         chosen.is_some(),
@@ -292,7 +216,8 @@ pub fn run(opts: &DetectorBenchOptions<'_>) -> Result<DetectorBench> {
                         on_gripper,
                     );
                 }
-            }
+                Ok(())
+            })?;
             if let (Some(dir), false) = (opts.pictures, tiles.is_empty()) {
                 std::fs::create_dir_all(dir)?;
                 let path = dir.join(format!("views_{task}.png"));

@@ -11,6 +11,7 @@
 //!   views: PSNR against the gripper-free render, the detector's hit rate, time per frame.
 //! - [`swap`]: what a hot swap and a restart cost the running pipeline.
 
+mod approach;
 pub mod detector;
 pub mod models;
 pub mod pipeline;

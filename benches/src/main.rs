@@ -67,7 +67,7 @@ enum Bench {
         /// Detector file; default: the shipped config/detectors/sim.toml.
         #[arg(long)]
         detector: Option<PathBuf>,
-        /// Comma-separated families.
+        /// Comma-separated families, or `all`.
         #[arg(long, default_value = "knob-cabinet,knob-drawer,handle-cabinet")]
         tasks: String,
         /// First seed (fresh scenes: the detector trained on seeds from 1 000 000).
@@ -178,28 +178,16 @@ fn run(bench: Bench) -> Result<()> {
             out,
         } => {
             let file = file.unwrap_or_else(|| svm_paths::shipped("config/detectors/sim.toml"));
-            let tasks = tasks
-                .split(',')
-                .map(|t| t.trim().parse::<TaskFamily>())
-                .collect::<Result<Vec<_>, _>>()?;
             let result = detector::run(&detector::DetectorBenchOptions {
                 detector: &file,
-                tasks,
+                tasks: task_families(&tasks)?,
                 seeds: seed..seed + episodes,
                 views,
                 scenes: scenes.as_deref(),
                 pictures: out.as_deref(),
             })?;
             print!("{}", detector::markdown(&result));
-            if let Some(dir) = out {
-                std::fs::create_dir_all(&dir)
-                    .with_context(|| format!("create {}", dir.display()))?;
-                let path = dir.join("detector.json");
-                std::fs::write(&path, serde_json::to_string_pretty(&result)?)
-                    .with_context(|| format!("write {}", path.display()))?;
-                println!("wrote {}", path.display());
-            }
-            Ok(())
+            write_result(out.as_deref(), "detector.json", &result)
         }
         Bench::Models {
             inpainter,
@@ -215,33 +203,17 @@ fn run(bench: Bench) -> Result<()> {
                 inpainter.unwrap_or_else(|| svm_paths::shipped("config/inpainters/sim.toml"));
             let detector_file =
                 detector_file.unwrap_or_else(|| svm_paths::shipped("config/detectors/sim.toml"));
-            let tasks = if tasks == "all" {
-                TaskFamily::ALL.to_vec()
-            } else {
-                tasks
-                    .split(',')
-                    .map(|t| t.trim().parse::<TaskFamily>())
-                    .collect::<Result<Vec<_>, _>>()?
-            };
             let result = models::run(&models::ModelsBenchOptions {
                 inpainter: &inpainter,
                 detector: &detector_file,
-                tasks,
+                tasks: task_families(&tasks)?,
                 seeds: seed..seed + episodes,
                 views,
                 scenes: scenes.as_deref(),
                 pictures: out.as_deref(),
             })?;
             print!("{}", models::markdown(&result));
-            if let Some(dir) = out {
-                std::fs::create_dir_all(&dir)
-                    .with_context(|| format!("create {}", dir.display()))?;
-                let path = dir.join("models.json");
-                std::fs::write(&path, serde_json::to_string_pretty(&result)?)
-                    .with_context(|| format!("write {}", path.display()))?;
-                println!("wrote {}", path.display());
-            }
-            Ok(())
+            write_result(out.as_deref(), "models.json", &result)
         }
         Bench::Swap {
             task,
@@ -262,6 +234,30 @@ fn run(bench: Bench) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// `all`, or comma-separated task families.
+fn task_families(text: &str) -> Result<Vec<TaskFamily>> {
+    if text == "all" {
+        return Ok(TaskFamily::ALL.to_vec());
+    }
+    Ok(text
+        .split(',')
+        .map(|t| t.trim().parse::<TaskFamily>())
+        .collect::<Result<Vec<_>, _>>()?)
+}
+
+/// Writes `result` as `dir/name` (pretty JSON) when `--out` was given, and says so.
+fn write_result(dir: Option<&Path>, name: &str, result: &impl serde::Serialize) -> Result<()> {
+    let Some(dir) = dir else {
+        return Ok(());
+    };
+    std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+    let path = dir.join(name);
+    std::fs::write(&path, serde_json::to_string_pretty(result)?)
+        .with_context(|| format!("write {}", path.display()))?;
+    println!("wrote {}", path.display());
+    Ok(())
 }
 
 fn bench_transport(quick: bool, out: Option<&Path>) -> Result<()> {

@@ -21,12 +21,11 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use svm_inpainter::learned::OnnxInpainter;
-use svm_inpainter::mask::{GripperMask, MaskConfig};
-use svm_inpainter::reproject::{KeptFrame, Reprojector};
-use svm_perception::detector::{select_target, Detector};
-use svm_sim::{Frame, SceneSpec, TaskFamily, World};
+use svm_perception::detector::Detector;
+use svm_sim::TaskFamily;
 
-use crate::detector::{contains, lerp, pregrasp, sheet};
+use crate::approach::Approaches;
+use crate::detector::{choose, contains, sheet};
 
 /// What to measure.
 pub struct ModelsBenchOptions<'a> {
@@ -141,17 +140,8 @@ pub struct ModelsBench {
 pub fn run(opts: &ModelsBenchOptions<'_>) -> Result<ModelsBench> {
     let mut model = OnnxInpainter::load(opts.inpainter)?;
     let mut detector = Detector::load(opts.detector)?;
-    let spec = SceneSpec::load_or_default(opts.scenes)?;
-    let (kinematics, gripper) = svm_sim::shipped_robot()?;
-    let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
-    let n = w * h;
-    let masks = GripperMask::new(&MaskConfig::default(), w, h);
-    let mut raw = Frame::new(
-        spec.camera.width,
-        spec.camera.height,
-        spec.camera.depth_scale_m,
-    );
-    let mut clean = raw.clone();
+    let approaches = Approaches::new(opts.scenes)?;
+    let (w, h) = approaches.size();
     let mut total: Vec<Accumulator> = vec![Accumulator::default(); BACKENDS.len()];
     let mut gripper_free = (0, 0);
     let mut tasks = Vec::new();
@@ -165,82 +155,40 @@ pub fn run(opts: &ModelsBenchOptions<'_>) -> Result<ModelsBench> {
             .transpose()?;
         let mut per_task: Vec<Accumulator> = vec![Accumulator::default(); BACKENDS.len()];
         for seed in opts.seeds.clone() {
-            let mut world = World::new(&spec, task, seed, kinematics.clone(), gripper.clone())
-                .with_context(|| format!("{task} seed {seed}"))?;
-            let start = world.scene.start;
-            let mut end = pregrasp(&world, &start, 0.03);
-            end.gripper = start.gripper;
-            // `reproject` and `reproject+onnx` keep the same raw frames: one history each.
-            let mut reprojectors = [Reprojector::new(10), Reprojector::new(10)];
             let mut tiles: Vec<image::RgbImage> = Vec::new();
-            for view in 0..opts.views {
-                let t = view as f64 / (opts.views.max(2) - 1) as f64 * 0.95;
-                let reported = lerp(&start, &end, t);
-                world.set_joints(reported)?;
-                world.render(&mut raw);
-                world.render_without_robot(&mut clean);
-                let truth = world
-                    .target_pixel()
-                    .filter(|uv| world.intrinsics.contains(*uv));
-                let mask = &masks.for_gripper(reported.gripper)[..n];
-                let kept = KeptFrame {
-                    sequence: view as u64,
-                    rgb: raw.rgb.clone(),
-                    depth: raw.depth.clone(),
-                    mask: mask.to_vec(),
-                    depth_scale_m: raw.depth_scale_m,
-                    camera: world.intrinsics,
-                    odom_from_camera: kinematics.odom_from_link(&reported, kinematics.links.camera),
-                };
-                let mut outputs: Vec<Vec<u8>> = Vec::with_capacity(BACKENDS.len());
+            approaches.run(task, seed, opts.views, |v| {
                 let mut times = [0.0; BACKENDS.len()];
-                outputs.push(raw.rgb.clone());
-                // reproject
-                let (mut rgb, mut depth) = (raw.rgb.clone(), raw.depth.clone());
+                times[1] = v.reproject_ms;
+                // onnx: the model over the whole mask.
+                let mut alone = v.raw.rgb.clone();
                 let started = Instant::now();
-                reprojectors[0].inpaint(&kept, &mut rgb, &mut depth);
-                times[1] = started.elapsed().as_secs_f64() * 1e3;
-                let unseen = reprojectors[0].unseen().to_vec();
-                outputs.push(rgb);
-                // onnx
-                let mut rgb = raw.rgb.clone();
-                let started = Instant::now();
-                model.inpaint(&mut rgb, mask, w, h)?;
+                model.inpaint(&mut alone, v.mask, w, h)?;
                 times[2] = started.elapsed().as_secs_f64() * 1e3;
-                outputs.push(rgb);
-                // reproject+onnx
-                let (mut rgb, mut depth) = (raw.rgb.clone(), raw.depth.clone());
+                // reproject+onnx: `reproject`'s frame, the model over what no earlier view saw
+                // (the stage's hybrid keeps the same raw frames, so its reprojection is this).
+                let mut hybrid = v.reprojected.to_vec();
                 let started = Instant::now();
-                reprojectors[1].inpaint(&kept, &mut rgb, &mut depth);
-                let hybrid_unseen = reprojectors[1].unseen().to_vec();
-                if hybrid_unseen.iter().any(|&u| u != 0) {
-                    model.inpaint(&mut rgb, &hybrid_unseen, w, h)?;
+                if v.unseen.iter().any(|&u| u != 0) {
+                    model.inpaint(&mut hybrid, v.unseen, w, h)?;
                 }
-                times[3] = started.elapsed().as_secs_f64() * 1e3;
-                outputs.push(rgb);
+                times[3] = v.reproject_ms + started.elapsed().as_secs_f64() * 1e3;
+                let outputs: [&[u8]; BACKENDS.len()] = [&v.raw.rgb, v.reprojected, &alone, &hybrid];
 
-                masked_px += mask.iter().filter(|&&m| m != 0).count() as u64;
-                unseen_px += unseen.iter().filter(|&&u| u != 0).count() as u64;
+                masked_px += v.mask.iter().filter(|&&m| m != 0).count() as u64;
+                unseen_px += v.unseen.iter().filter(|&&u| u != 0).count() as u64;
                 for (k, out) in outputs.iter().enumerate() {
                     for acc in [&mut per_task[k], &mut total[k]] {
                         acc.views += 1;
-                        acc.add_error(out, &clean.rgb, mask, &unseen);
+                        acc.add_error(out, &v.clean.rgb, v.mask, v.unseen);
                         if k > 0 {
                             acc.ms.push(times[k]);
                         }
                     }
                 }
-                if let (Some(wanted), Some(truth)) = (&wanted, truth) {
+                if let (Some(wanted), Some(truth)) = (&wanted, v.truth) {
                     let mut judge = |rgb: &[u8]| -> Result<bool> {
                         let detections = detector.detect_wanted(rgb, w, h, wanted)?;
-                        let chosen = select_target(
-                            &detections,
-                            Some(mask),
-                            w,
-                            h,
-                            detector.file.max_box_on_mask,
-                            None,
-                        );
+                        let chosen = choose(&detector, &detections, v.mask, w, h);
                         Ok(chosen.is_some_and(|d| contains(d.bbox, truth)))
                     };
                     for (k, out) in outputs.iter().enumerate() {
@@ -248,17 +196,19 @@ pub fn run(opts: &ModelsBenchOptions<'_>) -> Result<ModelsBench> {
                         total[k].detector_views += 1;
                         total[k].detector_hits += usize::from(hit);
                     }
-                    let hit = judge(&clean.rgb)?;
+                    let hit = judge(&v.clean.rgb)?;
                     gripper_free.1 += 1;
                     gripper_free.0 += usize::from(hit);
                 }
-                let picture_view = view == 0 || view == opts.views / 2 || view + 1 == opts.views;
+                let picture_view =
+                    v.view == 0 || v.view == opts.views / 2 || v.view + 1 == opts.views;
                 if opts.pictures.is_some() && seed == opts.seeds.start && picture_view {
-                    for out in outputs.iter().chain([&clean.rgb]) {
+                    for out in outputs.iter().copied().chain([&v.clean.rgb[..]]) {
                         tiles.push(half_tile(out, w, h));
                     }
                 }
-            }
+                Ok(())
+            })?;
             if let (Some(dir), false) = (opts.pictures, tiles.is_empty()) {
                 std::fs::create_dir_all(dir)?;
                 let path = dir.join(format!("inpaint_{task}.png"));

@@ -11,7 +11,8 @@
 //!   shapes a stage expects, so a wrong export is refused when the stage starts, naming the
 //!   tensor.
 //! - [`RuntimeSection`]: the `[runtime]` table every model file (detector, inpainter) shares,
-//!   and [`output_tensor`]: one named output of a run, typed, or an error naming it.
+//!   [`read_model_file`] and [`LoadModelFileError`]: reading such a file and why loading it
+//!   failed, and [`output_tensor`]: one named output of a run, typed, or an error naming it.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -276,6 +277,66 @@ impl RuntimeSection {
             intra_threads: self.intra_threads,
         })
     }
+}
+
+/// Why a model file (a TOML file naming an ONNX model: a detector or inpainter file) and its
+/// model could not be loaded. `kind` names the file's kind (`detector file`, …).
+#[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
+pub enum LoadModelFileError {
+    #[error("cannot read {kind} {path}")]
+    Read {
+        kind: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{kind} {path}: {message}")]
+    Parse {
+        kind: &'static str,
+        path: PathBuf,
+        message: String,
+    },
+    #[error("{kind} {path}: key `{key}`: {message}")]
+    Invalid {
+        kind: &'static str,
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
+    #[error(transparent)]
+    Session(#[from] OpenSessionError),
+    #[error(transparent)]
+    Signature(#[from] SignatureError),
+}
+
+impl LoadModelFileError {
+    /// Key `key` of the `kind` at `path` is wrong.
+    pub fn invalid(kind: &'static str, path: &Path, key: &str, message: impl Into<String>) -> Self {
+        Self::Invalid {
+            kind,
+            path: path.to_path_buf(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Reads and parses the `kind` at `path` (TOML); checking its values is the caller's.
+pub fn read_model_file<T: serde::de::DeserializeOwned>(
+    kind: &'static str,
+    path: &Path,
+) -> Result<T, LoadModelFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| LoadModelFileError::Read {
+        kind,
+        path: path.to_path_buf(),
+        source,
+    })?;
+    toml::from_str(&text).map_err(|e| LoadModelFileError::Parse {
+        kind,
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
 /// The output `name` of a run as a typed slice with its shape, borrowed from the outputs; the

@@ -109,29 +109,10 @@ fn default_window() -> usize {
     11
 }
 
-/// Why an inpainter could not be loaded.
-#[derive(Debug, thiserror::Error)]
-#[allow(missing_docs)] // the `#[error]` messages say what each variant means
-pub enum LoadInpainterError {
-    #[error("cannot read inpainter file {path}")]
-    Read {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("inpainter file {path}: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("inpainter file {path}: key `{key}`: {message}")]
-    Invalid {
-        path: PathBuf,
-        key: String,
-        message: String,
-    },
-    #[error(transparent)]
-    Session(#[from] svm_onnx::OpenSessionError),
-    #[error(transparent)]
-    Signature(#[from] svm_onnx::SignatureError),
-}
+/// Why an inpainter could not be loaded (its errors name the `inpainter file`).
+pub type LoadInpainterError = svm_onnx::LoadModelFileError;
+
+const FILE_KIND: &str = "inpainter file";
 
 /// Why one inpainting failed.
 #[derive(Debug, thiserror::Error)]
@@ -150,19 +131,9 @@ pub enum InpaintModelError {
 impl InpainterFile {
     /// Reads and checks `path`.
     pub fn load(path: &Path) -> Result<Self, LoadInpainterError> {
-        let text = std::fs::read_to_string(path).map_err(|source| LoadInpainterError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let file: InpainterFile = toml::from_str(&text).map_err(|e| LoadInpainterError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let invalid = |key: &str, message: String| LoadInpainterError::Invalid {
-            path: path.to_path_buf(),
-            key: key.into(),
-            message,
-        };
+        let file: InpainterFile = svm_onnx::read_model_file(FILE_KIND, path)?;
+        let invalid =
+            |key: &str, message: String| LoadInpainterError::invalid(FILE_KIND, path, key, message);
         if file.input_size > 2048 {
             return Err(invalid("input_size", "must be at most 2048".into()));
         }
@@ -645,38 +616,27 @@ impl OnnxInpainter {
                 )))
             }
         };
-        let image_shape = [1usize, 3, mh, mw];
-        let mask_shape = [1usize, 1, mh, mw];
-        let values: Vec<f32> = match self.file.layout {
-            ModelLayout::Video => {
-                let frames_u8: Vec<u8> = planar.iter().map(|&v| v.round() as u8).collect();
-                let masks_u8: Vec<u8> = holes.iter().map(|&h| if h { 0 } else { 255 }).collect();
-                let t = self.window;
-                let outputs = self
-                    .session
-                    .run(svm_onnx::ort::inputs![
-                        image.as_str() => TensorRef::from_array_view(([1usize, t, 3, mh, mw], &frames_u8[..])).map_err(run_error)?,
-                        mask.as_str() => TensorRef::from_array_view(([1usize, t, 1, mh, mw], &masks_u8[..])).map_err(run_error)?,
-                    ])
-                    .map_err(run_error)?;
-                let (shape, data) =
-                    svm_onnx::output_tensor::<u8>(&outputs, output).map_err(output_error)?;
-                check_shape(shape)?;
-                data.iter().map(|&v| v as f32).collect()
+        // One frame `[1, C, H, W]`, or the video layout's `[1, T, C, H, W]`.
+        let shape = |channels: usize| -> Vec<usize> {
+            match self.window {
+                1 => vec![1, channels, mh, mw],
+                t => vec![1, t, channels, mh, mw],
             }
-            ModelLayout::Migan => {
+        };
+        let values: Vec<f32> = match self.file.layout {
+            ModelLayout::Migan | ModelLayout::Video => {
                 let image_u8: Vec<u8> = planar.iter().map(|&v| v.round() as u8).collect();
                 let mask_u8: Vec<u8> = holes.iter().map(|&h| if h { 0 } else { 255 }).collect();
                 let outputs = self
                     .session
                     .run(svm_onnx::ort::inputs![
-                        image.as_str() => TensorRef::from_array_view((image_shape, &image_u8[..])).map_err(run_error)?,
-                        mask.as_str() => TensorRef::from_array_view((mask_shape, &mask_u8[..])).map_err(run_error)?,
+                        image.as_str() => TensorRef::from_array_view((shape(3), &image_u8[..])).map_err(run_error)?,
+                        mask.as_str() => TensorRef::from_array_view((shape(1), &mask_u8[..])).map_err(run_error)?,
                     ])
                     .map_err(run_error)?;
-                let (shape, data) =
+                let (found, data) =
                     svm_onnx::output_tensor::<u8>(&outputs, output).map_err(output_error)?;
-                check_shape(shape)?;
+                check_shape(found)?;
                 data.iter().map(|&v| v as f32).collect()
             }
             ModelLayout::Lama => {
@@ -685,13 +645,13 @@ impl OnnxInpainter {
                 let outputs = self
                     .session
                     .run(svm_onnx::ort::inputs![
-                        image.as_str() => TensorRef::from_array_view((image_shape, &image_f[..])).map_err(run_error)?,
-                        mask.as_str() => TensorRef::from_array_view((mask_shape, &mask_f[..])).map_err(run_error)?,
+                        image.as_str() => TensorRef::from_array_view((shape(3), &image_f[..])).map_err(run_error)?,
+                        mask.as_str() => TensorRef::from_array_view((shape(1), &mask_f[..])).map_err(run_error)?,
                     ])
                     .map_err(run_error)?;
-                let (shape, data) =
+                let (found, data) =
                     svm_onnx::output_tensor::<f32>(&outputs, output).map_err(output_error)?;
-                check_shape(shape)?;
+                check_shape(found)?;
                 data.to_vec()
             }
         };

@@ -390,6 +390,7 @@ impl svm_stage::Node for InpainterStage {
 mod tests {
     use super::*;
     use shm_types::GOAL_FLAG_NO_INPAINT;
+    use std::path::Path;
 
     const W: u32 = 640;
     const H: u32 = 480;
@@ -444,6 +445,99 @@ mod tests {
         let mut out: Box<InpaintedFrame> = bytemuck::zeroed_box();
         node.on_frame(frame, &mut out);
         out
+    }
+
+    const LEFT: [u8; 3] = [200, 40, 30];
+    const RIGHT: [u8; 3] = [20, 60, 220];
+
+    fn left_half(i: usize) -> bool {
+        i % W as usize * 2 < W as usize
+    }
+
+    /// `frame` with its left half red and its right half blue: the open gripper's fingers lie
+    /// one in each half, so the test model paints each in its half's colour.
+    fn two_colour_frame(sequence: u64, capture_ns: u64) -> Box<RgbdFrame> {
+        let mut f = frame(sequence, capture_ns);
+        for (i, px) in f.rgb[..3 * (W * H) as usize].chunks_mut(3).enumerate() {
+            px.copy_from_slice(if left_half(i) { &LEFT } else { &RIGHT });
+        }
+        f
+    }
+
+    /// `models/test/migan_tiny.onnx` (each hole in the mean colour of its crop's known pixels).
+    fn migan_tiny() -> Box<OnnxInpainter> {
+        let dir = std::env::temp_dir().join(format!("svm-inpainter-node-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/test/migan_tiny.onnx");
+        let file = dir.join("migan_tiny.toml");
+        std::fs::write(
+            &file,
+            format!(
+                "model = {:?}\nlayout = \"migan\"\n",
+                model.display().to_string()
+            ),
+        )
+        .expect("write inpainter file");
+        Box::new(OnnxInpainter::load(&file).expect("migan_tiny"))
+    }
+
+    fn open_mask() -> Vec<u8> {
+        let (w, h) = (W as usize, H as usize);
+        GripperMask::new(&MaskConfig::default(), w, h).for_gripper(0.5)[..w * h].to_vec()
+    }
+
+    #[test]
+    fn the_onnx_backend_paints_the_whole_mask_with_the_model() {
+        let mut node = node(Painter::Model(migan_tiny()));
+        node.on_state(&state(900));
+        node.on_state(&state(1200));
+        let f = two_colour_frame(1, 1000);
+        let out = run(&mut node, &f);
+        assert_eq!(out.inpainted, 2, "painted by the model");
+        let (mut differs, mut masked) = (0, 0);
+        for (i, &m) in open_mask().iter().enumerate() {
+            if m == 0 {
+                assert_eq!(out.rgb[3 * i..3 * i + 3], f.rgb[3 * i..3 * i + 3]);
+            } else {
+                masked += 1;
+                // The finger regions lie in the red left and the blue right: the mean of
+                // their crops' known pixels is that half's colour.
+                let want = if left_half(i) { LEFT } else { RIGHT };
+                let px = &out.rgb[3 * i..3 * i + 3];
+                differs += usize::from(px.iter().zip(want).any(|(&a, b)| a.abs_diff(b) > 2));
+            }
+        }
+        assert!(masked > 0);
+        assert_eq!(differs, 0, "hole pixels off their half's colour");
+        let n = (W * H) as usize;
+        assert!(
+            out.depth[..n].iter().all(|&d| d > 0),
+            "depth filled under the mask"
+        );
+    }
+
+    #[test]
+    fn reproject_then_model_paints_with_the_model_only_what_no_frame_saw() {
+        let mut node = node(Painter::ReprojectThenModel(migan_tiny()));
+        node.on_state(&state(900));
+        node.on_state(&state(1200));
+        let first = run(&mut node, &two_colour_frame(1, 1000));
+        assert_eq!(first.source_count, 0);
+        assert_eq!(
+            first.inpainted, 2,
+            "nothing seen before: the model paints it all"
+        );
+        assert!(first.filled_by_fallback > 0);
+        // The same view again: the first frame's (unmasked) pixels do not cover its own mask,
+        // so what is left unseen goes to the model again; the counts must add up.
+        let second = run(&mut node, &two_colour_frame(2, 1100));
+        assert_eq!(second.source_count, 1);
+        let masked = open_mask().iter().filter(|&&m| m > 0).count() as u32;
+        assert_eq!(
+            second.filled_from_sources + second.filled_by_fallback,
+            masked
+        );
+        assert!(second.inpainted >= 1);
     }
 
     #[test]

@@ -1,8 +1,9 @@
 //! `inpainter:onnx` on real ONNX sessions through ort (ONNX Runtime from `scripts/setup-ort.sh`
 //! or ORT_DYLIB_PATH): the MI-GAN and LaMa layouts on tiny models of exactly those signatures
 //! (`scripts/make_test_models.py`: they paint each hole in the mean colour of the crop's known
-//! pixels), the node's `onnx` and `reproject+onnx` backends, models whose tensors do not match
-//! their layout refused naming the tensor, and the shipped learned inpainter on rendered frames.
+//! pixels; the video one from the earlier frames), and models whose tensors do not match their
+//! layout refused naming the tensor. The node's `onnx` and `reproject+onnx` backends are tested
+//! on the same models in `src/node.rs`.
 
 // A test file: its helpers may panic on a broken fixture, as its tests do.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
@@ -230,117 +231,4 @@ fn models_whose_tensors_do_not_match_their_layout_are_refused_naming_the_tensor(
         .to_string();
     assert!(msg.contains("nope.onnx"), "{msg}");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-mod node {
-    use super::*;
-    use shm_types::{InpaintedFrame, RgbdFrame, RobotState};
-    use svm_inpainter::fingers::{FingerModel, FingerObserver, FitParams};
-    use svm_inpainter::mask::{GripperMask, MaskConfig};
-    use svm_inpainter::node::{InpainterNode, Painter};
-    use svm_kinematics::StretchKinematics;
-
-    fn node(painter: Painter) -> InpainterNode {
-        let kinematics = StretchKinematics::load_default().expect("the shipped URDF");
-        let model = FingerModel::load(&kinematics, 0.003).expect("finger meshes");
-        let fingers = FingerObserver::new(model, FitParams::default());
-        InpainterNode::new(painter, 10, kinematics, fingers)
-    }
-
-    fn frame(sequence: u64, capture_ns: u64) -> Box<RgbdFrame> {
-        let mut f: Box<RgbdFrame> = bytemuck::zeroed_box();
-        f.header.sequence = sequence;
-        f.header.capture_ns = capture_ns;
-        f.header.width = W as u32;
-        f.header.height = H as u32;
-        f.header.depth_scale_m = 1e-4;
-        f.header.intrinsics = shm_types::Intrinsics {
-            fx: 383.0,
-            fy: 383.0,
-            cx: 319.5,
-            cy: 239.5,
-        };
-        for (i, px) in f.rgb[..3 * W * H].chunks_mut(3).enumerate() {
-            px.copy_from_slice(if i % W < W / 2 { &LEFT } else { &RIGHT });
-        }
-        f.depth[..W * H].fill(4000);
-        f
-    }
-
-    fn state(stamp_ns: u64) -> RobotState {
-        let mut s = RobotState {
-            stamp_ns,
-            ..RobotState::default()
-        };
-        s.position[3] = 0.8;
-        s.position[8] = 0.5; // open
-        s
-    }
-
-    fn model() -> Box<OnnxInpainter> {
-        let dir = temp_dir("node");
-        let file = inpainter_file(&dir, "migan_tiny.onnx", "layout = \"migan\"\n");
-        Box::new(OnnxInpainter::load(&file).expect("migan_tiny"))
-    }
-
-    fn open_mask() -> Vec<u8> {
-        GripperMask::new(&MaskConfig::default(), W, H).for_gripper(0.5)[..W * H].to_vec()
-    }
-
-    #[test]
-    fn the_onnx_backend_paints_the_whole_mask_with_the_model() {
-        let mut node = node(Painter::Model(model()));
-        node.on_state(&state(900));
-        node.on_state(&state(1200));
-        let f = frame(1, 1000);
-        let mut out: Box<InpaintedFrame> = bytemuck::zeroed_box();
-        node.on_frame(&f, &mut out);
-        assert_eq!(out.inpainted, 2, "painted by the model");
-        let mask = open_mask();
-        let (mut differs, mut masked) = (0, 0);
-        for (i, &m) in mask.iter().enumerate() {
-            if m == 0 {
-                assert_eq!(out.rgb[3 * i..3 * i + 3], f.rgb[3 * i..3 * i + 3]);
-            } else {
-                masked += 1;
-                // The finger regions lie in the red left and the blue right: the mean of
-                // their crops' known pixels is that half's colour.
-                let want = if i % W < W / 2 { LEFT } else { RIGHT };
-                let px = &out.rgb[3 * i..3 * i + 3];
-                differs += usize::from(px.iter().zip(want).any(|(&a, b)| a.abs_diff(b) > 2));
-            }
-        }
-        assert!(masked > 0);
-        assert_eq!(differs, 0, "hole pixels off their half's colour");
-        assert!(
-            out.depth[..W * H].iter().all(|&d| d > 0),
-            "depth filled under the mask"
-        );
-    }
-
-    #[test]
-    fn reproject_then_model_paints_with_the_model_only_what_no_frame_saw() {
-        let mut node = node(Painter::ReprojectThenModel(model()));
-        node.on_state(&state(900));
-        node.on_state(&state(1200));
-        let mut first: Box<InpaintedFrame> = bytemuck::zeroed_box();
-        node.on_frame(&frame(1, 1000), &mut first);
-        assert_eq!(first.source_count, 0);
-        assert_eq!(
-            first.inpainted, 2,
-            "nothing seen before: the model paints it all"
-        );
-        assert!(first.filled_by_fallback > 0);
-        // The same view again: the first frame's (unmasked) pixels do not cover its own mask,
-        // so what is left unseen goes to the model again; the counts must add up.
-        let mut second: Box<InpaintedFrame> = bytemuck::zeroed_box();
-        node.on_frame(&frame(2, 1100), &mut second);
-        assert_eq!(second.source_count, 1);
-        let masked = open_mask().iter().filter(|&&m| m > 0).count() as u32;
-        assert_eq!(
-            second.filled_from_sources + second.filled_by_fallback,
-            masked
-        );
-        assert!(second.inpainted >= 1);
-    }
 }

@@ -147,29 +147,10 @@ fn default_input_size() -> usize {
     640
 }
 
-/// Why a detector could not be loaded.
-#[derive(Debug, thiserror::Error)]
-#[allow(missing_docs)] // the `#[error]` messages say what each variant means
-pub enum LoadDetectorError {
-    #[error("cannot read detector file {path}")]
-    Read {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("detector file {path}: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("detector file {path}: key `{key}`: {message}")]
-    Invalid {
-        path: PathBuf,
-        key: String,
-        message: String,
-    },
-    #[error(transparent)]
-    Session(#[from] svm_onnx::OpenSessionError),
-    #[error(transparent)]
-    Signature(#[from] svm_onnx::SignatureError),
-}
+/// Why a detector could not be loaded (its errors name the `detector file`).
+pub type LoadDetectorError = svm_onnx::LoadModelFileError;
+
+const FILE_KIND: &str = "detector file";
 
 /// A box in frame pixels with its score, model class and 2D target point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -545,24 +526,13 @@ pub struct Detector {
 }
 
 fn invalid(path: &Path, key: &str, message: impl Into<String>) -> LoadDetectorError {
-    LoadDetectorError::Invalid {
-        path: path.to_path_buf(),
-        key: key.into(),
-        message: message.into(),
-    }
+    LoadDetectorError::invalid(FILE_KIND, path, key, message)
 }
 
 impl DetectorFile {
     /// Reads and checks a detector file.
     pub fn load(path: &Path) -> Result<Self, LoadDetectorError> {
-        let text = std::fs::read_to_string(path).map_err(|source| LoadDetectorError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let file: DetectorFile = toml::from_str(&text).map_err(|e| LoadDetectorError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let file: DetectorFile = svm_onnx::read_model_file(FILE_KIND, path)?;
         if !(0.0..=1.0).contains(&file.score_threshold) {
             return Err(invalid(path, "score_threshold", "must be within [0, 1]"));
         }
