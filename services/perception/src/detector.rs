@@ -1,7 +1,7 @@
 //! The semantic localizer (`detector:onnx`): an ONNX detector export, its decoder, NMS and the
 //! paper's rule that the detection nearest the image centre is the target.
 //!
-//! Two export layouts are decoded:
+//! Four export layouts are decoded:
 //! - [`Layout::Yolo`] — Ultralytics YOLOv8/YOLO11 and YOLO-World with baked-in classes: input
 //!   `[1, 3, S, S]` float32 RGB in [0, 1] on a letterboxed image (gray 114), output
 //!   `[1, 4 + nc, N]` with cx, cy, w, h in input pixels and per-class scores. The 2D point is the
@@ -11,12 +11,21 @@
 //!   default; the model normalises), outputs boxes `[N, 4]` (x0, y0, x1, y1 in input pixels),
 //!   scores `[N]`, classes `[N]` int64 and masks `[N, 1, M, M]` per-box mask probabilities. The
 //!   2D point is the mask's centre, as in the paper.
+//! - [`Layout::YoloWorld`] — YOLO-World with text features given at run time (a JSON file of
+//!   CLIP embeddings next to the model, so a new label needs no re-export), and
+//!   [`Layout::Owlv2`] — OWLv2 with pre-tokenised queries in the detector file. See
+//!   [`crate::open_vocabulary`].
 //!
 //! A TOML file describes a detector (see `config/detectors/`); the decoders are pure functions
 //! with unit tests, [`Detector`] runs them on an ort session.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+use crate::open_vocabulary::{
+    decode_owl, decode_scores_boxes, owl_attention_mask, owl_pixels, TextFeatures, CLIP_MEAN,
+    CLIP_STD,
+};
 
 use serde::Deserialize;
 use svm_onnx::ort::session::Session;
@@ -32,6 +41,12 @@ pub enum Layout {
     Yolo,
     /// Detic / Detectron2 instance segmentation: boxes, scores, classes, masks.
     Detic,
+    /// YOLO-World with run-time text features: `images` + `text_features` → `scores`,
+    /// `boxes` (or one `output0` [1, 4 + nc, N]).
+    #[serde(rename = "yolo-world")]
+    YoloWorld,
+    /// OWLv2: `pixel_values` + `input_ids` (+ `attention_mask`) → `logits`, `pred_boxes`.
+    Owlv2,
 }
 
 /// Which frame the detector sees.
@@ -81,6 +96,16 @@ pub struct TensorNames {
     pub classes: String,
     /// Detic: the masks.
     pub masks: String,
+    /// YOLO-World: the text-features input.
+    pub text: String,
+    /// OWLv2: the token ids input.
+    pub input_ids: String,
+    /// OWLv2: the attention-mask input (fed when the model has it).
+    pub attention_mask: String,
+    /// OWLv2: the logits output.
+    pub logits: String,
+    /// OWLv2: the boxes output.
+    pub pred_boxes: String,
 }
 
 impl Default for TensorNames {
@@ -92,6 +117,11 @@ impl Default for TensorNames {
             scores: "scores".into(),
             classes: "classes".into(),
             masks: "masks".into(),
+            text: "text_features".into(),
+            input_ids: "input_ids".into(),
+            attention_mask: "attention_mask".into(),
+            logits: "logits".into(),
+            pred_boxes: "pred_boxes".into(),
         }
     }
 }
@@ -124,6 +154,24 @@ pub struct DetectorFile {
     pub input_size: usize,
     /// Channel order of the input (default: the layout's).
     pub channels: Option<Channels>,
+    /// `yolo-world`: the text features (JSON, relative to this file; see
+    /// [`TextFeatures`]). A label's `classes` are rows of it.
+    #[serde(default)]
+    pub text_features: Option<PathBuf>,
+    /// `owlv2`: the queries, pre-tokenised (CLIP BPE, padded to the model's length). A
+    /// label's `classes` are rows of it.
+    #[serde(default)]
+    pub input_ids: Vec<Vec<i64>>,
+    /// `owlv2`: the attention mask (default: 1 up to each row's end-of-text token).
+    #[serde(default)]
+    pub attention_mask: Option<Vec<Vec<i64>>>,
+    /// `owlv2`: per-channel mean and standard deviation of the normalisation (default:
+    /// CLIP's).
+    #[serde(default)]
+    pub mean: Option<[f32; 3]>,
+    /// See `mean`.
+    #[serde(default)]
+    pub std: Option<[f32; 3]>,
     /// Tensor names.
     #[serde(default)]
     pub tensors: TensorNames,
@@ -522,7 +570,88 @@ pub struct Detector {
     input_hw: Option<[usize; 2]>,
     /// YOLO: channels (4 + nc) of the output.
     yolo_channels: Option<usize>,
+    /// What the layout feeds beside the image.
+    extra: LayoutInputs,
     buffer: Vec<f32>,
+}
+
+/// What a layout feeds the model beside the image.
+enum LayoutInputs {
+    /// `yolo` and `detic`: the image only.
+    None,
+    /// `yolo-world`: the normalised text features `[1, classes, dim]`.
+    Text {
+        features: Vec<f32>,
+        classes: usize,
+        dim: usize,
+        /// The export has one `output0` [1, 4 + nc, N] instead of `scores` and `boxes`.
+        yolo_output: bool,
+    },
+    /// `owlv2`: the queries' ids and attention mask `[queries, length]`.
+    Tokens {
+        ids: Vec<i64>,
+        /// Fed when the model has the input.
+        mask: Option<Vec<i64>>,
+        queries: usize,
+        length: usize,
+    },
+}
+
+/// The side of a square `[1, 3, S, S]` image input (the file's `input_size` when dynamic).
+fn square_side(
+    model_path: &Path,
+    name: &str,
+    shape: &[i64],
+    input_size: usize,
+) -> Result<usize, LoadDetectorError> {
+    match (shape[2], shape[3]) {
+        (h, w) if h > 0 && w > 0 && h == w => Ok(h as usize),
+        (h, w) if h < 0 && w < 0 => Ok(input_size),
+        _ => Err(svm_onnx::SignatureError::Shape {
+            model: model_path.display().to_string(),
+            side: svm_onnx::Side::Input,
+            name: name.to_string(),
+            expected: "[1, 3, S, S] (a square input)".into(),
+            found: format!("{shape:?}"),
+        }
+        .into()),
+    }
+}
+
+/// Every label's classes are below `count` (the model's classes, rows or queries).
+fn check_label_classes(
+    path: &Path,
+    file: &DetectorFile,
+    count: usize,
+    what: &str,
+) -> Result<(), LoadDetectorError> {
+    for (label, l) in &file.labels {
+        if let Some(c) = l.classes.iter().find(|&&c| c as usize >= count) {
+            return Err(invalid(
+                path,
+                &format!("labels.{label}.classes"),
+                format!("class {c} does not exist: {what} has {count}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn shape_mismatch(
+    model_path: &Path,
+    side: svm_onnx::Side,
+    name: &str,
+    expected: String,
+    found: &[i64],
+) -> LoadDetectorError {
+    svm_onnx::SignatureError::Shape {
+        model: model_path.display().to_string(),
+        side,
+        name: name.to_string(),
+        expected,
+        found: format!("{found:?}"),
+    }
+    .into()
 }
 
 fn invalid(path: &Path, key: &str, message: impl Into<String>) -> LoadDetectorError {
@@ -593,7 +722,7 @@ impl Detector {
         let model_path = path.parent().unwrap_or(Path::new(".")).join(&file.model);
         let session = svm_onnx::open_session(&model_path, &file.runtime_config(path))?;
         let f32t = TensorElementType::Float32;
-        let (input_name, input_hw, yolo_channels) = match file.layout {
+        let (input_name, input_hw, yolo_channels, extra) = match file.layout {
             Layout::Yolo => {
                 let name = file
                     .tensors
@@ -614,21 +743,7 @@ impl Detector {
                         &[Dim::Fixed(1), Dim::Any, Dim::Any],
                     )],
                 )?;
-                let (h, w) = (ins[0][2], ins[0][3]);
-                let side = match (h, w) {
-                    (h, w) if h > 0 && w > 0 && h == w => h as usize,
-                    (h, w) if h < 0 && w < 0 => file.input_size,
-                    _ => {
-                        return Err(svm_onnx::SignatureError::Shape {
-                            model: model_path.display().to_string(),
-                            side: svm_onnx::Side::Input,
-                            name,
-                            expected: "[1, 3, S, S] (square letterbox)".into(),
-                            found: format!("{:?}", ins[0]),
-                        }
-                        .into())
-                    }
-                };
+                let side = square_side(&model_path, &name, &ins[0], file.input_size)?;
                 let channels = outs[0][1];
                 if (0..5).contains(&channels) {
                     return Err(svm_onnx::SignatureError::Shape {
@@ -659,6 +774,194 @@ impl Detector {
                     name,
                     Some([side, side]),
                     (channels > 0).then_some(channels as usize),
+                    LayoutInputs::None,
+                )
+            }
+            Layout::YoloWorld => {
+                let name = file
+                    .tensors
+                    .input
+                    .clone()
+                    .unwrap_or_else(|| "images".into());
+                let t = &file.tensors;
+                let (_, found_out) = svm_onnx::session_tensors(&session);
+                let yolo_output = found_out.iter().any(|o| o.name == t.output);
+                let outputs = if yolo_output {
+                    vec![TensorSpec::new(
+                        &t.output,
+                        f32t,
+                        &[Dim::Fixed(1), Dim::Any, Dim::Any],
+                    )]
+                } else {
+                    vec![
+                        TensorSpec::new(&t.scores, f32t, &[Dim::Fixed(1), Dim::Any, Dim::Any]),
+                        TensorSpec::new(&t.boxes, f32t, &[Dim::Fixed(1), Dim::Any, Dim::Fixed(4)]),
+                    ]
+                };
+                let (ins, outs) = svm_onnx::check_signature(
+                    &model_path,
+                    &session,
+                    &[
+                        TensorSpec::new(
+                            &name,
+                            f32t,
+                            &[Dim::Fixed(1), Dim::Fixed(3), Dim::Any, Dim::Any],
+                        ),
+                        TensorSpec::new(&t.text, f32t, &[Dim::Fixed(1), Dim::Any, Dim::Any]),
+                    ],
+                    &outputs,
+                )?;
+                let side = square_side(&model_path, &name, &ins[0], file.input_size)?;
+                let Some(features_file) = &file.text_features else {
+                    return Err(invalid(
+                        path,
+                        "text_features",
+                        "layout `yolo-world` needs the text features file (JSON, next to the model)",
+                    ));
+                };
+                let features_path = path.parent().unwrap_or(Path::new(".")).join(features_file);
+                let features = TextFeatures::load(&features_path)
+                    .map_err(|e| invalid(path, "text_features", e.to_string()))?;
+                let (classes, dim) = (features.features.len(), features.dim());
+                let text_shape = &ins[1];
+                if (text_shape[1] > 0 && text_shape[1] != classes as i64)
+                    || (text_shape[2] > 0 && text_shape[2] != dim as i64)
+                {
+                    return Err(shape_mismatch(
+                        &model_path,
+                        svm_onnx::Side::Input,
+                        &t.text,
+                        format!(
+                            "[1, {classes}, {dim}] (the rows of {})",
+                            features_path.display()
+                        ),
+                        text_shape,
+                    ));
+                }
+                let per_box = if yolo_output { outs[0][1] } else { outs[0][2] };
+                let expected = if yolo_output { 4 + classes } else { classes } as i64;
+                if per_box > 0 && per_box != expected {
+                    let (name, form) = if yolo_output {
+                        (
+                            &t.output,
+                            format!("[1, {expected}, N] (4 + the {classes} text rows)"),
+                        )
+                    } else {
+                        (&t.scores, format!("[1, N, {classes}] (the text rows)"))
+                    };
+                    return Err(shape_mismatch(
+                        &model_path,
+                        svm_onnx::Side::Output,
+                        name,
+                        form,
+                        &outs[0],
+                    ));
+                }
+                check_label_classes(path, &file, classes, "the text features' row count")?;
+                (
+                    name,
+                    Some([side, side]),
+                    yolo_output.then_some(4 + classes),
+                    LayoutInputs::Text {
+                        features: features.normalised(),
+                        classes,
+                        dim,
+                        yolo_output,
+                    },
+                )
+            }
+            Layout::Owlv2 => {
+                let name = file
+                    .tensors
+                    .input
+                    .clone()
+                    .unwrap_or_else(|| "pixel_values".into());
+                let t = &file.tensors;
+                let (found_in, _) = svm_onnx::session_tensors(&session);
+                let has_mask = found_in.iter().any(|i| i.name == t.attention_mask);
+                let i64t = TensorElementType::Int64;
+                let mut inputs = vec![
+                    TensorSpec::new(
+                        &name,
+                        f32t,
+                        &[Dim::Fixed(1), Dim::Fixed(3), Dim::Any, Dim::Any],
+                    ),
+                    TensorSpec::new(&t.input_ids, i64t, &[Dim::Any, Dim::Any]),
+                ];
+                if has_mask {
+                    inputs.push(TensorSpec::new(
+                        &t.attention_mask,
+                        i64t,
+                        &[Dim::Any, Dim::Any],
+                    ));
+                }
+                let (ins, _) = svm_onnx::check_signature(
+                    &model_path,
+                    &session,
+                    &inputs,
+                    &[
+                        TensorSpec::new(&t.logits, f32t, &[Dim::Fixed(1), Dim::Any, Dim::Any]),
+                        TensorSpec::new(
+                            &t.pred_boxes,
+                            f32t,
+                            &[Dim::Fixed(1), Dim::Any, Dim::Fixed(4)],
+                        ),
+                    ],
+                )?;
+                let side = square_side(&model_path, &name, &ins[0], file.input_size)?;
+                let queries = file.input_ids.len();
+                let length = file.input_ids.first().map_or(0, Vec::len);
+                if queries == 0 || length == 0 {
+                    return Err(invalid(
+                        path,
+                        "input_ids",
+                        "layout `owlv2` needs the queries' token ids (one row per query)",
+                    ));
+                }
+                if let Some(i) = file.input_ids.iter().position(|r| r.len() != length) {
+                    return Err(invalid(
+                        path,
+                        "input_ids",
+                        format!(
+                            "row {i} has {} ids, row 0 has {length}",
+                            file.input_ids[i].len()
+                        ),
+                    ));
+                }
+                let ids_shape = &ins[1];
+                if (ids_shape[0] > 0 && ids_shape[0] != queries as i64)
+                    || (ids_shape[1] > 0 && ids_shape[1] != length as i64)
+                {
+                    return Err(shape_mismatch(
+                        &model_path,
+                        svm_onnx::Side::Input,
+                        &t.input_ids,
+                        format!("[{queries}, {length}] (the detector file's input_ids)"),
+                        ids_shape,
+                    ));
+                }
+                let mask = file
+                    .attention_mask
+                    .clone()
+                    .unwrap_or_else(|| owl_attention_mask(&file.input_ids));
+                if mask.len() != queries || mask.iter().any(|r| r.len() != length) {
+                    return Err(invalid(
+                        path,
+                        "attention_mask",
+                        format!("must have the shape of input_ids, [{queries}, {length}]"),
+                    ));
+                }
+                check_label_classes(path, &file, queries, "input_ids' query count")?;
+                (
+                    name,
+                    Some([side, side]),
+                    None,
+                    LayoutInputs::Tokens {
+                        ids: file.input_ids.concat(),
+                        mask: has_mask.then(|| mask.concat()),
+                        queries,
+                        length,
+                    },
                 )
             }
             Layout::Detic => {
@@ -685,7 +988,7 @@ impl Detector {
                 )?;
                 let (h, w) = (ins[0][1], ins[0][2]);
                 let hw = (h > 0 && w > 0).then_some([h as usize, w as usize]);
-                (name, hw, None)
+                (name, hw, None, LayoutInputs::None)
             }
         };
         tracing::info!(
@@ -702,6 +1005,7 @@ impl Detector {
             input_name,
             input_hw,
             yolo_channels,
+            extra,
             buffer: Vec::new(),
         })
     }
@@ -733,7 +1037,7 @@ impl Detector {
             message: e.to_string(),
         };
         let channels = self.file.channels.unwrap_or(match self.file.layout {
-            Layout::Yolo => Channels::Rgb,
+            Layout::Yolo | Layout::YoloWorld | Layout::Owlv2 => Channels::Rgb,
             Layout::Detic => Channels::Bgr,
         });
         let detections = match self.file.layout {
@@ -761,6 +1065,89 @@ impl Detector {
                     return Err(wrong(format!("{c} channels per box")));
                 }
                 decode_yolo(data, c, n, &transform, wanted)
+            }
+            Layout::YoloWorld => {
+                let LayoutInputs::Text {
+                    features,
+                    classes,
+                    dim,
+                    yolo_output,
+                } = &self.extra
+                else {
+                    return Ok(Vec::new());
+                };
+                let side = self.input_hw.map_or(self.file.input_size, |[s, _]| s);
+                let transform = letterbox(rgb, width, height, side, channels, &mut self.buffer);
+                let input = TensorRef::from_array_view(([1usize, 3, side, side], &self.buffer[..]))
+                    .map_err(run_error)?;
+                let text = TensorRef::from_array_view(([1usize, *classes, *dim], &features[..]))
+                    .map_err(run_error)?;
+                let outputs = self
+                    .session
+                    .run(svm_onnx::ort::inputs![
+                        self.input_name.as_str() => input,
+                        self.file.tensors.text.as_str() => text,
+                    ])
+                    .map_err(run_error)?;
+                let t = &self.file.tensors;
+                if *yolo_output {
+                    let (shape, data) = output_tensor::<f32>(&outputs, model, &t.output)?;
+                    let c = 4 + classes;
+                    if shape.len() != 3 || shape[1] as usize != c {
+                        return Err(DetectError::Output {
+                            path: model.to_path_buf(),
+                            tensor: t.output.clone(),
+                            message: format!("shape {shape:?}, expected [1, {c}, N]"),
+                        });
+                    }
+                    decode_yolo(data, c, shape[2] as usize, &transform, wanted)
+                } else {
+                    let (_, scores) = output_tensor::<f32>(&outputs, model, &t.scores)?;
+                    let (_, boxes) = output_tensor::<f32>(&outputs, model, &t.boxes)?;
+                    decode_scores_boxes(scores, boxes, *classes, &transform, wanted)
+                }
+            }
+            Layout::Owlv2 => {
+                let LayoutInputs::Tokens {
+                    ids,
+                    mask,
+                    queries,
+                    length,
+                } = &self.extra
+                else {
+                    return Ok(Vec::new());
+                };
+                let side = self.input_hw.map_or(self.file.input_size, |[s, _]| s);
+                let mean = self.file.mean.unwrap_or(CLIP_MEAN);
+                let std = self.file.std.unwrap_or(CLIP_STD);
+                let square = owl_pixels(rgb, width, height, side, mean, std, &mut self.buffer);
+                let t = &self.file.tensors;
+                let mut inputs: Vec<(String, svm_onnx::ort::session::SessionInputValue<'_>)> = vec![
+                    (
+                        self.input_name.clone(),
+                        TensorRef::from_array_view(([1usize, 3, side, side], &self.buffer[..]))
+                            .map_err(run_error)?
+                            .into(),
+                    ),
+                    (
+                        t.input_ids.clone(),
+                        TensorRef::from_array_view(([*queries, *length], &ids[..]))
+                            .map_err(run_error)?
+                            .into(),
+                    ),
+                ];
+                if let Some(mask) = mask {
+                    inputs.push((
+                        t.attention_mask.clone(),
+                        TensorRef::from_array_view(([*queries, *length], &mask[..]))
+                            .map_err(run_error)?
+                            .into(),
+                    ));
+                }
+                let outputs = self.session.run(inputs).map_err(run_error)?;
+                let (_, logits) = output_tensor::<f32>(&outputs, model, &t.logits)?;
+                let (_, boxes) = output_tensor::<f32>(&outputs, model, &t.pred_boxes)?;
+                decode_owl(logits, boxes, *queries, square, wanted)
             }
             Layout::Detic => {
                 let [h, w] = self.input_hw.unwrap_or([height, width]);

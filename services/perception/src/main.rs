@@ -1,6 +1,8 @@
-//! `svm-perception`: the perception stage. Clicked targets are tracked (`tracker:klt`); with
-//! backend `detector:onnx` semantic targets (a goal with a label) are detected on every frame
-//! by the ONNX detector of `--detector FILE`, and clicks are still tracked.
+//! `svm-perception`: the perception stage. Clicked targets are tracked, by KLT (`tracker:klt`)
+//! or by the point-tracking model of `--tracker FILE` (`tracker:onnx`); with backend
+//! `detector:onnx` semantic targets (a goal with a label) are detected on every frame by the
+//! ONNX detector of `--detector FILE`, and clicks are tracked by KLT
+//! (`detector:onnx+tracker:onnx`: by the model).
 
 use std::path::PathBuf;
 
@@ -9,20 +11,25 @@ use clap::Parser;
 use svm_kinematics::StretchKinematics;
 use svm_perception::detector::Detector;
 use svm_perception::node::{PerceptionNode, PerceptionStage};
+use svm_perception::onnx_tracker::OnnxPointTracker;
 use svm_perception::tracker::TrackerParams;
 use svm_stage::{Stage, StageArgs};
 
 #[derive(Parser)]
 #[command(name = "svm-perception", about = "SVM perception stage")]
 struct Args {
-    /// Backend: `tracker:klt` (clicked targets) or `detector:onnx` (semantic targets by
-    /// `--detector`, clicked ones tracked).
+    /// Backend: `tracker:klt` or `tracker:onnx` (clicked targets), `detector:onnx` (semantic
+    /// targets by `--detector`, clicked ones by KLT) or `detector:onnx+tracker:onnx`.
     #[arg(long, default_value = "tracker:klt")]
     backend: String,
     /// Detector file (TOML: model, layout, labels → classes, threshold, input frame); needed by
     /// `detector:onnx`.
     #[arg(long)]
     detector: Option<PathBuf>,
+    /// Tracker file (TOML: models, layout, tensors, state map; `config/trackers/`); needed by
+    /// `tracker:onnx`.
+    #[arg(long)]
+    tracker: Option<PathBuf>,
     #[command(flatten)]
     stage: StageArgs,
     /// Points sampled around the click.
@@ -42,13 +49,14 @@ fn main() {
 }
 
 fn run(args: Args) -> Result<()> {
-    let detector = match (args.backend.as_str(), &args.detector) {
-        ("tracker:klt", _) => None,
-        ("detector:onnx", Some(path)) => Some(Detector::load(path)?),
-        ("detector:onnx", None) => bail!("backend detector:onnx needs --detector FILE"),
-        (other, _) => {
-            bail!("unknown perception backend `{other}`; available: tracker:klt, detector:onnx")
-        }
+    let (detect, learned) = match args.backend.as_str() {
+        "tracker:klt" => (false, false),
+        "tracker:onnx" => (false, true),
+        "detector:onnx" => (true, false),
+        "detector:onnx+tracker:onnx" => (true, true),
+        other => bail!(
+            "unknown perception backend `{other}`; available: tracker:klt, tracker:onnx, detector:onnx, detector:onnx+tracker:onnx"
+        ),
     };
     if args.points == 0 || args.radius_px <= 0.0 {
         bail!("--points and --radius-px must be positive");
@@ -59,7 +67,19 @@ fn run(args: Args) -> Result<()> {
         scene_points: args.scene_points,
         ..TrackerParams::default()
     };
-    let node = PerceptionNode::new(detector, params, StretchKinematics::load_default()?);
+    let detector = match (detect, &args.detector) {
+        (false, _) => None,
+        (true, Some(path)) => Some(Detector::load(path)?),
+        (true, None) => bail!("backend {} needs --detector FILE", args.backend),
+    };
+    let mut node = PerceptionNode::new(detector, params, StretchKinematics::load_default()?);
+    match (learned, &args.tracker) {
+        (false, _) => {}
+        (true, Some(path)) => {
+            node = node.with_learned_tracker(OnnxPointTracker::load(path, params)?);
+        }
+        (true, None) => bail!("backend {} needs --tracker FILE", args.backend),
+    }
     let mut stage =
         Stage::start(args.stage.config("perception", &args.backend)).context("perception stage")?;
     let (mut perception, wakes) = PerceptionStage::open(&stage, node)?;

@@ -1,7 +1,8 @@
 //! The perception stage as a node. A goal with a label is searched for on every frame by the
-//! detector (`detector:onnx`); a clicked goal is tracked (`tracker:klt`, and `detector:onnx`
-//! tracks clicks too). A tracker that starts after its goal — restarted or swapped in —
-//! re-acquires the target from the lifter's last 3D point (see [`crate::reacquire`]).
+//! detector (`detector:onnx`); a clicked goal is tracked, by the KLT tracker or a learned
+//! point-tracking model (`tracker:onnx`, see [`crate::onnx_tracker`]). A tracker that starts
+//! after its goal — restarted or swapped in — re-acquires the target from the lifter's last
+//! 3D point (see [`crate::reacquire`]).
 
 use nalgebra::Point3;
 use shm_types::{
@@ -16,8 +17,9 @@ use svm_state::StateHistory;
 use crate::click::{ClickRefineParams, ClickRefiner, ClickView, Retry};
 use crate::detector::{Association, DetectError, Detection, Detector, FrameSource, Prior, Wanted};
 use crate::klt::Gray;
+use crate::onnx_tracker::{OnnxPointTracker, TrackError};
 use crate::reacquire::{self, RunawayGuard, RUNAWAY_GATE_M};
-use crate::tracker::{Depth, PointTracker, TrackerParams};
+use crate::tracker::{Depth, PointTracker, TrackUpdate, TrackerParams};
 
 /// How far (px) from where the target was last seen a detection may be to be the target again.
 /// Targets move a few pixels per frame at servo speeds; neighbouring knobs and handles are
@@ -38,7 +40,10 @@ pub struct PerceptionNode {
     last_estimate: Option<PointTarget>,
     waiting_logged: bool,
     goal: Option<TaskGoal>,
-    tracker: Option<PointTracker>,
+    /// The learned tracker of `tracker:onnx` (loaded once; each clicked goal restarts it).
+    learned: Option<Box<OnnxPointTracker>>,
+    /// The running goal's track.
+    tracker: Option<ActiveTrack>,
     /// The running goal's click refinement (`GOAL_FLAG_REFINE_CLICK`).
     click_refiner: ClickRefiner,
     /// A label goal's classes, resolved once per goal.
@@ -52,7 +57,7 @@ pub struct PerceptionNode {
 }
 
 impl PerceptionNode {
-    /// Perception with the tracker of `params` and, for `detector:onnx`, a detector.
+    /// Perception with the KLT tracker of `params` and, for `detector:onnx`, a detector.
     pub fn new(
         detector: Option<Detector>,
         params: TrackerParams,
@@ -60,6 +65,7 @@ impl PerceptionNode {
     ) -> Self {
         Self {
             detector,
+            learned: None,
             params,
             kinematics,
             states: StateHistory::new(100),
@@ -73,6 +79,12 @@ impl PerceptionNode {
             runaway: RunawayGuard::new(RUNAWAY_GATE_M),
             reseat_at: None,
         }
+    }
+
+    /// Clicked goals tracked by `learned` instead of the KLT tracker (`tracker:onnx`).
+    pub fn with_learned_tracker(mut self, learned: OnnxPointTracker) -> Self {
+        self.learned = Some(Box::new(learned));
+        self
     }
 
     /// Which frame the detector reads (the inpainted one without a detector).
@@ -147,7 +159,7 @@ impl PerceptionNode {
 
     /// The inpainter's frame: detected on (a label goal whose detector reads it) or tracked
     /// (a clicked goal). The 2D target to publish, if any.
-    pub fn on_frame(&mut self, frame: &InpaintedFrame) -> Result<Option<PixelTarget>, DetectError> {
+    pub fn on_frame(&mut self, frame: &InpaintedFrame) -> Result<Option<PixelTarget>, FrameError> {
         let Some(goal) = self.goal else {
             return Ok(None);
         };
@@ -159,9 +171,9 @@ impl PerceptionNode {
             if self.detector_source() != FrameSource::Inpainted {
                 return Ok(None);
             }
-            return self.detect(&goal, &frame.header, &frame.rgb, Some(&frame.mask[..n]));
+            return Ok(self.detect(&goal, &frame.header, &frame.rgb, Some(&frame.mask[..n]))?);
         }
-        Ok(self.track(&goal, frame))
+        Ok(self.track(&goal, frame)?)
     }
 
     /// The camera's frame: detected on when the detector's file says `source = "raw"`.
@@ -303,8 +315,14 @@ impl PerceptionNode {
                     shift_px = r.shift_px,
                     "tracked click refined to the centre of its part, now seen whole"
                 );
-                if let Some(t) = self.tracker.as_mut() {
-                    t.move_target(r.pixel, Some(view.depth));
+                match self.tracker.as_mut() {
+                    Some(ActiveTrack::Klt(t)) => t.move_target(r.pixel, Some(view.depth)),
+                    Some(ActiveTrack::Learned) => {
+                        if let Some(l) = self.learned.as_mut() {
+                            l.move_target(r.pixel);
+                        }
+                    }
+                    None => {}
                 }
                 r.pixel
             }
@@ -334,7 +352,7 @@ impl PerceptionNode {
     /// is off this frame (then the next frame is tried).
     fn reseat_pixel(&mut self, goal: &TaskGoal, h: &FrameHeader) -> Option<[f32; 2]> {
         let px = self.pixel_in_frame(&self.reseat_at?, h)?;
-        let ran_to = self.tracker.as_ref().map_or([f32::NAN; 2], |t| t.target());
+        let ran_to = self.track_target().unwrap_or([f32::NAN; 2]);
         tracing::warn!(
             goal = goal.goal_id,
             from_u = ran_to[0],
@@ -348,57 +366,101 @@ impl PerceptionNode {
         Some(px)
     }
 
+    /// The running track's target pixel.
+    fn track_target(&self) -> Option<[f32; 2]> {
+        match self.tracker.as_ref()? {
+            ActiveTrack::Klt(t) => Some(t.target()),
+            ActiveTrack::Learned => self.learned.as_ref().map(|l| l.target()),
+        }
+    }
+
+    /// Starts a track at `px` on `frame`: the learned tracker of `tracker:onnx`, else KLT.
+    fn start_track(
+        &mut self,
+        frame: &InpaintedFrame,
+        px: [f32; 2],
+        goal_id: u64,
+    ) -> Result<(), TrackError> {
+        let h = frame.header;
+        let (w, hh) = (h.width as usize, h.height as usize);
+        let view = click_view(frame);
+        if let Some(learned) = self.learned.as_mut() {
+            self.tracker = None;
+            learned.start(view.rgb, w, hh, px, Some(view.mask), Some(view.depth))?;
+            self.tracker = Some(ActiveTrack::Learned);
+        } else {
+            let gray = Gray::from_rgb(&frame.rgb, w, hh);
+            self.tracker = Some(ActiveTrack::Klt(Box::new(PointTracker::new(
+                gray,
+                px,
+                self.params,
+                goal_id,
+                Some(view.mask),
+                Some(view.depth),
+            ))));
+        }
+        Ok(())
+    }
+
+    /// The running track moved on to `frame`; `None` on a frame a windowed model skips.
+    fn update_track(&mut self, frame: &InpaintedFrame) -> Result<Option<TrackUpdate>, TrackError> {
+        let h = frame.header;
+        let (w, hh) = (h.width as usize, h.height as usize);
+        let view = click_view(frame);
+        match self.tracker.as_mut() {
+            Some(ActiveTrack::Klt(t)) => {
+                let gray = Gray::from_rgb(&frame.rgb, w, hh);
+                Ok(Some(t.update(gray, Some(view.mask), Some(view.depth))))
+            }
+            Some(ActiveTrack::Learned) => match self.learned.as_mut() {
+                Some(l) => l.update(view.rgb, w, hh, Some(view.mask)),
+                None => Ok(None),
+            },
+            None => Ok(None),
+        }
+    }
+
     /// The clicked target in `frame`: a new tracker at its start point (or where a runaway
     /// re-seats it), or the running one moved on. Nothing while there is nothing to start
-    /// from (the servo holds).
-    fn track(&mut self, goal: &TaskGoal, frame: &InpaintedFrame) -> Option<PixelTarget> {
+    /// from (the servo holds), nor on a frame a windowed model skips.
+    fn track(
+        &mut self,
+        goal: &TaskGoal,
+        frame: &InpaintedFrame,
+    ) -> Result<Option<PixelTarget>, TrackError> {
         let h = frame.header;
-        let gray = Gray::from_rgb(&frame.rgb, h.width as usize, h.height as usize);
-        let view = click_view(frame);
-        let (mask, depth) = (view.mask, Some(view.depth));
         let mut scene = (0, false);
         let reseat = self.reseat_pixel(goal, &h);
-        let (target, inliers, lost, occluded) = match (reseat, self.tracker.as_mut()) {
+        let started = self.params.points as u32 + 1;
+        let (target, inliers, lost, occluded) = match (reseat, self.tracker.is_some()) {
             (Some(px), _) => {
-                self.tracker = Some(PointTracker::new(
-                    gray,
-                    px,
-                    self.params,
-                    goal.goal_id,
-                    Some(mask),
-                    depth,
-                ));
+                self.start_track(frame, px, goal.goal_id)?;
                 // Hidden, the pixel still says where the target is: the lifter carries its
                 // depth over (`inliers` > 0), and the servo takes it.
-                let hidden = self
-                    .tracker
-                    .as_ref()
-                    .is_some_and(|t| t.target_in_mask(mask));
-                (px, self.params.points as u32 + 1, false, hidden)
+                let hidden = in_frame_mask(frame, px);
+                (px, started, false, hidden)
             }
-            (None, None) => {
-                let mut click = self.start_point(goal, &h)?;
+            (None, false) => {
+                let Some(mut click) = self.start_point(goal, &h) else {
+                    return Ok(None);
+                };
                 if goal.flags & GOAL_FLAG_REFINE_CLICK != 0
                     && reacquire::click_is_fresh(goal, h.capture_ns)
                 {
-                    click = self.refined_click(goal, &view, click);
+                    click = self.refined_click(goal, &click_view(frame), click);
                 }
-                self.tracker = Some(PointTracker::new(
-                    gray,
-                    click,
-                    self.params,
-                    goal.goal_id,
-                    Some(mask),
-                    depth,
-                ));
-                (click, self.params.points as u32 + 1, false, false)
+                self.start_track(frame, click, goal.goal_id)?;
+                (click, started, false, false)
             }
-            (None, Some(t)) => {
-                let u = t.update(gray, Some(mask), depth);
+            (None, true) => {
+                let Some(u) = self.update_track(frame)? else {
+                    return Ok(None);
+                };
                 scene = (u.scene_inliers, u.from_scene_motion);
                 (u.target, u.inliers as u32, u.lost, u.occluded)
             }
         };
+        let view = click_view(frame);
         let target = if lost || occluded {
             target
         } else {
@@ -424,7 +486,7 @@ impl PerceptionNode {
         };
         let mut trace = h.trace;
         trace.localized_ns = monotonic_ns();
-        Some(PixelTarget {
+        Ok(Some(PixelTarget {
             frame_sequence: h.sequence,
             capture_ns: h.capture_ns,
             goal_id: goal.goal_id,
@@ -436,7 +498,7 @@ impl PerceptionNode {
             inliers,
             trace,
             ..PixelTarget::default()
-        })
+        }))
     }
 }
 
@@ -453,6 +515,24 @@ fn click_view(frame: &InpaintedFrame) -> ClickView<'_> {
             camera: Pinhole::from_header(h),
         },
     }
+}
+
+/// The track a clicked goal runs on.
+enum ActiveTrack {
+    /// The KLT tracker (boxed: it is large beside the other variant).
+    Klt(Box<PointTracker>),
+    /// The node's learned tracker (`tracker:onnx`), restarted for this goal.
+    Learned,
+}
+
+/// Pixel `p` lies in the frame's gripper mask.
+fn in_frame_mask(frame: &InpaintedFrame, p: [f32; 2]) -> bool {
+    let h = &frame.header;
+    let (w, hh) = (h.width as usize, h.height as usize);
+    if p[0] < 0.0 || p[1] < 0.0 || p[0] >= w as f32 || p[1] >= hh as f32 {
+        return false;
+    }
+    frame.mask[p[1] as usize * w + p[0] as usize] > 0
 }
 
 /// A detector's answer for one frame: the chosen detection, or lost.
@@ -490,6 +570,18 @@ fn detection_target(
     p
 }
 
+/// Why a frame could not be served.
+#[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
+pub enum FrameError {
+    /// The detector failed on it.
+    #[error(transparent)]
+    Detect(#[from] DetectError),
+    /// The learned tracker failed on it.
+    #[error(transparent)]
+    Track(#[from] TrackError),
+}
+
 /// Why the perception stage stopped.
 #[derive(Debug, thiserror::Error)]
 #[allow(missing_docs)] // the `#[error]` messages say what each variant means
@@ -500,6 +592,9 @@ pub enum PerceptionError {
     /// The detector failed on a frame.
     #[error(transparent)]
     Detect(#[from] DetectError),
+    /// The detector or the learned tracker failed on a frame.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
 }
 
 /// What wakes perception.
@@ -688,6 +783,57 @@ mod tests {
         assert_eq!(p.source, PixelSource::Tracker.code());
         assert_eq!((p.goal_id, p.frame_sequence), (1, 10));
         assert!(p.trace.localized_ns > 0);
+    }
+
+    /// `tracker:onnx` on `models/test/tapir_tiny.onnx`: every point moves one input pixel
+    /// (5 frame pixels at 320 across 64) right per frame, counted by the carried state.
+    #[test]
+    fn a_clicked_goal_is_tracked_by_the_learned_tracker_and_a_new_goal_restarts_it() {
+        let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/test");
+        let dir = std::env::temp_dir().join(format!("svm-node-tapir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let file = dir.join("tapir.toml");
+        std::fs::write(
+            &file,
+            format!(
+                "layout = \"tapir\"\nmodel = \"{}\"\n[encoder]\nmodel = \"{}\"\n\
+                 from_step = {{ feature_grid = \"feature_grid\", hires_feats_grid = \"hires_feats_grid\" }}\n\
+                 to_step = {{ query_feats = \"query_feats\", hires_query_feats = \"hires_query_feats\" }}\n\
+                 [state]\nnew_causal_state = \"causal_state\"\n",
+                models.join("tapir_tiny.onnx").display(),
+                models.join("tapir_tiny_encoder.onnx").display()
+            ),
+        )
+        .expect("write");
+        let learned =
+            OnnxPointTracker::load(&file, TrackerParams::default()).expect("tiny TAPIR loads");
+        let mut node = node().with_learned_tracker(learned);
+        for goal in [1, 2] {
+            node.on_goal(&click_goal(goal, goal * SECOND, [150.0, 100.0], 10 * goal));
+            let first = node
+                .on_frame(&frame(10 * goal, goal * SECOND))
+                .expect("model runs")
+                .expect("the click starts the track");
+            assert_eq!((first.u, first.v), (150.0, 100.0));
+            for k in 1..=2u64 {
+                let p = node
+                    .on_frame(&frame(10 * goal + k, goal * SECOND + k))
+                    .expect("model runs")
+                    .expect("tracked");
+                assert_eq!(
+                    p.status,
+                    TargetStatus::Valid.code(),
+                    "goal {goal} frame {k}"
+                );
+                assert_eq!(p.source, PixelSource::Tracker.code());
+                assert!(
+                    (p.u - (150.0 + 5.0 * k as f64)).abs() < 0.01 && (p.v - 100.0).abs() < 0.01,
+                    "goal {goal} frame {k}: ({}, {})",
+                    p.u,
+                    p.v
+                );
+            }
+        }
     }
 
     /// A frame with a red 20×20 px button (centre 150.5, 100.5) standing 6 mm off the

@@ -183,3 +183,129 @@ fn a_missing_runtime_library_is_a_setup_hint_at_stage_start() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `models/test/yolo_world_tiny.onnx`: anchor i scores class c by e_i · text_features[c]
+/// times the brightest input value; anchor boxes in 64-pixel input space, letterboxed from
+/// 640×480 (scale 0.1, 8 rows of padding above).
+#[test]
+fn yolo_world_layout_takes_its_text_features_from_the_file_and_a_new_label_needs_no_export() {
+    let dir = temp_dir("world");
+    let model = workspace().join("models/test/yolo_world_tiny.onnx");
+    let body = |features: &Path| {
+        format!(
+            "model = {model:?}\nlayout = \"yolo-world\"\ntext_features = {features:?}\n\
+             score_threshold = 0.5\n[tensors]\ninput = \"images\"\n\
+             [labels.knob]\nclasses = [0]\n[labels.handle]\nclasses = [1]\n"
+        )
+    };
+    let shipped = workspace().join("models/test/yolo_world_tiny.json");
+    let mut detector =
+        Detector::load(&detector_file(&dir, "world.toml", &body(&shipped))).expect("loads");
+    let (w, h) = (640usize, 480usize);
+    let white = vec![255u8; 3 * w * h];
+    let knobs = detector.detect(&white, w, h, "knob").expect("inference");
+    assert_eq!(knobs.len(), 1, "{knobs:?}");
+    assert_eq!(knobs[0].point, [80.0, 0.0], "anchor 0's box: {knobs:?}");
+    let handles = detector.detect(&white, w, h, "handle").expect("inference");
+    assert_eq!(handles.len(), 1, "{handles:?}");
+    assert_eq!(handles[0].point, [160.0, 400.0], "anchor 2's box");
+    // The file's handle row is 2 e_2: normalised, it scores 1, not 2.
+    assert!((handles[0].score - 1.0).abs() < 1e-5, "{handles:?}");
+    // Nothing on a black frame (its brightest input value is the grey padding, 0.45).
+    let black = vec![0u8; 3 * w * h];
+    assert!(detector
+        .detect(&black, w, h, "knob")
+        .expect("run")
+        .is_empty());
+
+    // A new embedding for `knob` (e_3): found at anchor 3, with the same model.
+    let renamed = dir.join("new.json");
+    std::fs::write(
+        &renamed,
+        r#"{"classes": ["knob", "handle"], "features": [[0,0,0,1,0,0,0,0], [0,0,1,0,0,0,0,0]]}"#,
+    )
+    .expect("write");
+    let mut detector =
+        Detector::load(&detector_file(&dir, "new.toml", &body(&renamed))).expect("loads");
+    let knobs = detector.detect(&white, w, h, "knob").expect("inference");
+    assert_eq!(knobs.len(), 1);
+    assert_eq!(knobs[0].point, [520.0, 440.0], "anchor 3's box");
+
+    // The same model with one Ultralytics-style `output0` [1, 4 + nc, N] (cx, cy, w, h).
+    let single = workspace().join("models/test/yolo_world_output0_tiny.onnx");
+    let one_output = body(&shipped).replace(&format!("{model:?}"), &format!("{single:?}"));
+    let mut detector =
+        Detector::load(&detector_file(&dir, "output0.toml", &one_output)).expect("loads");
+    let handles = detector.detect(&white, w, h, "handle").expect("inference");
+    assert_eq!(handles.len(), 1, "{handles:?}");
+    assert_eq!(
+        handles[0].point,
+        [160.0, 400.0],
+        "anchor 2's box from output0"
+    );
+
+    // Features of the wrong size are refused naming the tensor.
+    let short = dir.join("short.json");
+    std::fs::write(
+        &short,
+        r#"{"classes": ["knob"], "features": [[1, 0, 0, 0]]}"#,
+    )
+    .expect("write");
+    let msg = Detector::load(&detector_file(&dir, "short.toml", &body(&short)))
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        msg.contains("`text_features`") && msg.contains("[1, 1, 4]"),
+        "{msg}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `models/test/owlv2_tiny.onnx`: query q matches anchor input_ids[q, 1] mod 4, its logit
+/// lowered on a dark (CLIP-normalised) image; boxes are fractions of the padded square.
+#[test]
+fn owlv2_layout_feeds_tokens_and_clip_normalised_pixels_and_decodes_the_padded_square() {
+    let dir = temp_dir("owl");
+    let model = workspace().join("models/test/owlv2_tiny.onnx");
+    let ids = |len: usize| {
+        let row = |token: i64| {
+            let mut r = vec![0i64; len];
+            r[..3].copy_from_slice(&[49406, token, 49407]);
+            format!("{r:?}")
+        };
+        format!("[{}, {}]", row(5), row(2))
+    };
+    let body = |len: usize| {
+        format!(
+            "model = {model:?}\nlayout = \"owlv2\"\nscore_threshold = 0.6\ninput_ids = {}\n\
+             [labels.knob]\nclasses = [0]\n[labels.handle]\nclasses = [1]\n",
+            ids(len)
+        )
+    };
+    let mut detector = Detector::load(&detector_file(&dir, "owl.toml", &body(16))).expect("loads");
+    let (w, h) = (640usize, 480usize);
+    let grey = vec![128u8; 3 * w * h];
+    let knobs = detector.detect(&grey, w, h, "knob").expect("inference");
+    assert_eq!(knobs.len(), 1, "{knobs:?}");
+    // Anchor 1: (0.5, 0.25) of the 640-pixel square.
+    assert_eq!(knobs[0].point, [320.0, 160.0]);
+    let handles = detector.detect(&grey, w, h, "handle").expect("inference");
+    assert_eq!(handles.len(), 1);
+    assert_eq!(handles[0].point, [160.0, 384.0], "anchor 2");
+    // A black frame is dark after CLIP's normalisation (unnormalised it would not be).
+    let black = vec![0u8; 3 * w * h];
+    assert!(detector
+        .detect(&black, w, h, "knob")
+        .expect("run")
+        .is_empty());
+    let msg = Detector::load(&detector_file(&dir, "short.toml", &body(8)))
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        msg.contains("`input_ids`") && msg.contains("[2, 8]"),
+        "{msg}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

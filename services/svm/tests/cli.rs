@@ -376,7 +376,7 @@ fn bad_pipeline_input_gives_one_clear_error() {
             ],
             vec![
                 "stage `perception` exited during start-up",
-                "unknown perception backend `detector:yolo`; available: tracker:klt, detector:onnx",
+                "unknown perception backend `detector:yolo`; available: tracker:klt, tracker:onnx, detector:onnx, detector:onnx+tracker:onnx",
             ],
         ),
         (
