@@ -12,7 +12,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use svm_inpainter::mask::{GripperMask, MaskConfig};
 use svm_inpainter::reproject::{KeptFrame, Reprojector};
-use svm_kinematics::{StretchJoints, StretchKinematics};
+use svm_kinematics::StretchKinematics;
 use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World};
 
 /// One view of an approach.
@@ -29,6 +29,10 @@ pub(crate) struct ApproachView<'a> {
     pub mask: &'a [u8],
     /// The raw frame after `reproject`.
     pub reprojected: &'a [u8],
+    /// Its depth after `reproject`.
+    pub reprojected_depth: &'a [u16],
+    /// The true camera's intrinsics.
+    pub camera: svm_camera_model::Pinhole,
     /// The masked pixels no earlier view saw (255), which `reproject` filled edge-inwards.
     pub unseen: &'a [u8],
     /// What `reproject` took (ms).
@@ -90,13 +94,13 @@ impl Approaches {
         )
         .with_context(|| format!("{task} seed {seed}"))?;
         let start = world.scene.start;
-        let mut end = pregrasp(&world, &start, 0.03);
+        let mut end = svm_sim::dataset::pregrasp(&world, &start, 0.03);
         end.gripper = start.gripper;
         let mut reprojector = Reprojector::new(10);
         let k = &self.kinematics;
         for view in 0..views {
             let t = view as f64 / (views.max(2) - 1) as f64 * 0.95;
-            let reported = lerp(&start, &end, t);
+            let reported = svm_sim::dataset::lerp_joints(&start, &end, t);
             world.set_joints(reported)?;
             world.render(&mut raw);
             world.render_without_robot(&mut clean);
@@ -125,59 +129,12 @@ impl Approaches {
                 truth,
                 mask,
                 reprojected: &rgb,
+                reprojected_depth: &depth,
+                camera: world.intrinsics,
                 unseen: reprojector.unseen(),
                 reproject_ms,
             })?;
         }
         Ok(())
-    }
-}
-
-/// The joints that put the true grasp centre `standoff_m` in front of the target along its
-/// normal: Newton steps on arm, lift and base forward (numeric Jacobian).
-fn pregrasp(world: &World, start: &StretchJoints, standoff_m: f64) -> StretchJoints {
-    let goal = world.scene.target.point + world.scene.target.normal * standoff_m;
-    let mut j = *start;
-    let apply = |j: &StretchJoints, d: [f64; 3]| {
-        let mut k = *j;
-        k.arm += d[0];
-        k.lift += d[1];
-        k.base_x += d[2] * j.base_theta.cos();
-        k.base_y += d[2] * j.base_theta.sin();
-        k
-    };
-    for _ in 0..8 {
-        let p = world.grasp_center_for_true_joints(&j);
-        let r = goal - p;
-        if r.norm() < 1e-4 {
-            break;
-        }
-        let mut jac = nalgebra::Matrix3::zeros();
-        for c in 0..3 {
-            let mut d = [0.0; 3];
-            d[c] = 1e-4;
-            let q = world.grasp_center_for_true_joints(&apply(&j, d));
-            jac.set_column(c, &((q - p) / 1e-4));
-        }
-        let Some(step) = jac.pseudo_inverse(1e-9).ok().map(|inv| inv * r) else {
-            break;
-        };
-        j = apply(&j, [step[0], step[1], step[2]]);
-    }
-    j
-}
-
-fn lerp(a: &StretchJoints, b: &StretchJoints, t: f64) -> StretchJoints {
-    let l = |x: f64, y: f64| x + (y - x) * t;
-    StretchJoints {
-        base_x: l(a.base_x, b.base_x),
-        base_y: l(a.base_y, b.base_y),
-        base_theta: l(a.base_theta, b.base_theta),
-        lift: l(a.lift, b.lift),
-        arm: l(a.arm, b.arm),
-        wrist_yaw: l(a.wrist_yaw, b.wrist_yaw),
-        wrist_pitch: l(a.wrist_pitch, b.wrist_pitch),
-        wrist_roll: l(a.wrist_roll, b.wrist_roll),
-        gripper: l(a.gripper, b.gripper),
     }
 }

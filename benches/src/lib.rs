@@ -18,4 +18,5 @@ pub mod pipeline;
 pub mod plots;
 pub mod render;
 pub mod swap;
+pub mod trackers;
 pub mod transport;

@@ -114,6 +114,12 @@ enum Bench {
         /// Write models.json and inpaint_<task>.png here.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Tracker file of a learned tracker (`tracker:onnx`) to measure beside KLT.
+        #[arg(long)]
+        tracker: Option<PathBuf>,
+        /// Views per approach for the trackers (0: no tracker table).
+        #[arg(long, default_value_t = 60)]
+        track_views: usize,
     },
     /// What a hot swap and a restart cost the running pipeline: per event (none, inpainter
     /// and perception swaps, inpainter and perception restarts), the longest gap in
@@ -198,6 +204,8 @@ fn run(bench: Bench) -> Result<()> {
             views,
             scenes,
             out,
+            tracker,
+            track_views,
         } => {
             let inpainter =
                 inpainter.unwrap_or_else(|| svm_paths::shipped("config/inpainters/sim.toml"));
@@ -211,6 +219,8 @@ fn run(bench: Bench) -> Result<()> {
                 views,
                 scenes: scenes.as_deref(),
                 pictures: out.as_deref(),
+                tracker: tracker.as_deref(),
+                track_views,
             })?;
             print!("{}", models::markdown(&result));
             write_result(out.as_deref(), "models.json", &result)

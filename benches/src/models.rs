@@ -1,4 +1,5 @@
-//! `svm bench models`: the inpainting backends side by side on the same views.
+//! `svm bench models`: the inpainting backends side by side on the same views, then the
+//! trackers (KLT and a learned one) on the same approaches (see [`crate::trackers`]).
 //!
 //! Views follow the detector bench's scripted approach (start pose → 3 cm in front of the
 //! target, the gripper covering more of the scene as it closes in). Each view is rendered with
@@ -44,6 +45,11 @@ pub struct ModelsBenchOptions<'a> {
     /// Write `inpaint_<task>.png` (the first scene: per view raw, each backend, the
     /// gripper-free render) here.
     pub pictures: Option<&'a Path>,
+    /// The tracker file of `tracker:onnx` measured beside KLT (`None`: KLT only).
+    pub tracker: Option<&'a Path>,
+    /// Views per approach for the trackers (0: no tracker table). Trackers need the small
+    /// frame-to-frame motion of a servo's frames, so more views than the inpainters.
+    pub track_views: usize,
 }
 
 /// The backends, in table order.
@@ -134,6 +140,10 @@ pub struct ModelsBench {
     pub tasks: Vec<TaskPsnr>,
     /// Fraction of masked pixels no earlier frame saw, over all views.
     pub unseen_fraction: f64,
+    /// The learned tracker's file, if one was measured.
+    pub tracker: Option<String>,
+    /// The trackers, KLT first.
+    pub trackers: Vec<crate::trackers::TrackerRow>,
 }
 
 /// Runs the benchmark.
@@ -246,7 +256,20 @@ pub fn run(opts: &ModelsBenchOptions<'_>) -> Result<ModelsBench> {
             }
         })
         .collect();
+    let trackers = if opts.track_views > 1 {
+        crate::trackers::run(
+            &approaches,
+            opts.tracker,
+            &opts.tasks,
+            opts.seeds.clone(),
+            opts.track_views,
+        )?
+    } else {
+        Vec::new()
+    };
     Ok(ModelsBench {
+        tracker: opts.tracker.map(|p| p.display().to_string()),
+        trackers,
         inpainter: opts.inpainter.display().to_string(),
         detector: opts.detector.display().to_string(),
         backends,
@@ -320,5 +343,12 @@ pub fn markdown(b: &ModelsBench) -> String {
         b.inpainter,
         b.detector
     ));
+    if !b.trackers.is_empty() {
+        s.push_str("\nTrackers on the same approaches, started at the true target pixel:\n\n");
+        s.push_str(&crate::trackers::markdown(
+            &b.trackers,
+            b.tracker.as_deref(),
+        ));
+    }
     s
 }

@@ -5,7 +5,7 @@
 // A test file: its helpers may panic on a broken fixture, as its tests do.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn bench(args: &[&str]) -> Output {
@@ -102,8 +102,24 @@ fn bench_detector_writes_hit_rates() {
 }
 
 #[test]
-fn bench_models_compares_the_inpainters_on_the_same_views() {
+fn bench_models_compares_the_inpainters_and_trackers_on_the_same_views() {
     let dir = temp_dir("bench-models");
+    // The tiny TAPIR-layout test model as the learned tracker: the mechanism, not its skill.
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/test");
+    let tracker = dir.join("tapir_tiny.toml");
+    std::fs::create_dir_all(&dir).expect("dir");
+    std::fs::write(
+        &tracker,
+        format!(
+            "layout = \"tapir\"\nmodel = {:?}\n[encoder]\nmodel = {:?}\n\
+             from_step = {{ feature_grid = \"feature_grid\", hires_feats_grid = \"hires_feats_grid\" }}\n\
+             to_step = {{ query_feats = \"query_feats\", hires_query_feats = \"hires_query_feats\" }}\n\
+             [state]\nnew_causal_state = \"causal_state\"\n",
+            models.join("tapir_tiny.onnx"),
+            models.join("tapir_tiny_encoder.onnx")
+        ),
+    )
+    .expect("tracker file");
     let out = bench(&[
         "models",
         "--tasks",
@@ -112,6 +128,10 @@ fn bench_models_compares_the_inpainters_on_the_same_views() {
         "1",
         "--views",
         "4",
+        "--track-views",
+        "6",
+        "--tracker",
+        &tracker.to_string_lossy(),
         "--out",
         &dir.to_string_lossy(),
     ]);
@@ -135,6 +155,26 @@ fn bench_models_compares_the_inpainters_on_the_same_views() {
     assert_eq!(rows[2]["detector_views"], 4, "{json}");
     assert!(rows[2]["ms_p50"].as_f64().is_some_and(|v| v > 0.0));
     assert!(dir.join("inpaint_light-button.png").is_file());
+    // Both trackers on the same 5 views after the first of each approach.
+    let trackers = json["trackers"].as_array().expect("trackers");
+    let names: Vec<&str> = trackers
+        .iter()
+        .filter_map(|r| r["backend"].as_str())
+        .collect();
+    assert_eq!(names, ["klt", "onnx"], "{json}");
+    for t in trackers {
+        assert_eq!(t["views"], trackers[0]["views"], "{json}");
+        assert!(
+            t["views"].as_u64().is_some_and(|v| v > 0 && v <= 10),
+            "{json}"
+        );
+        assert!(t["covered_views"].as_u64() <= t["views"].as_u64(), "{json}");
+        assert!(t["ms_p50"].as_f64().is_some_and(|v| v > 0.0), "{json}");
+    }
+    assert!(
+        stdout.contains("| klt |") && stdout.contains("| onnx |"),
+        "{stdout}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -563,6 +563,41 @@ pub fn check_signature(
     ))
 }
 
+/// Interleaved RGB8 `w`×`h` resized bilinearly (pixel centres at +0.5) to planar
+/// `[3, out_h, out_w]`, 0 and 255 mapped to `range[0]` and `range[1]`: the frame input of the
+/// point trackers, and of the datasets their models are trained on (one function, so that
+/// training and the stage see the same pixels).
+pub fn resize_planar(
+    rgb: &[u8],
+    w: usize,
+    h: usize,
+    out_hw: [usize; 2],
+    range: [f32; 2],
+) -> Vec<f32> {
+    let [mh, mw] = out_hw;
+    let [lo, hi] = range;
+    let gain = (hi - lo) / 255.0;
+    let (sx, sy) = (w as f32 / mw as f32, h as f32 / mh as f32);
+    let mut out = vec![0.0f32; 3 * mw * mh];
+    for v in 0..mh {
+        let fy = ((v as f32 + 0.5) * sy - 0.5).clamp(0.0, (h - 1) as f32);
+        let (y0, ty) = (fy as usize, fy.fract());
+        let y1 = (y0 + 1).min(h - 1);
+        for u in 0..mw {
+            let fx = ((u as f32 + 0.5) * sx - 0.5).clamp(0.0, (w - 1) as f32);
+            let (x0, tx) = (fx as usize, fx.fract());
+            let x1 = (x0 + 1).min(w - 1);
+            for c in 0..3 {
+                let p = |x: usize, y: usize| rgb[3 * (y * w + x) + c] as f32;
+                let value = (p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx) * (1.0 - ty)
+                    + (p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx) * ty;
+                out[c * mw * mh + v * mw + u] = lo + gain * value;
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -621,6 +656,18 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(msg.contains("is i64, expected f32"), "{msg}");
+    }
+
+    #[test]
+    fn resizing_keeps_a_flat_image_flat_and_maps_the_range() {
+        let rgb = vec![255u8; 3 * 8 * 6];
+        let out = resize_planar(&rgb, 8, 6, [3, 4], [-1.0, 1.0]);
+        assert_eq!(out.len(), 3 * 3 * 4);
+        assert!(out.iter().all(|&v| (v - 1.0).abs() < 1e-6));
+        // A left-to-right ramp halves to every other pixel's mean.
+        let ramp: Vec<u8> = (0..4u8).flat_map(|x| [x * 10; 3]).collect();
+        let half = resize_planar(&ramp, 4, 1, [1, 2], [0.0, 255.0]);
+        assert_eq!(&half[..2], &[5.0, 25.0]);
     }
 
     #[test]

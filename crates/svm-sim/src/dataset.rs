@@ -247,6 +247,56 @@ pub fn write_dataset(
     Ok(index)
 }
 
+/// The joints that put the true grasp centre `standoff_m` in front of the target along its
+/// normal: Newton steps on arm, lift and base forward (numeric Jacobian).
+pub fn pregrasp(world: &World, start: &StretchJoints, standoff_m: f64) -> StretchJoints {
+    let goal = world.scene.target.point + world.scene.target.normal * standoff_m;
+    let mut j = *start;
+    let apply = |j: &StretchJoints, d: [f64; 3]| {
+        let mut k = *j;
+        k.arm += d[0];
+        k.lift += d[1];
+        k.base_x += d[2] * j.base_theta.cos();
+        k.base_y += d[2] * j.base_theta.sin();
+        k
+    };
+    for _ in 0..8 {
+        let p = world.grasp_center_for_true_joints(&j);
+        let r = goal - p;
+        if r.norm() < 1e-4 {
+            break;
+        }
+        let mut jac = nalgebra::Matrix3::zeros();
+        for c in 0..3 {
+            let mut d = [0.0; 3];
+            d[c] = 1e-4;
+            let q = world.grasp_center_for_true_joints(&apply(&j, d));
+            jac.set_column(c, &((q - p) / 1e-4));
+        }
+        let Some(step) = jac.pseudo_inverse(1e-9).ok().map(|inv| inv * r) else {
+            break;
+        };
+        j = apply(&j, [step[0], step[1], step[2]]);
+    }
+    j
+}
+
+/// The joints a fraction `t` of the way from `a` to `b`.
+pub fn lerp_joints(a: &StretchJoints, b: &StretchJoints, t: f64) -> StretchJoints {
+    let l = |x: f64, y: f64| x + (y - x) * t;
+    StretchJoints {
+        base_x: l(a.base_x, b.base_x),
+        base_y: l(a.base_y, b.base_y),
+        base_theta: l(a.base_theta, b.base_theta),
+        lift: l(a.lift, b.lift),
+        arm: l(a.arm, b.arm),
+        wrist_yaw: l(a.wrist_yaw, b.wrist_yaw),
+        wrist_pitch: l(a.wrist_pitch, b.wrist_pitch),
+        wrist_roll: l(a.wrist_roll, b.wrist_roll),
+        gripper: l(a.gripper, b.gripper),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

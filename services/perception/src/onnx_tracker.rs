@@ -89,7 +89,7 @@ pub enum Scale {
     Unit,
 }
 
-/// Tensor names (default: the layout's, see [`TrackerFile::names`]).
+/// Tensor names (default: the layout's, see [`TrackerFile::conventions`]).
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackerTensors {
@@ -747,28 +747,7 @@ impl RecurrentRunner {
     /// Interleaved RGB8 (`w`×`h`) resized bilinearly to the model's input, planar `[3, h, w]`,
     /// in the file's value range.
     fn planar(&self, rgb: &[u8], w: usize, h: usize) -> Vec<f32> {
-        let [mh, mw] = self.input_hw;
-        let [lo, hi] = self.names.value_range;
-        let gain = (hi - lo) / 255.0;
-        let (sx, sy) = (w as f32 / mw as f32, h as f32 / mh as f32);
-        let mut out = vec![0.0f32; 3 * mw * mh];
-        for v in 0..mh {
-            let fy = ((v as f32 + 0.5) * sy - 0.5).clamp(0.0, (h - 1) as f32);
-            let (y0, ty) = (fy as usize, fy.fract());
-            let y1 = (y0 + 1).min(h - 1);
-            for u in 0..mw {
-                let fx = ((u as f32 + 0.5) * sx - 0.5).clamp(0.0, (w - 1) as f32);
-                let (x0, tx) = (fx as usize, fx.fract());
-                let x1 = (x0 + 1).min(w - 1);
-                for c in 0..3 {
-                    let p = |x: usize, y: usize| rgb[3 * (y * w + x) + c] as f32;
-                    let value = (p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx) * (1.0 - ty)
-                        + (p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx) * ty;
-                    out[c * mw * mh + v * mw + u] = lo + gain * value;
-                }
-            }
-        }
-        out
+        svm_onnx::resize_planar(rgb, w, h, self.input_hw, self.names.value_range)
     }
 
     /// The query tensor for `points` (frame pixels of a `w`×`h` frame), padded to N with the

@@ -305,6 +305,33 @@ pub enum SimCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Point-tracking sequences for a learned tracker: scripted approaches (a jittered start,
+    /// a random stand-off and frame spacing), each view painted by `reproject` as the stage
+    /// paints it and resized to the model's input, with the true track and visibility of
+    /// points on the scene (the target first) from the true camera.
+    TrackDataset {
+        /// Number of sequences (the families take turns).
+        #[arg(long, default_value_t = 600)]
+        n: usize,
+        /// Views per sequence.
+        #[arg(long, default_value_t = 10)]
+        views: usize,
+        /// Points per sequence.
+        #[arg(long, default_value_t = 32)]
+        points: usize,
+        /// Model input `HEIGHT,WIDTH` (the tracker file's input size).
+        #[arg(long, default_value = "120,160")]
+        size: String,
+        /// First scene seed; the default keeps training scenes apart from evaluation seeds.
+        #[arg(long, default_value_t = 3_000_000)]
+        seed: u64,
+        /// Scene-distribution spec (TOML).
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// The output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Forward kinematics of any URDF link: prints {"frame", "base_from_frame"}.
     Fk {
         /// URDF joint names to values as JSON (inline or a file path); missing joints are 0.

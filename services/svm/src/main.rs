@@ -60,6 +60,25 @@ fn dispatch(command: Command) -> Result<()> {
             scenes,
             out,
         }) => sim::inpaint_dataset(n, seed, size, margin, scenes.as_deref(), &out),
+        Command::Sim(SimCommand::TrackDataset {
+            n,
+            views,
+            points,
+            size,
+            seed,
+            scenes,
+            out,
+        }) => sim::track_dataset(
+            &sim::TrackDatasetOptions {
+                sequences: n,
+                views,
+                points,
+                size: &size,
+                seed,
+                scenes: scenes.as_deref(),
+            },
+            &out,
+        ),
         Command::Bench { args } => bench(&args),
     }
 }

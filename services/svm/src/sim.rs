@@ -259,3 +259,249 @@ pub fn inpaint_dataset(
     );
     Ok(())
 }
+
+/// What `svm sim track-dataset` writes.
+pub struct TrackDatasetOptions<'a> {
+    /// Sequences.
+    pub sequences: usize,
+    /// Views per sequence.
+    pub views: usize,
+    /// Points per sequence.
+    pub points: usize,
+    /// `HEIGHT,WIDTH` of the model input.
+    pub size: &'a str,
+    /// First scene seed.
+    pub seed: u64,
+    /// The scene distribution (`None`: the shipped one).
+    pub scenes: Option<&'a Path>,
+}
+
+/// Writes point-tracking sequences to `out`: `frames.u8` `[S, T, 3, H, W]` (the `reproject`
+/// inpainter's frames, resized by [`svm_onnx::resize_planar`] as the tracker stage resizes
+/// them), `masks.u8` `[S, T, H, W]` (1 where the hand-drawn gripper mask covers any frame
+/// pixel), `tracks.f32` `[S, K, T, 2]` ((x, y) input pixels, NaN behind the camera),
+/// `visible.u8` `[S, K, T]` (in the image, not hidden by the scene, off the mask) and
+/// `index.json`. Point 0 of each sequence is the target.
+pub fn track_dataset(opts: &TrackDatasetOptions<'_>, out: &Path) -> Result<()> {
+    use std::io::Write;
+
+    use rand::{Rng, SeedableRng};
+    use svm_inpainter::mask::{GripperMask, MaskConfig};
+    use svm_inpainter::reproject::{KeptFrame, Reprojector};
+    use svm_sim::dataset::{lerp_joints, pregrasp, sample_view};
+
+    let parsed: Vec<usize> = opts
+        .size
+        .split(',')
+        .map(|v| v.trim().parse())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--size {}: expected HEIGHT,WIDTH", opts.size))?;
+    let [mh, mw] = parsed[..] else {
+        bail!("--size {}: expected HEIGHT,WIDTH", opts.size)
+    };
+    if opts.sequences == 0
+        || opts.views < 2
+        || opts.points == 0
+        || !(8..=1024).contains(&mh)
+        || !(8..=1024).contains(&mw)
+    {
+        bail!("--n and --points must be positive, --views at least 2, --size within [8, 1024]");
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let spec = SceneSpec::load_or_default(opts.scenes)?;
+    let (kinematics, gripper) = svm_sim::shipped_robot()?;
+    let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
+    let masks = GripperMask::new(&MaskConfig::default(), w, h);
+    let mut raw = Frame::new(
+        spec.camera.width,
+        spec.camera.height,
+        spec.camera.depth_scale_m,
+    );
+    let mut clean = raw.clone();
+    let create = |name: &str| -> Result<std::io::BufWriter<std::fs::File>> {
+        let path = out.join(name);
+        Ok(std::io::BufWriter::new(
+            std::fs::File::create(&path)
+                .with_context(|| format!("cannot write {}", path.display()))?,
+        ))
+    };
+    let (mut frames_out, mut masks_out) = (create("frames.u8")?, create("masks.u8")?);
+    let (mut tracks_out, mut visible_out) = (create("tracks.f32")?, create("visible.u8")?);
+    let (sx, sy) = (mw as f64 / w as f64, mh as f64 / h as f64);
+    let mut index = Vec::new();
+    let started = std::time::Instant::now();
+    let mut scene_seed = opts.seed;
+    while index.len() < opts.sequences {
+        let family = TaskFamily::ALL[index.len() % TaskFamily::ALL.len()];
+        scene_seed += 1;
+        let mut world = World::new(
+            &spec,
+            family,
+            scene_seed,
+            kinematics.clone(),
+            gripper.clone(),
+        )?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(scene_seed ^ 0x7ac_4e55);
+        let start = if rng.random_bool(0.5) {
+            world.scene.start
+        } else {
+            sample_view(&world.scene.start, &kinematics, &mut rng)
+        };
+        let mut end = pregrasp(&world, &start, rng.random_range(0.02..0.12));
+        end.gripper = if rng.random_bool(0.5) {
+            start.gripper
+        } else {
+            rng.random_range(-0.01..0.5)
+        };
+        let t0 = rng.random_range(0.0..0.6);
+        let dt = rng.random_range(0.006..0.045);
+        let mut reprojector = Reprojector::new(10);
+        let mut points = Vec::new();
+        let mut frames = Vec::with_capacity(opts.views * 3 * mh * mw);
+        let mut small_masks = Vec::with_capacity(opts.views * mh * mw);
+        let mut tracks = vec![f32::NAN; opts.points * opts.views * 2];
+        let mut visible = vec![0u8; opts.points * opts.views];
+        let mut usable = true;
+        for view in 0..opts.views {
+            let t = (t0 + view as f64 * dt).min(0.97);
+            let reported = lerp_joints(&start, &end, t);
+            if world.set_joints(reported).is_err() {
+                usable = false; // the approach leaves the joint limits: another scene
+                break;
+            }
+            world.render(&mut raw);
+            world.render_without_robot(&mut clean);
+            let mask = masks.for_gripper(reported.gripper);
+            let kept = KeptFrame {
+                sequence: view as u64,
+                rgb: raw.rgb.clone(),
+                depth: raw.depth.clone(),
+                mask: mask.to_vec(),
+                depth_scale_m: raw.depth_scale_m,
+                camera: world.intrinsics,
+                odom_from_camera: kinematics.odom_from_link(&reported, kinematics.links.camera),
+            };
+            let (mut rgb, mut depth) = (raw.rgb.clone(), raw.depth.clone());
+            reprojector.inpaint(&kept, &mut rgb, &mut depth);
+            let odom_from_camera = world.true_odom_from_camera();
+            let depth_at = |f: &Frame, p: [f64; 2]| -> Option<f64> {
+                let (x, y) = (p[0].round(), p[1].round());
+                if x < 0.0 || y < 0.0 || x >= w as f64 || y >= h as f64 {
+                    return None;
+                }
+                let d = f.depth[y as usize * w + x as usize];
+                (d > 0).then_some(d as f64 * f.depth_scale_m)
+            };
+            let masked = |p: [f64; 2]| mask[p[1].round() as usize * w + p[0].round() as usize] > 0;
+            if view == 0 {
+                let Some(target) = world
+                    .target_pixel()
+                    .filter(|uv| world.intrinsics.contains(*uv))
+                else {
+                    usable = false;
+                    break;
+                };
+                let mut tries = 0;
+                while points.len() < opts.points && tries < 50 * opts.points {
+                    tries += 1;
+                    let p = match points.len() {
+                        0 => target,
+                        k if k < opts.points / 2 => [
+                            target[0] + rng.random_range(-40.0..40.0),
+                            target[1] + rng.random_range(-40.0..40.0),
+                        ],
+                        _ => [
+                            rng.random_range(0.0..w as f64),
+                            rng.random_range(0.0..h as f64),
+                        ],
+                    };
+                    if !world.intrinsics.contains(p) || masked(p) {
+                        continue;
+                    }
+                    let (Some(z), Some(zr)) = (depth_at(&clean, p), depth_at(&raw, p)) else {
+                        continue;
+                    };
+                    if (z - zr).abs() > 0.005 {
+                        continue; // the robot is in front of it
+                    }
+                    points.push(odom_from_camera * world.intrinsics.backproject(p, z));
+                }
+                if points.len() < opts.points {
+                    usable = false;
+                    break;
+                }
+            }
+            frames.extend(
+                svm_onnx::resize_planar(&rgb, w, h, [mh, mw], [0.0, 255.0])
+                    .iter()
+                    .map(|v| v.round().clamp(0.0, 255.0) as u8),
+            );
+            for v in 0..mh {
+                for u in 0..mw {
+                    let (x0, y0) = ((u * w) / mw, (v * h) / mh);
+                    let (x1, y1) = (
+                        ((u + 1) * w).div_ceil(mw).min(w),
+                        ((v + 1) * h).div_ceil(mh).min(h),
+                    );
+                    let covered = (y0..y1).any(|y| (x0..x1).any(|x| mask[y * w + x] > 0));
+                    small_masks.push(u8::from(covered));
+                }
+            }
+            let camera_from_odom = odom_from_camera.inverse();
+            for (k, point) in points.iter().enumerate() {
+                let in_camera = camera_from_odom * point;
+                let Some(uv) = world.intrinsics.project(&in_camera) else {
+                    continue;
+                };
+                let i = (k * opts.views + view) * 2;
+                tracks[i] = (uv[0] * sx) as f32;
+                tracks[i + 1] = (uv[1] * sy) as f32;
+                let seen = world.intrinsics.contains(uv)
+                    && !masked(uv)
+                    && depth_at(&clean, uv)
+                        .is_some_and(|z| (z - in_camera.z).abs() < 0.015 + 0.02 * in_camera.z);
+                visible[k * opts.views + view] = u8::from(seen);
+            }
+        }
+        if !usable {
+            continue;
+        }
+        frames_out.write_all(&frames)?;
+        masks_out.write_all(&small_masks)?;
+        let bytes: Vec<u8> = tracks.iter().flat_map(|v| v.to_le_bytes()).collect();
+        tracks_out.write_all(&bytes)?;
+        visible_out.write_all(&visible)?;
+        index.push(serde_json::json!({ "scene": world.scene.id, "family": family.to_string(), "seed": scene_seed }));
+        if index.len() % 50 == 0 || index.len() == opts.sequences {
+            eprintln!(
+                "{}/{} sequences ({:.0} s)",
+                index.len(),
+                opts.sequences,
+                started.elapsed().as_secs_f64()
+            );
+        }
+    }
+    for f in [
+        &mut frames_out,
+        &mut masks_out,
+        &mut tracks_out,
+        &mut visible_out,
+    ] {
+        f.flush()?;
+    }
+    let meta = serde_json::json!({
+        "sequences": index.len(), "views": opts.views, "points": opts.points,
+        "height": mh, "width": mw, "frame_width": w, "frame_height": h,
+        "first_seed": opts.seed, "items": index,
+    });
+    let index_path = out.join("index.json");
+    std::fs::write(&index_path, serde_json::to_string_pretty(&meta)?)
+        .with_context(|| format!("cannot write {}", index_path.display()))?;
+    println!(
+        "wrote {} sequences of {} views to {}",
+        index.len(),
+        opts.views,
+        out.display()
+    );
+    Ok(())
+}

@@ -515,6 +515,54 @@ fn sim_inpaint_dataset_writes_crops_cut_as_the_stage_cuts_them() {
 }
 
 #[test]
+fn sim_track_dataset_writes_true_tracks_of_points_seen_on_the_first_view() {
+    let dir = temp_dir("track-dataset");
+    let out = svm(&[
+        "sim",
+        "track-dataset",
+        "--n",
+        "2",
+        "--views",
+        "3",
+        "--points",
+        "8",
+        "--size",
+        "48,64",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).expect("index.json"))
+            .expect("json");
+    assert_eq!(index["sequences"], 2, "{index}");
+    let size = |name: &str| std::fs::metadata(dir.join(name)).expect(name).len();
+    assert_eq!(size("frames.u8"), 2 * 3 * 3 * 48 * 64);
+    assert_eq!(size("masks.u8"), 2 * 3 * 48 * 64);
+    assert_eq!(size("tracks.f32"), 2 * 8 * 3 * 2 * 4);
+    assert_eq!(size("visible.u8"), 2 * 8 * 3);
+    let tracks: Vec<f32> = std::fs::read(dir.join("tracks.f32"))
+        .expect("tracks")
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    let visible = std::fs::read(dir.join("visible.u8")).expect("visible");
+    for s in 0..2 {
+        // Every point is seen on the first view, inside the 64×48 input.
+        for k in 0..8 {
+            assert_eq!(visible[(s * 8 + k) * 3], 1, "sequence {s} point {k}");
+            let i = ((s * 8 + k) * 3) * 2;
+            assert!(
+                (0.0..64.0).contains(&tracks[i]) && (0.0..48.0).contains(&tracks[i + 1]),
+                "sequence {s} point {k}: {:?}",
+                &tracks[i..i + 2]
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn svm_bench_hands_over_to_the_bench_binary() {
     let out = svm(&["bench", "render", "--frames", "1"]);
     assert!(out.status.success(), "{}", stderr(&out));
