@@ -15,7 +15,7 @@ use anyhow::Result;
 use serde::Serialize;
 use svm_perception::klt::Gray;
 use svm_perception::onnx_tracker::OnnxPointTracker;
-use svm_perception::tracker::{Depth, PointTracker, TrackUpdate, TrackerParams};
+use svm_perception::tracker::{pixel_in_mask, Depth, PointTracker, TrackUpdate, TrackerParams};
 use svm_sim::TaskFamily;
 
 use crate::approach::{ApproachView, Approaches};
@@ -65,11 +65,6 @@ fn depth_of<'a>(v: &'a ApproachView<'_>) -> Depth<'a> {
     }
 }
 
-fn covered(mask: &[u8], w: usize, p: [f64; 2]) -> bool {
-    let i = p[1].round() as usize * w + p[0].round() as usize;
-    mask.get(i).is_some_and(|&m| m > 0)
-}
-
 /// The trackers over `seeds` approaches of each of `tasks`, `views` views each.
 pub(crate) fn run(
     approaches: &Approaches,
@@ -112,7 +107,7 @@ pub(crate) fn run(
                     }
                     return Ok(());
                 }
-                let is_covered = covered(v.mask, w, truth);
+                let is_covered = pixel_in_mask(v.mask, w, h, [truth[0] as f32, truth[1] as f32]);
                 let score = |a: &mut Accumulator, u: TrackUpdate, ms: f64| {
                     let e = ((u.target[0] as f64 - truth[0]).powi(2)
                         + (u.target[1] as f64 - truth[1]).powi(2))

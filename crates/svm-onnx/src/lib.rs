@@ -12,7 +12,8 @@
 //!   tensor.
 //! - [`RuntimeSection`]: the `[runtime]` table every model file (detector, inpainter) shares,
 //!   [`read_model_file`] and [`LoadModelFileError`]: reading such a file and why loading it
-//!   failed, and [`output_tensor`]: one named output of a run, typed, or an error naming it.
+//!   failed, and [`output_tensor`]: one named output of a run, typed, or an [`InferenceError`]
+//!   naming it.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -339,16 +340,53 @@ pub fn read_model_file<T: serde::de::DeserializeOwned>(
     })
 }
 
-/// The output `name` of a run as a typed slice with its shape, borrowed from the outputs; the
-/// error says what is wrong with that tensor.
+/// Why one run of a model failed: the run itself, or one of its outputs (every stage's
+/// model errors, the model's path in each).
+#[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)] // the `#[error]` messages say what each variant means
+pub enum InferenceError {
+    #[error("{path}: inference failed: {message}")]
+    Run { path: PathBuf, message: String },
+    #[error("{path}: output `{tensor}`: {message}")]
+    Output {
+        path: PathBuf,
+        tensor: String,
+        message: String,
+    },
+}
+
+impl InferenceError {
+    /// The run of the model at `path` failed.
+    pub fn run(path: &Path, error: impl fmt::Display) -> Self {
+        Self::Run {
+            path: path.to_path_buf(),
+            message: error.to_string(),
+        }
+    }
+
+    /// Output `tensor` of the model at `path` is wrong.
+    pub fn output(path: &Path, tensor: &str, message: impl Into<String>) -> Self {
+        Self::Output {
+            path: path.to_path_buf(),
+            tensor: tensor.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The output `name` of a run of the model at `model` as a typed slice with its shape,
+/// borrowed from the outputs; the error names the tensor.
 pub fn output_tensor<'o, T: ort::value::PrimitiveTensorElementType>(
     outputs: &'o ort::session::SessionOutputs<'_>,
+    model: &Path,
     name: &str,
-) -> Result<(&'o [i64], &'o [T]), String> {
+) -> Result<(&'o [i64], &'o [T]), InferenceError> {
     let value = outputs
         .get(name)
-        .ok_or_else(|| "missing from the outputs".to_string())?;
-    let (shape, data) = value.try_extract_tensor::<T>().map_err(|e| e.to_string())?;
+        .ok_or_else(|| InferenceError::output(model, name, "missing from the outputs"))?;
+    let (shape, data) = value
+        .try_extract_tensor::<T>()
+        .map_err(|e| InferenceError::output(model, name, e.to_string()))?;
     Ok((&shape[..], data))
 }
 

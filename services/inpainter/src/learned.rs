@@ -115,18 +115,7 @@ pub type LoadInpainterError = svm_onnx::LoadModelFileError;
 const FILE_KIND: &str = "inpainter file";
 
 /// Why one inpainting failed.
-#[derive(Debug, thiserror::Error)]
-#[allow(missing_docs)] // the `#[error]` messages say what each variant means
-pub enum InpaintModelError {
-    #[error("{path}: inference failed: {message}")]
-    Run { path: PathBuf, message: String },
-    #[error("{path}: output `{tensor}`: {message}")]
-    Output {
-        path: PathBuf,
-        tensor: String,
-        message: String,
-    },
-}
+pub type InpaintModelError = svm_onnx::InferenceError;
 
 impl InpainterFile {
     /// Reads and checks `path`.
@@ -597,16 +586,9 @@ impl OnnxInpainter {
         mh: usize,
     ) -> Result<Vec<f32>, InpaintModelError> {
         let model = self.model_path.clone();
-        let run_error = |e: svm_onnx::ort::Error| InpaintModelError::Run {
-            path: model.clone(),
-            message: e.to_string(),
-        };
+        let run_error = |e: svm_onnx::ort::Error| InpaintModelError::run(&model, e);
         let [image, mask, output] = &self.names;
-        let output_error = |message: String| InpaintModelError::Output {
-            path: model.clone(),
-            tensor: output.clone(),
-            message,
-        };
+        let output_error = |message: String| InpaintModelError::output(&model, output, message);
         let check_shape = |shape: &[i64]| {
             if shape == [1, 3, mh as i64, mw as i64] {
                 Ok(())
@@ -634,8 +616,7 @@ impl OnnxInpainter {
                         mask.as_str() => TensorRef::from_array_view((shape(1), &mask_u8[..])).map_err(run_error)?,
                     ])
                     .map_err(run_error)?;
-                let (found, data) =
-                    svm_onnx::output_tensor::<u8>(&outputs, output).map_err(output_error)?;
+                let (found, data) = svm_onnx::output_tensor::<u8>(&outputs, &model, output)?;
                 check_shape(found)?;
                 data.iter().map(|&v| v as f32).collect()
             }
@@ -649,8 +630,7 @@ impl OnnxInpainter {
                         mask.as_str() => TensorRef::from_array_view((shape(1), &mask_f[..])).map_err(run_error)?,
                     ])
                     .map_err(run_error)?;
-                let (found, data) =
-                    svm_onnx::output_tensor::<f32>(&outputs, output).map_err(output_error)?;
+                let (found, data) = svm_onnx::output_tensor::<f32>(&outputs, &model, output)?;
                 check_shape(found)?;
                 data.to_vec()
             }

@@ -31,7 +31,7 @@ use serde::Deserialize;
 use svm_onnx::ort::session::Session;
 use svm_onnx::ort::value::TensorRef;
 pub use svm_onnx::RuntimeSection;
-use svm_onnx::{Dim, RuntimeConfig, TensorElementType, TensorSpec};
+use svm_onnx::{Dim, InferenceError, RuntimeConfig, TensorElementType, TensorSpec};
 
 /// Which export layout the model has.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -294,6 +294,26 @@ pub struct Wanted {
     pub score_threshold: f32,
 }
 
+/// The best of the `wanted` classes at or above their threshold, as `(score, class)`: class
+/// `c`'s score is `score(c)`; classes outside `0..count` are skipped; the first of equals wins.
+pub fn best_wanted(
+    wanted: &Wanted,
+    count: usize,
+    score: impl Fn(usize) -> f32,
+) -> Option<(f32, i64)> {
+    let mut best: Option<(f32, i64)> = None;
+    for &class in &wanted.classes {
+        if class < 0 || class as usize >= count {
+            continue;
+        }
+        let s = score(class as usize);
+        if s >= wanted.score_threshold && best.is_none_or(|(b, _)| s > b) {
+            best = Some((s, class));
+        }
+    }
+    best
+}
+
 /// Decodes a YOLO `[1, 4 + nc, n]` output (channel-major, as exported) into frame-pixel
 /// detections of the wanted classes; one detection per anchor (its best wanted class).
 pub fn decode_yolo(
@@ -309,18 +329,9 @@ pub fn decode_yolo(
     }
     let at = |c: usize, i: usize| output[c * n + i];
     for i in 0..n {
-        let mut best: Option<(f32, i64)> = None;
-        for &class in &wanted.classes {
-            let c = 4 + class as usize;
-            if class < 0 || c >= channels {
-                continue;
-            }
-            let s = at(c, i);
-            if s >= wanted.score_threshold && best.is_none_or(|(b, _)| s > b) {
-                best = Some((s, class));
-            }
-        }
-        let Some((score, class)) = best else { continue };
+        let Some((score, class)) = best_wanted(wanted, channels - 4, |c| at(4 + c, i)) else {
+            continue;
+        };
         let (cx, cy, bw, bh) = (at(0, i), at(1, i), at(2, i), at(3, i));
         let [x0, y0] = transform.frame_from_input(cx - bw / 2.0, cy - bh / 2.0);
         let [x1, y1] = transform.frame_from_input(cx + bw / 2.0, cy + bh / 2.0);
@@ -546,14 +557,8 @@ pub enum DetectError {
         label: String,
         known: String,
     },
-    #[error("{path}: inference failed: {message}")]
-    Run { path: PathBuf, message: String },
-    #[error("{path}: output `{tensor}`: {message}")]
-    Output {
-        path: PathBuf,
-        tensor: String,
-        message: String,
-    },
+    #[error(transparent)]
+    Inference(#[from] svm_onnx::InferenceError),
 }
 
 /// A loaded detector: an ort session checked against its layout.
@@ -568,19 +573,20 @@ pub struct Detector {
     input_name: String,
     /// YOLO: square input side. Detic: fixed `[h, w]` or `None` for the frame's own size.
     input_hw: Option<[usize; 2]>,
-    /// YOLO: channels (4 + nc) of the output.
-    yolo_channels: Option<usize>,
-    /// What the layout feeds beside the image.
-    extra: LayoutInputs,
+    /// What the layout feeds beside the image and how its outputs are read.
+    decoder: Decoder,
     buffer: Vec<f32>,
 }
 
-/// What a layout feeds the model beside the image.
-enum LayoutInputs {
-    /// `yolo` and `detic`: the image only.
-    None,
+/// A layout as the load found it in the model: what it feeds beside the image and how its
+/// outputs are read.
+enum Decoder {
+    /// `yolo`: `output0`'s channels (4 + nc) when the model fixes them.
+    Yolo { channels: Option<usize> },
+    /// `detic`: boxes, scores, classes, masks.
+    Detic,
     /// `yolo-world`: the normalised text features `[1, classes, dim]`.
-    Text {
+    YoloWorld {
         features: Vec<f32>,
         classes: usize,
         dim: usize,
@@ -588,7 +594,7 @@ enum LayoutInputs {
         yolo_output: bool,
     },
     /// `owlv2`: the queries' ids and attention mask `[queries, length]`.
-    Tokens {
+    Owlv2 {
         ids: Vec<i64>,
         /// Fed when the model has the input.
         mask: Option<Vec<i64>>,
@@ -722,7 +728,7 @@ impl Detector {
         let model_path = path.parent().unwrap_or(Path::new(".")).join(&file.model);
         let session = svm_onnx::open_session(&model_path, &file.runtime_config(path))?;
         let f32t = TensorElementType::Float32;
-        let (input_name, input_hw, yolo_channels, extra) = match file.layout {
+        let (input_name, input_hw, decoder) = match file.layout {
             Layout::Yolo => {
                 let name = file
                     .tensors
@@ -773,8 +779,9 @@ impl Detector {
                 (
                     name,
                     Some([side, side]),
-                    (channels > 0).then_some(channels as usize),
-                    LayoutInputs::None,
+                    Decoder::Yolo {
+                        channels: (channels > 0).then_some(channels as usize),
+                    },
                 )
             }
             Layout::YoloWorld => {
@@ -861,8 +868,7 @@ impl Detector {
                 (
                     name,
                     Some([side, side]),
-                    yolo_output.then_some(4 + classes),
-                    LayoutInputs::Text {
+                    Decoder::YoloWorld {
                         features: features.normalised(),
                         classes,
                         dim,
@@ -955,8 +961,7 @@ impl Detector {
                 (
                     name,
                     Some([side, side]),
-                    None,
-                    LayoutInputs::Tokens {
+                    Decoder::Owlv2 {
                         ids: file.input_ids.concat(),
                         mask: has_mask.then(|| mask.concat()),
                         queries,
@@ -988,7 +993,7 @@ impl Detector {
                 )?;
                 let (h, w) = (ins[0][1], ins[0][2]);
                 let hw = (h > 0 && w > 0).then_some([h as usize, w as usize]);
-                (name, hw, None, LayoutInputs::None)
+                (name, hw, Decoder::Detic)
             }
         };
         tracing::info!(
@@ -1004,8 +1009,7 @@ impl Detector {
             session,
             input_name,
             input_hw,
-            yolo_channels,
-            extra,
+            decoder,
             buffer: Vec::new(),
         })
     }
@@ -1032,16 +1036,13 @@ impl Detector {
         wanted: &Wanted,
     ) -> Result<Vec<Detection>, DetectError> {
         let model = self.model_path.as_path();
-        let run_error = |e: svm_onnx::ort::Error| DetectError::Run {
-            path: model.to_path_buf(),
-            message: e.to_string(),
-        };
+        let run_error = |e: svm_onnx::ort::Error| InferenceError::run(model, e);
         let channels = self.file.channels.unwrap_or(match self.file.layout {
             Layout::Yolo | Layout::YoloWorld | Layout::Owlv2 => Channels::Rgb,
             Layout::Detic => Channels::Bgr,
         });
-        let detections = match self.file.layout {
-            Layout::Yolo => {
+        let detections = match &self.decoder {
+            Decoder::Yolo { channels: expected } => {
                 let side = self.input_hw.map_or(self.file.input_size, |[s, _]| s);
                 let transform = letterbox(rgb, width, height, side, channels, &mut self.buffer);
                 let input = TensorRef::from_array_view(([1usize, 3, side, side], &self.buffer[..]))
@@ -1051,31 +1052,25 @@ impl Detector {
                     .run(svm_onnx::ort::inputs![self.input_name.as_str() => input])
                     .map_err(run_error)?;
                 let name = &self.file.tensors.output;
-                let (shape, data) = output_tensor::<f32>(&outputs, model, name)?;
-                let wrong = |message: String| DetectError::Output {
-                    path: model.to_path_buf(),
-                    tensor: name.clone(),
-                    message,
+                let (shape, data) = svm_onnx::output_tensor::<f32>(&outputs, model, name)?;
+                let wrong = |message: String| {
+                    DetectError::from(InferenceError::output(model, name, message))
                 };
                 if shape.len() != 3 || shape[0] != 1 {
                     return Err(wrong(format!("shape {shape:?}, expected [1, 4 + nc, N]")));
                 }
                 let (c, n) = (shape[1] as usize, shape[2] as usize);
-                if self.yolo_channels.is_some_and(|expected| expected != c) || c < 5 {
+                if expected.is_some_and(|e| e != c) || c < 5 {
                     return Err(wrong(format!("{c} channels per box")));
                 }
                 decode_yolo(data, c, n, &transform, wanted)
             }
-            Layout::YoloWorld => {
-                let LayoutInputs::Text {
-                    features,
-                    classes,
-                    dim,
-                    yolo_output,
-                } = &self.extra
-                else {
-                    return Ok(Vec::new());
-                };
+            Decoder::YoloWorld {
+                features,
+                classes,
+                dim,
+                yolo_output,
+            } => {
                 let side = self.input_hw.map_or(self.file.input_size, |[s, _]| s);
                 let transform = letterbox(rgb, width, height, side, channels, &mut self.buffer);
                 let input = TensorRef::from_array_view(([1usize, 3, side, side], &self.buffer[..]))
@@ -1091,32 +1086,29 @@ impl Detector {
                     .map_err(run_error)?;
                 let t = &self.file.tensors;
                 if *yolo_output {
-                    let (shape, data) = output_tensor::<f32>(&outputs, model, &t.output)?;
+                    let (shape, data) = svm_onnx::output_tensor::<f32>(&outputs, model, &t.output)?;
                     let c = 4 + classes;
                     if shape.len() != 3 || shape[1] as usize != c {
-                        return Err(DetectError::Output {
-                            path: model.to_path_buf(),
-                            tensor: t.output.clone(),
-                            message: format!("shape {shape:?}, expected [1, {c}, N]"),
-                        });
+                        return Err(InferenceError::output(
+                            model,
+                            &t.output,
+                            format!("shape {shape:?}, expected [1, {c}, N]"),
+                        )
+                        .into());
                     }
                     decode_yolo(data, c, shape[2] as usize, &transform, wanted)
                 } else {
-                    let (_, scores) = output_tensor::<f32>(&outputs, model, &t.scores)?;
-                    let (_, boxes) = output_tensor::<f32>(&outputs, model, &t.boxes)?;
+                    let (_, scores) = svm_onnx::output_tensor::<f32>(&outputs, model, &t.scores)?;
+                    let (_, boxes) = svm_onnx::output_tensor::<f32>(&outputs, model, &t.boxes)?;
                     decode_scores_boxes(scores, boxes, *classes, &transform, wanted)
                 }
             }
-            Layout::Owlv2 => {
-                let LayoutInputs::Tokens {
-                    ids,
-                    mask,
-                    queries,
-                    length,
-                } = &self.extra
-                else {
-                    return Ok(Vec::new());
-                };
+            Decoder::Owlv2 {
+                ids,
+                mask,
+                queries,
+                length,
+            } => {
                 let side = self.input_hw.map_or(self.file.input_size, |[s, _]| s);
                 let mean = self.file.mean.unwrap_or(CLIP_MEAN);
                 let std = self.file.std.unwrap_or(CLIP_STD);
@@ -1145,11 +1137,11 @@ impl Detector {
                     ));
                 }
                 let outputs = self.session.run(inputs).map_err(run_error)?;
-                let (_, logits) = output_tensor::<f32>(&outputs, model, &t.logits)?;
-                let (_, boxes) = output_tensor::<f32>(&outputs, model, &t.pred_boxes)?;
+                let (_, logits) = svm_onnx::output_tensor::<f32>(&outputs, model, &t.logits)?;
+                let (_, boxes) = svm_onnx::output_tensor::<f32>(&outputs, model, &t.pred_boxes)?;
                 decode_owl(logits, boxes, *queries, square, wanted)
             }
-            Layout::Detic => {
+            Decoder::Detic => {
                 let [h, w] = self.input_hw.unwrap_or([height, width]);
                 let transform = planar_resize(rgb, width, height, w, h, channels, &mut self.buffer);
                 let input = TensorRef::from_array_view(([3usize, h, w], &self.buffer[..]))
@@ -1159,29 +1151,17 @@ impl Detector {
                     .run(svm_onnx::ort::inputs![self.input_name.as_str() => input])
                     .map_err(run_error)?;
                 let t = &self.file.tensors;
-                let (_, boxes) = output_tensor::<f32>(&outputs, model, &t.boxes)?;
-                let (_, scores) = output_tensor::<f32>(&outputs, model, &t.scores)?;
-                let (_, classes) = output_tensor::<i64>(&outputs, model, &t.classes)?;
-                let (mask_shape, masks) = output_tensor::<f32>(&outputs, model, &t.masks)?;
+                let (_, boxes) = svm_onnx::output_tensor::<f32>(&outputs, model, &t.boxes)?;
+                let (_, scores) = svm_onnx::output_tensor::<f32>(&outputs, model, &t.scores)?;
+                let (_, classes) = svm_onnx::output_tensor::<i64>(&outputs, model, &t.classes)?;
+                let (mask_shape, masks) =
+                    svm_onnx::output_tensor::<f32>(&outputs, model, &t.masks)?;
                 let side = mask_shape.last().copied().unwrap_or(0).max(0) as usize;
                 decode_detic(boxes, scores, classes, masks, side, &transform, wanted)
             }
         };
         Ok(nms(detections, self.file.nms_iou))
     }
-}
-
-/// The output `name` of a run as a typed slice, borrowed from the outputs.
-fn output_tensor<'o, T: svm_onnx::ort::value::PrimitiveTensorElementType>(
-    outputs: &'o svm_onnx::ort::session::SessionOutputs<'_>,
-    model: &Path,
-    name: &str,
-) -> Result<(&'o [i64], &'o [T]), DetectError> {
-    svm_onnx::output_tensor(outputs, name).map_err(|message| DetectError::Output {
-        path: model.to_path_buf(),
-        tensor: name.to_string(),
-        message,
-    })
 }
 
 /// Resizes interleaved RGB8 to a planar `[3, h, w]` float buffer in 0–255 (nearest pixel; a

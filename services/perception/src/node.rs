@@ -19,7 +19,7 @@ use crate::detector::{Association, DetectError, Detection, Detector, FrameSource
 use crate::klt::Gray;
 use crate::onnx_tracker::{OnnxPointTracker, TrackError};
 use crate::reacquire::{self, RunawayGuard, RUNAWAY_GATE_M};
-use crate::tracker::{Depth, PointTracker, TrackUpdate, TrackerParams};
+use crate::tracker::{pixel_in_mask, Depth, PointTracker, TrackUpdate, TrackerParams};
 
 /// How far (px) from where the target was last seen a detection may be to be the target again.
 /// Targets move a few pixels per frame at servo speeds; neighbouring knobs and handles are
@@ -40,10 +40,8 @@ pub struct PerceptionNode {
     last_estimate: Option<PointTarget>,
     waiting_logged: bool,
     goal: Option<TaskGoal>,
-    /// The learned tracker of `tracker:onnx` (loaded once; each clicked goal restarts it).
-    learned: Option<Box<OnnxPointTracker>>,
-    /// The running goal's track.
-    tracker: Option<ActiveTrack>,
+    /// How clicked goals are tracked, and the running goal's track.
+    tracker: ClickTracker,
     /// The running goal's click refinement (`GOAL_FLAG_REFINE_CLICK`).
     click_refiner: ClickRefiner,
     /// A label goal's classes, resolved once per goal.
@@ -65,14 +63,13 @@ impl PerceptionNode {
     ) -> Self {
         Self {
             detector,
-            learned: None,
+            tracker: ClickTracker::Klt(None),
             params,
             kinematics,
             states: StateHistory::new(100),
             last_estimate: None,
             waiting_logged: false,
             goal: None,
-            tracker: None,
             click_refiner: ClickRefiner::new(ClickRefineParams::default()),
             wanted: None,
             association: Association::new(ASSOCIATION_PATIENCE_S),
@@ -83,7 +80,10 @@ impl PerceptionNode {
 
     /// Clicked goals tracked by `learned` instead of the KLT tracker (`tracker:onnx`).
     pub fn with_learned_tracker(mut self, learned: OnnxPointTracker) -> Self {
-        self.learned = Some(Box::new(learned));
+        self.tracker = ClickTracker::Learned {
+            model: Box::new(learned),
+            running: false,
+        };
         self
     }
 
@@ -108,7 +108,7 @@ impl PerceptionNode {
         }
         tracing::info!(goal = g.goal_id, u = g.click_u, v = g.click_v, "new goal");
         self.goal = (g.goal_id != 0).then_some(*g);
-        self.tracker = None;
+        self.tracker.stop();
         self.click_refiner = ClickRefiner::new(ClickRefineParams::default());
         self.wanted = None;
         self.association = Association::new(ASSOCIATION_PATIENCE_S);
@@ -150,7 +150,7 @@ impl PerceptionNode {
         };
         self.last_estimate = Some(*point);
         // Only a track can run away; a detector finds the target anew on every frame.
-        if self.tracker.is_some() {
+        if self.tracker.is_running() {
             if let Some(anchor) = self.runaway.check(&estimate, point.capture_ns) {
                 self.reseat_at = Some(anchor);
             }
@@ -315,15 +315,7 @@ impl PerceptionNode {
                     shift_px = r.shift_px,
                     "tracked click refined to the centre of its part, now seen whole"
                 );
-                match self.tracker.as_mut() {
-                    Some(ActiveTrack::Klt(t)) => t.move_target(r.pixel, Some(view.depth)),
-                    Some(ActiveTrack::Learned) => {
-                        if let Some(l) = self.learned.as_mut() {
-                            l.move_target(r.pixel);
-                        }
-                    }
-                    None => {}
-                }
+                self.tracker.move_target(r.pixel, view.depth);
                 r.pixel
             }
             Retry::GaveUp => {
@@ -352,7 +344,7 @@ impl PerceptionNode {
     /// is off this frame (then the next frame is tried).
     fn reseat_pixel(&mut self, goal: &TaskGoal, h: &FrameHeader) -> Option<[f32; 2]> {
         let px = self.pixel_in_frame(&self.reseat_at?, h)?;
-        let ran_to = self.track_target().unwrap_or([f32::NAN; 2]);
+        let ran_to = self.tracker.target().unwrap_or([f32::NAN; 2]);
         tracing::warn!(
             goal = goal.goal_id,
             from_u = ran_to[0],
@@ -364,60 +356,6 @@ impl PerceptionNode {
         self.reseat_at = None;
         self.runaway.reseated(h.capture_ns);
         Some(px)
-    }
-
-    /// The running track's target pixel.
-    fn track_target(&self) -> Option<[f32; 2]> {
-        match self.tracker.as_ref()? {
-            ActiveTrack::Klt(t) => Some(t.target()),
-            ActiveTrack::Learned => self.learned.as_ref().map(|l| l.target()),
-        }
-    }
-
-    /// Starts a track at `px` on `frame`: the learned tracker of `tracker:onnx`, else KLT.
-    fn start_track(
-        &mut self,
-        frame: &InpaintedFrame,
-        px: [f32; 2],
-        goal_id: u64,
-    ) -> Result<(), TrackError> {
-        let h = frame.header;
-        let (w, hh) = (h.width as usize, h.height as usize);
-        let view = click_view(frame);
-        if let Some(learned) = self.learned.as_mut() {
-            self.tracker = None;
-            learned.start(view.rgb, w, hh, px, Some(view.mask), Some(view.depth))?;
-            self.tracker = Some(ActiveTrack::Learned);
-        } else {
-            let gray = Gray::from_rgb(&frame.rgb, w, hh);
-            self.tracker = Some(ActiveTrack::Klt(Box::new(PointTracker::new(
-                gray,
-                px,
-                self.params,
-                goal_id,
-                Some(view.mask),
-                Some(view.depth),
-            ))));
-        }
-        Ok(())
-    }
-
-    /// The running track moved on to `frame`; `None` on a frame a windowed model skips.
-    fn update_track(&mut self, frame: &InpaintedFrame) -> Result<Option<TrackUpdate>, TrackError> {
-        let h = frame.header;
-        let (w, hh) = (h.width as usize, h.height as usize);
-        let view = click_view(frame);
-        match self.tracker.as_mut() {
-            Some(ActiveTrack::Klt(t)) => {
-                let gray = Gray::from_rgb(&frame.rgb, w, hh);
-                Ok(Some(t.update(gray, Some(view.mask), Some(view.depth))))
-            }
-            Some(ActiveTrack::Learned) => match self.learned.as_mut() {
-                Some(l) => l.update(view.rgb, w, hh, Some(view.mask)),
-                None => Ok(None),
-            },
-            None => Ok(None),
-        }
     }
 
     /// The clicked target in `frame`: a new tracker at its start point (or where a runaway
@@ -432,9 +370,9 @@ impl PerceptionNode {
         let mut scene = (0, false);
         let reseat = self.reseat_pixel(goal, &h);
         let started = self.params.points as u32 + 1;
-        let (target, inliers, lost, occluded) = match (reseat, self.tracker.is_some()) {
+        let (target, inliers, lost, occluded) = match (reseat, self.tracker.is_running()) {
             (Some(px), _) => {
-                self.start_track(frame, px, goal.goal_id)?;
+                self.tracker.start(frame, px, self.params, goal.goal_id)?;
                 // Hidden, the pixel still says where the target is: the lifter carries its
                 // depth over (`inliers` > 0), and the servo takes it.
                 let hidden = in_frame_mask(frame, px);
@@ -449,11 +387,12 @@ impl PerceptionNode {
                 {
                     click = self.refined_click(goal, &click_view(frame), click);
                 }
-                self.start_track(frame, click, goal.goal_id)?;
+                self.tracker
+                    .start(frame, click, self.params, goal.goal_id)?;
                 (click, started, false, false)
             }
             (None, true) => {
-                let Some(u) = self.update_track(frame)? else {
+                let Some(u) = self.tracker.update(frame)? else {
                     return Ok(None);
                 };
                 scene = (u.scene_inliers, u.from_scene_motion);
@@ -517,22 +456,112 @@ fn click_view(frame: &InpaintedFrame) -> ClickView<'_> {
     }
 }
 
-/// The track a clicked goal runs on.
-enum ActiveTrack {
-    /// The KLT tracker (boxed: it is large beside the other variant).
-    Klt(Box<PointTracker>),
-    /// The node's learned tracker (`tracker:onnx`), restarted for this goal.
-    Learned,
+/// How clicked goals are tracked, and the running goal's track.
+enum ClickTracker {
+    /// KLT (`tracker:klt`, `detector:onnx`): the running track, if any (boxed: it is large).
+    Klt(Option<Box<PointTracker>>),
+    /// The learned tracker of `tracker:onnx`, loaded once: each track restarts it.
+    Learned {
+        model: Box<OnnxPointTracker>,
+        running: bool,
+    },
+}
+
+impl ClickTracker {
+    fn is_running(&self) -> bool {
+        match self {
+            ClickTracker::Klt(track) => track.is_some(),
+            ClickTracker::Learned { running, .. } => *running,
+        }
+    }
+
+    /// Ends the running track (a new goal).
+    fn stop(&mut self) {
+        match self {
+            ClickTracker::Klt(track) => *track = None,
+            ClickTracker::Learned { running, .. } => *running = false,
+        }
+    }
+
+    /// The running track's target pixel.
+    fn target(&self) -> Option<[f32; 2]> {
+        match self {
+            ClickTracker::Klt(track) => track.as_ref().map(|t| t.target()),
+            ClickTracker::Learned { model, running } => running.then(|| model.target()),
+        }
+    }
+
+    /// Moves the running track's target (a refined click).
+    fn move_target(&mut self, to: [f32; 2], depth: Depth<'_>) {
+        match self {
+            ClickTracker::Klt(Some(t)) => t.move_target(to, Some(depth)),
+            ClickTracker::Learned {
+                model,
+                running: true,
+            } => model.move_target(to),
+            _ => {}
+        }
+    }
+
+    /// Starts a track at `px` on `frame`.
+    fn start(
+        &mut self,
+        frame: &InpaintedFrame,
+        px: [f32; 2],
+        params: TrackerParams,
+        goal_id: u64,
+    ) -> Result<(), TrackError> {
+        let (w, h) = (frame.header.width as usize, frame.header.height as usize);
+        let view = click_view(frame);
+        match self {
+            ClickTracker::Klt(track) => {
+                let gray = Gray::from_rgb(&frame.rgb, w, h);
+                *track = Some(Box::new(PointTracker::new(
+                    gray,
+                    px,
+                    params,
+                    goal_id,
+                    Some(view.mask),
+                    Some(view.depth),
+                )));
+            }
+            ClickTracker::Learned { model, running } => {
+                *running = false;
+                model.start(view.rgb, w, h, px, Some(view.mask), Some(view.depth))?;
+                *running = true;
+            }
+        }
+        Ok(())
+    }
+
+    /// The running track moved on to `frame`; `None` without one, or on a frame a windowed
+    /// model skips.
+    fn update(&mut self, frame: &InpaintedFrame) -> Result<Option<TrackUpdate>, TrackError> {
+        let (w, h) = (frame.header.width as usize, frame.header.height as usize);
+        let view = click_view(frame);
+        match self {
+            ClickTracker::Klt(Some(t)) => {
+                let gray = Gray::from_rgb(&frame.rgb, w, h);
+                Ok(Some(t.update(gray, Some(view.mask), Some(view.depth))))
+            }
+            ClickTracker::Learned {
+                model,
+                running: true,
+            } => model.update(view.rgb, w, h, Some(view.mask)),
+            _ => Ok(None),
+        }
+    }
 }
 
 /// Pixel `p` lies in the frame's gripper mask.
 fn in_frame_mask(frame: &InpaintedFrame, p: [f32; 2]) -> bool {
     let h = &frame.header;
-    let (w, hh) = (h.width as usize, h.height as usize);
-    if p[0] < 0.0 || p[1] < 0.0 || p[0] >= w as f32 || p[1] >= hh as f32 {
-        return false;
-    }
-    frame.mask[p[1] as usize * w + p[0] as usize] > 0
+    pixel_in_mask(
+        &frame.mask[..h.pixels()],
+        h.width as usize,
+        h.height as usize,
+        p,
+    )
 }
 
 /// A detector's answer for one frame: the chosen detection, or lost.

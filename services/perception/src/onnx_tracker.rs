@@ -31,10 +31,11 @@ use serde::Deserialize;
 use svm_onnx::ort::session::{Session, SessionInputValue};
 use svm_onnx::ort::value::{DynValue, Tensor};
 use svm_onnx::{
-    ModelTensor, RuntimeConfig, RuntimeSection, Side, SignatureError, TensorElementType,
+    InferenceError, ModelTensor, RuntimeConfig, RuntimeSection, Side, SignatureError,
+    TensorElementType,
 };
 
-use crate::tracker::{Depth, TrackUpdate, TrackerParams, NEAR_MASK_PX};
+use crate::tracker::{median_flow, near_mask, pixel_in_mask, Depth, TrackUpdate, TrackerParams};
 
 /// How the export is called.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -202,14 +203,8 @@ const FILE_KIND: &str = "tracker file";
 #[derive(Debug, thiserror::Error)]
 #[allow(missing_docs)] // the `#[error]` messages say what each variant means
 pub enum TrackError {
-    #[error("{path}: inference failed: {message}")]
-    Run { path: PathBuf, message: String },
-    #[error("{path}: output `{tensor}`: {message}")]
-    Output {
-        path: PathBuf,
-        tensor: String,
-        message: String,
-    },
+    #[error(transparent)]
+    Inference(#[from] InferenceError),
     #[error("tracker: {0}")]
     Input(String),
 }
@@ -433,18 +428,16 @@ impl Model {
         inputs: Vec<(String, SessionInputValue<'_>)>,
         keep: &[&str],
     ) -> Result<HashMap<String, DynValue>, TrackError> {
-        let path = self.path.clone();
-        let mut outputs = self.session.run(inputs).map_err(|e| TrackError::Run {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        let path = self.path.as_path();
+        let mut outputs = self
+            .session
+            .run(inputs)
+            .map_err(|e| InferenceError::run(path, e))?;
         let mut kept = HashMap::new();
         for &name in keep {
-            let value = outputs.remove(name).ok_or_else(|| TrackError::Output {
-                path: path.clone(),
-                tensor: name.to_string(),
-                message: "missing from the outputs".into(),
-            })?;
+            let value = outputs
+                .remove(name)
+                .ok_or_else(|| InferenceError::output(path, name, "missing from the outputs"))?;
             kept.insert(name.to_string(), value);
         }
         Ok(kept)
@@ -476,6 +469,8 @@ pub struct RecurrentRunner {
     window: usize,
     /// Step input ← step output, carried.
     state_map: Vec<(String, String)>,
+    /// Encoder inputs fed by the query frame's step outputs: (encoder input, step output).
+    from_step: Vec<(String, String)>,
     /// Step inputs fed by the encoder's outputs: (encoder output, step input).
     to_step: Vec<(String, String)>,
     /// The carried state, by step input.
@@ -619,13 +614,14 @@ impl RecurrentRunner {
         }
 
         // The encoder: fed by the queries and the query frame's step outputs; feeding steps.
-        let mut to_step = Vec::new();
+        let (mut from_step, mut to_step) = (Vec::new(), Vec::new());
         if let (Some(enc), Some(section)) = (&encoder, &file.encoder) {
             for (input, output) in &section.from_step {
                 find(&enc.path, Side::Input, &enc.inputs, input)
                     .map_err(|e| invalid(&format!("encoder.from_step.{input}"), e.to_string()))?;
                 find(&sp, Side::Output, &step.outputs, output)
                     .map_err(|e| invalid(&format!("encoder.from_step.{input}"), e.to_string()))?;
+                from_step.push((input.clone(), output.clone()));
             }
             for t in &enc.inputs {
                 if t.name != names.queries && !section.from_step.contains_key(&t.name) {
@@ -693,6 +689,7 @@ impl RecurrentRunner {
             names,
             step,
             encoder,
+            from_step,
             points,
             input_hw,
             window,
@@ -816,11 +813,7 @@ impl RecurrentRunner {
         match self.file.layout {
             TrackerLayout::Tapir => {
                 let frame = self.frame_value(&[&planar])?;
-                let section =
-                    self.file.encoder.clone().ok_or_else(|| {
-                        TrackError::Input("layout `tapir` without an encoder".into())
-                    })?;
-                let keep: Vec<&str> = section.from_step.values().map(String::as_str).collect();
+                let keep: Vec<&str> = self.from_step.iter().map(|(_, o)| o.as_str()).collect();
                 let mut inputs: Vec<(String, SessionInputValue<'_>)> =
                     vec![(self.names.frame.clone(), frame.into())];
                 for (name, value) in &self.state {
@@ -829,7 +822,7 @@ impl RecurrentRunner {
                 let grids = self.step.run(inputs, &keep)?;
                 let mut inputs: Vec<(String, SessionInputValue<'_>)> =
                     vec![(self.names.queries.clone(), queries.into())];
-                for (input, output) in &section.from_step {
+                for (input, output) in &self.from_step {
                     let value = grids.get(output).ok_or_else(|| {
                         TrackError::Input(format!("step output `{output}` missing"))
                     })?;
@@ -906,10 +899,8 @@ impl RecurrentRunner {
     /// The newest frame's tracks and visibility out of the step's outputs.
     fn decode(&self, out: &HashMap<String, DynValue>) -> Result<Tracks, TrackError> {
         let n = self.points;
-        let output_error = |tensor: &str, message: String| TrackError::Output {
-            path: self.step.path.clone(),
-            tensor: tensor.to_string(),
-            message,
+        let output_error = |tensor: &str, message: String| {
+            TrackError::from(InferenceError::output(&self.step.path, tensor, message))
         };
         let tracks_name = &self.names.tracks;
         let (_, data) = out
@@ -1018,7 +1009,8 @@ impl OnnxPointTracker {
 
     /// The target lies on the gripper mask.
     pub fn target_in_mask(&self, mask: &[u8]) -> bool {
-        in_mask(mask, self.runner.frame_wh[0], self.target)
+        let [w, h] = self.runner.frame_wh;
+        pixel_in_mask(mask, w, h, self.target)
     }
 
     /// Starts at `click` on interleaved RGB8 `rgb` (`w`×`h`): the click and up to
@@ -1050,7 +1042,7 @@ impl OnnxPointTracker {
             if p[0] < 0.0 || p[1] < 0.0 || p[0] > (w - 1) as f32 || p[1] > (h - 1) as f32 {
                 continue;
             }
-            if mask.is_some_and(|m| in_mask(m, w, p)) {
+            if mask.is_some_and(|m| pixel_in_mask(m, w, h, p)) {
                 continue;
             }
             let i = p[1].round() as usize * w + p[0].round() as usize;
@@ -1081,47 +1073,30 @@ impl OnnxPointTracker {
             return Ok(None);
         };
         let real = self.points.len();
+        let masked = |p: [f32; 2]| mask.is_some_and(|m| pixel_in_mask(m, w, h, p));
         // (previous, current) of each point seen on both frames, off the mask.
         let mut moved = Vec::with_capacity(real);
         let mut seen = Vec::with_capacity(real);
         for i in 0..real {
             let p = tracks.points[i];
             let inside = p[0] >= 0.0 && p[1] >= 0.0 && p[0] < w as f32 && p[1] < h as f32;
-            let visible = tracks.visible[i] && inside && !mask.is_some_and(|m| in_mask(m, w, p));
+            let visible = tracks.visible[i] && inside && !masked(p);
             if visible && self.seen[i] {
                 moved.push((self.points[i], p));
             }
             seen.push(visible);
         }
-        // Median Flow, as the KLT tracker: the points move with the target under a
-        // translation and a scale change, so each point predicts where the target went; when
-        // the gripper hides one side, the other side's points do not drag it outwards.
-        let scale = median_scale(&moved);
-        let predictions: Vec<[f32; 2]> = moved
-            .iter()
-            .map(|(p, q)| {
-                [
-                    q[0] + scale * (self.target[0] - p[0]),
-                    q[1] + scale * (self.target[1] - p[1]),
-                ]
-            })
-            .collect();
-        let median = median_point(&predictions);
-        let inliers = median.map_or(0, |m| {
-            predictions
-                .iter()
-                .filter(|d| (d[0] - m[0]).hypot(d[1] - m[1]) <= self.params.outlier_px)
-                .count()
-        });
-        let enough = inliers as f32 >= self.params.min_inlier_fraction * real as f32;
-        if let (Some(m), true) = (median, enough) {
-            self.target = m;
+        // The KLT tracker's Median Flow and its inlier rule.
+        let flow = median_flow(&moved, self.target, &self.params);
+        let inliers = flow.inliers.len();
+        let enough = inliers >= self.params.needed_inliers(real);
+        if enough {
+            self.target = flow.target;
         }
         self.points = tracks.points[..real].to_vec();
         self.seen = seen;
-        let occluded = mask.is_some_and(|m| {
-            in_mask(m, w, self.target) || (!enough && near_mask(m, w, h, self.target))
-        });
+        let occluded = masked(self.target)
+            || (!enough && mask.is_some_and(|m| near_mask(m, w, h, self.target)));
         Ok(Some(TrackUpdate {
             target: self.target,
             inliers,
@@ -1130,95 +1105,5 @@ impl OnnxPointTracker {
             scene_inliers: 0,
             from_scene_motion: false,
         }))
-    }
-}
-
-/// Pixel `p` of a `w`-wide mask is set (off the image: not).
-fn in_mask(mask: &[u8], w: usize, p: [f32; 2]) -> bool {
-    if p[0] < 0.0 || p[1] < 0.0 {
-        return false;
-    }
-    let i = p[1].round() as usize * w + p[0].round() as usize;
-    mask.get(i).is_some_and(|&m| m > 0)
-}
-
-/// The mask lies within [`NEAR_MASK_PX`] of `p`.
-fn near_mask(mask: &[u8], w: usize, h: usize, p: [f32; 2]) -> bool {
-    let r = NEAR_MASK_PX as i32;
-    (-r..=r).step_by(3).any(|dy| {
-        (-r..=r).step_by(3).any(|dx| {
-            let q = [p[0] + dx as f32, p[1] + dy as f32];
-            q[0] < w as f32 && q[1] < h as f32 && in_mask(mask, w, q)
-        })
-    })
-}
-
-/// The per-component median of `points`.
-fn median_point(points: &[[f32; 2]]) -> Option<[f32; 2]> {
-    if points.is_empty() {
-        return None;
-    }
-    let median = |c: usize| {
-        let mut v: Vec<f32> = points.iter().map(|m| m[c]).collect();
-        v.sort_by(|a, b| a.total_cmp(b));
-        v[v.len() / 2]
-    };
-    Some([median(0), median(1)])
-}
-
-/// The median ratio of the points' pairwise distances after and before (1 for fewer than
-/// two points, or points too close to tell).
-fn median_scale(moved: &[([f32; 2], [f32; 2])]) -> f32 {
-    let mut ratios = Vec::new();
-    for (i, (pi, qi)) in moved.iter().enumerate() {
-        for (pj, qj) in &moved[i + 1..] {
-            let before = (pi[0] - pj[0]).hypot(pi[1] - pj[1]);
-            if before > 2.0 {
-                ratios.push((qi[0] - qj[0]).hypot(qi[1] - qj[1]) / before);
-            }
-        }
-    }
-    if ratios.is_empty() {
-        return 1.0;
-    }
-    ratios.sort_by(|a, b| a.total_cmp(b));
-    ratios[ratios.len() / 2]
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_median_ignores_a_runaway_point() {
-        let m = median_point(&[[1.0, 0.0], [1.5, 0.5], [40.0, -30.0]]).expect("three");
-        assert_eq!(m, [1.5, 0.0]);
-        assert_eq!(median_point(&[]), None);
-    }
-
-    #[test]
-    fn the_scale_is_the_median_ratio_of_pairwise_distances() {
-        // Four points spread by 2 about the origin, a fifth run away.
-        let moved = [
-            ([7.0, 7.0], [14.0, 14.0]),
-            ([10.0, 0.0], [20.0, 0.0]),
-            ([0.0, 10.0], [0.0, 20.0]),
-            ([-10.0, 0.0], [-20.0, 0.0]),
-            ([0.0, -10.0], [300.0, 300.0]),
-        ];
-        assert!((median_scale(&moved) - 2.0).abs() < 1e-5);
-        assert_eq!(median_scale(&moved[..1]), 1.0);
-    }
-
-    #[test]
-    fn the_mask_is_read_at_the_rounded_pixel_and_near_it() {
-        let (w, h) = (40, 30);
-        let mut mask = vec![0u8; w * h];
-        mask[10 * w + 20] = 255;
-        assert!(in_mask(&mask, w, [19.6, 10.4]));
-        assert!(!in_mask(&mask, w, [18.0, 10.0]));
-        assert!(!in_mask(&mask, w, [-1.0, 10.0]));
-        assert!(near_mask(&mask, w, h, [8.0, 10.0]));
-        assert!(!near_mask(&mask, w, h, [2.0, 28.0]));
     }
 }

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::detector::{Detection, InputTransform, Wanted};
+use crate::detector::{best_wanted, Detection, InputTransform, Wanted};
 
 /// CLIP's image mean (OWL-ViT and OWLv2 normalise with it).
 pub const CLIP_MEAN: [f32; 3] = [0.481_454_66, 0.457_827_5, 0.408_210_73];
@@ -133,14 +133,9 @@ pub fn decode_scores_boxes(
         .min(boxes.len() / 4);
     let mut out = Vec::new();
     for i in 0..n {
-        let best = wanted
-            .classes
-            .iter()
-            .filter(|&&c| c >= 0 && (c as usize) < classes)
-            .map(|&c| (scores[i * classes + c as usize], c))
-            .filter(|&(s, _)| s >= wanted.score_threshold)
-            .max_by(|a, b| a.0.total_cmp(&b.0));
-        let Some((score, class)) = best else { continue };
+        let Some((score, class)) = best_wanted(wanted, classes, |c| scores[i * classes + c]) else {
+            continue;
+        };
         let b = &boxes[4 * i..4 * i + 4];
         let [x0, y0] = transform.frame_from_input(b[0], b[1]);
         let [x1, y1] = transform.frame_from_input(b[2], b[3]);
@@ -174,14 +169,11 @@ pub fn decode_owl(
         .min(boxes.len() / 4);
     let mut out = Vec::new();
     for i in 0..n {
-        let best = wanted
-            .classes
-            .iter()
-            .filter(|&&q| q >= 0 && (q as usize) < queries)
-            .map(|&q| (sigmoid(logits[i * queries + q as usize]), q))
-            .filter(|&(s, _)| s >= wanted.score_threshold)
-            .max_by(|a, b| a.0.total_cmp(&b.0));
-        let Some((score, class)) = best else { continue };
+        let Some((score, class)) =
+            best_wanted(wanted, queries, |q| sigmoid(logits[i * queries + q]))
+        else {
+            continue;
+        };
         let b = &boxes[4 * i..4 * i + 4];
         let (cx, cy, bw, bh) = (b[0] * side, b[1] * side, b[2] * side, b[3] * side);
         out.push(Detection {

@@ -85,6 +85,13 @@ pub struct TrackerParams {
     pub ego: EgoParams,
 }
 
+impl TrackerParams {
+    /// Inliers a track of `points` points needs not to be lost.
+    pub fn needed_inliers(&self, points: usize) -> usize {
+        ((points as f32 * self.min_inlier_fraction).ceil() as usize).max(5)
+    }
+}
+
 impl Default for TrackerParams {
     fn default() -> Self {
         Self {
@@ -108,6 +115,93 @@ fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
 
 /// Distance to the gripper mask within which a failing track counts as occluded, not lost.
 pub const NEAR_MASK_PX: f32 = 15.0;
+
+/// Pixel `p` (rounded) of a `width`×`height` mask is set; off the image it is not.
+pub fn pixel_in_mask(mask: &[u8], width: usize, height: usize, p: [f32; 2]) -> bool {
+    let (x, y) = (p[0].round() as isize, p[1].round() as isize);
+    if x < 0 || y < 0 || x >= width as isize || y >= height as isize {
+        return false;
+    }
+    mask.get(y as usize * width + x as usize)
+        .is_some_and(|&m| m > 0)
+}
+
+/// In the mask or within [`NEAR_MASK_PX`] of it: the gripper's edge hides the points around
+/// the target before the target itself.
+pub fn near_mask(mask: &[u8], width: usize, height: usize, p: [f32; 2]) -> bool {
+    let d = NEAR_MASK_PX;
+    [[0.0, 0.0], [0.0, d], [d, 0.0], [-d, 0.0], [0.0, -d]]
+        .iter()
+        .any(|o| pixel_in_mask(mask, width, height, [p[0] + o[0], p[1] + o[1]]))
+}
+
+/// Where Median Flow puts the target (see [`median_flow`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MedianFlow {
+    /// The target's new pixel (the old one when no point was tracked).
+    pub target: [f32; 2],
+    /// Where the points that agree with it went.
+    pub inliers: Vec<[f32; 2]>,
+}
+
+/// Median Flow over points tracked from one frame to the next, `(before, after)` each: the
+/// points move with the target under a translation and a scale change, so each point votes
+/// for where the target went and the median vote wins. During an approach the view expands,
+/// and when the gripper hides one side of the target the points all sit on the other, where
+/// a plain median translation would drag the target outwards. Votes within `outlier_px` (more
+/// under a large scale change) are the inliers.
+pub fn median_flow(
+    tracked: &[([f32; 2], [f32; 2])],
+    target: [f32; 2],
+    params: &TrackerParams,
+) -> MedianFlow {
+    if tracked.is_empty() {
+        return MedianFlow {
+            target,
+            inliers: Vec::new(),
+        };
+    }
+    let median = |mut v: Vec<f32>| -> f32 {
+        if v.is_empty() {
+            return 0.0;
+        }
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    let mut ratios = Vec::new();
+    for (i, (pi, qi)) in tracked.iter().enumerate() {
+        for (pj, qj) in tracked.iter().skip(i + 1).step_by(1 + tracked.len() / 16) {
+            let before = distance(*pi, *pj);
+            if before > 5.0 {
+                let after = distance(*qi, *qj);
+                ratios.push(after / before);
+            }
+        }
+    }
+    let scale = if ratios.is_empty() {
+        1.0
+    } else {
+        median(ratios).clamp(0.8, 1.25)
+    };
+    let t0 = target;
+    let vote =
+        |p: &[f32; 2], q: &[f32; 2]| [q[0] + scale * (t0[0] - p[0]), q[1] + scale * (t0[1] - p[1])];
+    let mx = median(tracked.iter().map(|(p, q)| vote(p, q)[0]).collect()) - t0[0];
+    let my = median(tracked.iter().map(|(p, q)| vote(p, q)[1]).collect()) - t0[1];
+    let moved = [t0[0] + mx, t0[1] + my];
+    let tolerance = params
+        .outlier_px
+        .max(0.1 * (scale - 1.0).abs() * params.radius_px);
+    let inliers = tracked
+        .iter()
+        .filter(|(p, q)| distance(vote(p, q), moved) <= tolerance)
+        .map(|(_, q)| *q)
+        .collect();
+    MedianFlow {
+        target: moved,
+        inliers,
+    }
+}
 
 /// The result of one update.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -313,22 +407,15 @@ impl PointTracker {
             .extend(candidates.into_iter().take(wanted).map(|(_, p)| p));
     }
 
-    /// In the mask or within [`NEAR_MASK_PX`] of it: the gripper's edge hides the points
-    /// around the target before the target itself.
+    /// See [`near_mask`].
     fn near_mask(&self, mask: Option<&[u8]>, p: [f32; 2]) -> bool {
-        let d = NEAR_MASK_PX;
-        [[0.0, 0.0], [0.0, d], [d, 0.0], [-d, 0.0], [0.0, -d]]
-            .iter()
-            .any(|o| self.in_mask(mask, [p[0] + o[0], p[1] + o[1]]))
+        let l = &self.previous.levels[0];
+        mask.is_some_and(|m| near_mask(m, l.width, l.height, p))
     }
 
     fn in_mask(&self, mask: Option<&[u8]>, p: [f32; 2]) -> bool {
         let l = &self.previous.levels[0];
-        let (x, y) = (p[0].round() as isize, p[1].round() as isize);
-        if x < 0 || y < 0 || x >= l.width as isize || y >= l.height as isize {
-            return false;
-        }
-        mask.is_some_and(|m| m[y as usize * l.width + x as usize] > 0)
+        mask.is_some_and(|m| pixel_in_mask(m, l.width, l.height, p))
     }
 
     /// Moves the target to `to` (a refined click): the points keep tracking, and vote for
@@ -405,57 +492,13 @@ impl PointTracker {
             })
             .filter(|(_, q)| !self.in_mask(mask, *q))
             .collect();
-        let median = |mut v: Vec<f32>| -> f32 {
-            if v.is_empty() {
-                return 0.0;
-            }
-            v.sort_by(|a, b| a.total_cmp(b));
-            v[v.len() / 2]
-        };
-        // The points move with the target under a translation and a scale change (Median
-        // Flow): during an approach the view expands, and when the gripper hides one side of
-        // the target the points all sit on the other, where a plain median translation
-        // would drag the target outwards.
-        let mut ratios = Vec::new();
-        for (i, (pi, qi)) in tracked.iter().enumerate() {
-            for (pj, qj) in tracked.iter().skip(i + 1).step_by(1 + tracked.len() / 16) {
-                let before = distance(*pi, *pj);
-                if before > 5.0 {
-                    let after = distance(*qi, *qj);
-                    ratios.push(after / before);
-                }
-            }
-        }
-        let scale = if ratios.is_empty() {
-            1.0
-        } else {
-            median(ratios).clamp(0.8, 1.25)
-        };
-        let t0 = self.target;
-        // Each point's vote for where the target went.
-        let vote = |p: &[f32; 2], q: &[f32; 2]| {
-            [q[0] + scale * (t0[0] - p[0]), q[1] + scale * (t0[1] - p[1])]
-        };
-        let mx = median(tracked.iter().map(|(p, q)| vote(p, q)[0]).collect()) - t0[0];
-        let my = median(tracked.iter().map(|(p, q)| vote(p, q)[1]).collect()) - t0[1];
-        let inliers: Vec<[f32; 2]> = tracked
-            .iter()
-            .filter(|(p, q)| {
-                let v = vote(p, q);
-                distance(v, [t0[0] + mx, t0[1] + my])
-                    <= self
-                        .params
-                        .outlier_px
-                        .max(0.1 * (scale - 1.0).abs() * self.params.radius_px)
-            })
-            .map(|(_, q)| *q)
-            .collect();
+        let flow = median_flow(&tracked, self.target, &self.params);
+        let inliers = flow.inliers;
         // Lost when too few of the points still off the gripper were tracked.
-        let needed =
-            ((visible.len() as f32 * self.params.min_inlier_fraction).ceil() as usize).max(5);
+        let needed = self.params.needed_inliers(visible.len());
         self.previous = next;
         self.previous_depth = depth.map(|d| (d.depth.to_vec(), d.scale_m));
-        let local = (inliers.len() >= needed).then_some([self.target[0] + mx, self.target[1] + my]);
+        let local = (inliers.len() >= needed).then_some(flow.target);
         // The points around the target are precise where the target has texture; where they
         // disagree with the whole scene's motion, or are too few, the scene wins.
         let chosen = match (local, predicted) {
@@ -526,6 +569,43 @@ impl PointTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_flow_follows_a_zoom_and_ignores_a_runaway_point() {
+        let params = TrackerParams::default();
+        // Eight points around the target at (100, 100), spread by 1.2 about it and moved 3 px
+        // right; a ninth runs away.
+        let mut tracked: Vec<([f32; 2], [f32; 2])> = (0..8)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::FRAC_PI_4;
+                let p = [100.0 + 10.0 * a.cos(), 100.0 + 10.0 * a.sin()];
+                (p, [103.0 + 12.0 * a.cos(), 100.0 + 12.0 * a.sin()])
+            })
+            .collect();
+        tracked.push(([100.0, 110.0], [300.0, -40.0]));
+        let flow = median_flow(&tracked, [100.0, 100.0], &params);
+        assert!(
+            (flow.target[0] - 103.0).abs() < 0.5 && (flow.target[1] - 100.0).abs() < 0.5,
+            "{flow:?}"
+        );
+        assert_eq!(flow.inliers.len(), 8, "the runaway point is no inlier");
+        // Nothing tracked: the target stays.
+        assert_eq!(median_flow(&[], [5.0, 6.0], &params).target, [5.0, 6.0]);
+    }
+
+    #[test]
+    fn the_mask_is_read_at_the_rounded_pixel_and_near_it() {
+        let (w, h) = (40, 30);
+        let mut mask = vec![0u8; w * h];
+        mask[10 * w + 20] = 255;
+        assert!(pixel_in_mask(&mask, w, h, [19.6, 10.4]));
+        assert!(!pixel_in_mask(&mask, w, h, [18.0, 10.0]));
+        assert!(!pixel_in_mask(&mask, w, h, [-1.0, 10.0]));
+        // Past the right edge is off the image, not the next row.
+        assert!(!pixel_in_mask(&mask, w, h, [60.0, 9.0]));
+        assert!(near_mask(&mask, w, h, [5.0, 10.0]));
+        assert!(!near_mask(&mask, w, h, [2.0, 28.0]));
+    }
 
     /// A smooth random texture (sum of blobs), shifted by (dx, dy) with bilinear resampling.
     fn texture(w: usize, h: usize, dx: f32, dy: f32, seed: u64) -> Gray {

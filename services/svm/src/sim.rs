@@ -154,6 +154,38 @@ pub fn fk(joints: &str, frame: &str) -> Result<()> {
     Ok(())
 }
 
+/// What the dataset commands render with: the scene distribution, the shipped robot and the
+/// stage's hand-drawn gripper masks for the camera's size.
+struct Rendering {
+    spec: SceneSpec,
+    kinematics: std::sync::Arc<svm_kinematics::StretchKinematics>,
+    gripper: std::sync::Arc<svm_sim::GripperModel>,
+    masks: svm_inpainter::mask::GripperMask,
+    w: usize,
+    h: usize,
+}
+
+impl Rendering {
+    fn load(scenes: Option<&Path>) -> Result<Self> {
+        let spec = SceneSpec::load_or_default(scenes)?;
+        let (kinematics, gripper) = svm_sim::shipped_robot()?;
+        let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
+        let masks = svm_inpainter::mask::GripperMask::new(
+            &svm_inpainter::mask::MaskConfig::default(),
+            w,
+            h,
+        );
+        Ok(Self {
+            spec,
+            kinematics,
+            gripper,
+            masks,
+            w,
+            h,
+        })
+    }
+}
+
 /// `svm sim inpaint-dataset`: training crops for an inpainting model, exactly as
 /// `inpainter:onnx` cuts them. Each view is rendered twice from the same true camera — with
 /// the robot and without it — and the stage's hand-drawn gripper mask (for the reported
@@ -171,21 +203,20 @@ pub fn inpaint_dataset(
 ) -> Result<()> {
     use rand::{Rng, SeedableRng};
     use svm_inpainter::learned::{crop_boxes, model_input, CropBox};
-    use svm_inpainter::mask::{GripperMask, MaskConfig};
 
     if views == 0 || !(32..=1024).contains(&size) {
         bail!("--n must be at least 1 and --size within [32, 1024]");
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let spec = SceneSpec::load_or_default(scenes)?;
-    let (kinematics, gripper) = svm_sim::shipped_robot()?;
-    let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
-    let masks = GripperMask::new(&MaskConfig::default(), w, h);
-    let mut raw = Frame::new(
-        spec.camera.width,
-        spec.camera.height,
-        spec.camera.depth_scale_m,
-    );
+    let Rendering {
+        spec,
+        kinematics,
+        gripper,
+        masks,
+        w,
+        h,
+    } = Rendering::load(scenes)?;
+    let mut raw = Frame::new(w as u32, h as u32, spec.camera.depth_scale_m);
     let mut clean = raw.clone();
     let save = |planar: &[f32], path: &Path| -> Result<()> {
         let plane = size * size;
@@ -286,7 +317,6 @@ pub fn track_dataset(opts: &TrackDatasetOptions<'_>, out: &Path) -> Result<()> {
     use std::io::Write;
 
     use rand::{Rng, SeedableRng};
-    use svm_inpainter::mask::{GripperMask, MaskConfig};
     use svm_inpainter::reproject::{KeptFrame, Reprojector};
     use svm_sim::dataset::{lerp_joints, pregrasp, sample_view};
 
@@ -308,15 +338,15 @@ pub fn track_dataset(opts: &TrackDatasetOptions<'_>, out: &Path) -> Result<()> {
         bail!("--n and --points must be positive, --views at least 2, --size within [8, 1024]");
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let spec = SceneSpec::load_or_default(opts.scenes)?;
-    let (kinematics, gripper) = svm_sim::shipped_robot()?;
-    let (w, h) = (spec.camera.width as usize, spec.camera.height as usize);
-    let masks = GripperMask::new(&MaskConfig::default(), w, h);
-    let mut raw = Frame::new(
-        spec.camera.width,
-        spec.camera.height,
-        spec.camera.depth_scale_m,
-    );
+    let Rendering {
+        spec,
+        kinematics,
+        gripper,
+        masks,
+        w,
+        h,
+    } = Rendering::load(opts.scenes)?;
+    let mut raw = Frame::new(w as u32, h as u32, spec.camera.depth_scale_m);
     let mut clean = raw.clone();
     let create = |name: &str| -> Result<std::io::BufWriter<std::fs::File>> {
         let path = out.join(name);
