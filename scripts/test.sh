@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The test job: formatting, lints, docs, then every unit and integration test of the workspace.
+# The test job: the Python stages' tests, formatting, lints, docs, then every unit and
+# integration test of the workspace.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -12,6 +13,11 @@ step() {
 
 # ONNX Runtime for `ort`'s load-dynamic: libonnxruntime.so from the onnxruntime wheel on PyPI.
 step scripts/setup-ort.sh >/dev/null
+# The Python hardware stages' venv (.venv, pinned versions; python/): their own tests, and the
+# multi-process tests that run them under the supervisor against python/fakes.
+step scripts/setup-python.sh >/dev/null
+step .venv/bin/python -m mypy --cache-dir=/dev/null --ignore-missing-imports --disallow-untyped-defs python/src
+step .venv/bin/python -m pytest -q -p no:cacheprovider python/tests
 step cargo fmt --all -- --check
 step cargo clippy --workspace --all-targets --locked -- -D warnings
 # API docs without a warning (broken intra-doc links included), and Markdown whose every link

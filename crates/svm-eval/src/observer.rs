@@ -14,8 +14,7 @@ use rand_distr::{Distribution, Normal};
 use shm_types::{
     monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame, RobotCommand,
     RobotState, SimReset, SimWorld, StageHealth, TargetStatus, TaskGoal, TaskPhase, TaskStatus,
-    Text64, GOAL_FLAG_NO_INPAINT, GOAL_FLAG_OBSERVED_TOOL, GOAL_FLAG_OPEN_LOOP,
-    GOAL_FLAG_REFINE_CLICK, ROBOT_FLAG_DEADLINE_STOP,
+    Text64, ROBOT_FLAG_DEADLINE_STOP,
 };
 use svm_recording::Recorder;
 use svm_sim::{Contact, Interaction, World};
@@ -25,7 +24,7 @@ use svm_supervisor::{Endpoint, Pipeline, PipelineConfig};
 
 use crate::faults::{FaultPlan, SafetyLog};
 use crate::picture::{contact_sheet, Snapshot};
-use crate::result::{DetectorHits, EpisodeResult, Method, PhaseMark, PixelErrors};
+use crate::result::{DetectorHits, EpisodeResult, PhaseMark, PixelErrors};
 use crate::runner::EpisodeOptions;
 use crate::telemetry::{cpu_seconds, Telemetry};
 
@@ -200,13 +199,7 @@ impl<'a> EpisodeObserver<'a> {
         episode: EpisodeStart,
     ) -> Result<Self> {
         // Each method is a flag of the goal: one pipeline runs all three.
-        let flags = match opts.method {
-            Method::OpenLoop => GOAL_FLAG_OPEN_LOOP,
-            Method::SvmNoInpaint => GOAL_FLAG_NO_INPAINT,
-            Method::Svm => 0,
-            Method::SvmTool => GOAL_FLAG_OBSERVED_TOOL,
-            Method::SvmToolClick => GOAL_FLAG_OBSERVED_TOOL | GOAL_FLAG_REFINE_CLICK,
-        };
+        let flags = opts.method.goal_flags();
         let click_noise = Normal::new(0.0, world.robot.imperfections().click_noise_px.max(1e-9))
             .map_err(|e| anyhow!("click noise: {e}"))?;
         Ok(Self {
@@ -892,6 +885,7 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
+    use crate::Method;
     use shm_types::{Interaction, TaskFamily};
     use svm_kinematics::StretchKinematics;
     use svm_sim::{GripperModel, SceneSpec};

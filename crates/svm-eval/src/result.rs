@@ -51,6 +51,19 @@ impl Method {
         }
     }
 
+    /// The goal's flags that select the method in the running pipeline.
+    pub fn goal_flags(self) -> u32 {
+        match self {
+            Method::OpenLoop => shm_types::GOAL_FLAG_OPEN_LOOP,
+            Method::SvmNoInpaint => shm_types::GOAL_FLAG_NO_INPAINT,
+            Method::Svm => 0,
+            Method::SvmTool => shm_types::GOAL_FLAG_OBSERVED_TOOL,
+            Method::SvmToolClick => {
+                shm_types::GOAL_FLAG_OBSERVED_TOOL | shm_types::GOAL_FLAG_REFINE_CLICK
+            }
+        }
+    }
+
     /// The paper's name (Table I's rows).
     pub fn paper_name(self) -> &'static str {
         match self {

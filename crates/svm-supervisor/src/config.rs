@@ -166,6 +166,10 @@ pub struct PipelineSection {
     pub startup_timeout_s: f64,
 }
 
+/// Backends that hold a device only one process can open (stage, backend): a stage running one
+/// cannot be hot-swapped, since make-before-break needs two instances at once.
+pub const EXCLUSIVE_BACKENDS: [(&str, &str); 1] = [("camera", "d405")];
+
 /// Stages the supervisor can hot-swap. The servo and the robot hold the episode's state
 /// (task phase, odometry), so a second instance of them would not be interchangeable.
 pub const SWAPPABLE: [&str; 4] = ["camera", "inpainter", "perception", "lifter"];
@@ -412,7 +416,23 @@ impl PipelineConfig {
             return Err(invalid(format!("supervision.{key}"), problem));
         }
         let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        for stage in &mut config.stages {
+        for (i, stage) in config.stages.iter_mut().enumerate() {
+            // A binary given as a path (a Python stage's console script in .venv/bin) is
+            // relative to this config, as its files are; a bare name is looked up next to
+            // `svm`, then on PATH.
+            if stage.binary.contains('/') && Path::new(&stage.binary).is_relative() {
+                stage.binary = base.join(&stage.binary).to_string_lossy().into_owned();
+            }
+            if stage.binary.contains('/') && !Path::new(&stage.binary).exists() {
+                return Err(invalid(
+                    format!("stages[{i}].binary"),
+                    format!(
+                        "{} does not exist (the Python stages are installed by \
+                         scripts/setup-python.sh)",
+                        stage.binary
+                    ),
+                ));
+            }
             for file in stage.files.values_mut() {
                 if file.is_relative() {
                     *file = base.join(&*file);
@@ -598,6 +618,40 @@ mod tests {
             .expect_err("refused")
             .to_string();
         assert!(message.contains("sometimes"), "{message}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_binary_path_is_relative_to_the_config_and_must_exist() {
+        let dir = std::env::temp_dir().join(format!("svm-sup-bin-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("bin")).expect("dir");
+        std::fs::write(dir.join("bin/stage"), "").expect("write");
+        let path = dir.join("pipeline.toml");
+        let stage = |binary: &str| {
+            format!(
+                "[pipeline]\nprefix = \"t\"\n[[stages]]\nname = \"robot\"\nbinary = \"{binary}\"\nbackend = \"stretch\"\n"
+            )
+        };
+        std::fs::write(&path, stage("bin/stage")).expect("write");
+        let config = PipelineConfig::load(&path).expect("loads");
+        assert_eq!(
+            PathBuf::from(&config.stages[0].binary),
+            dir.join("bin/stage")
+        );
+        std::fs::write(&path, stage("svm-robot")).expect("write");
+        let config = PipelineConfig::load(&path).expect("loads");
+        assert_eq!(
+            config.stages[0].binary, "svm-robot",
+            "a bare name is looked up later"
+        );
+        std::fs::write(&path, stage("../.venv/bin/none")).expect("write");
+        let message = PipelineConfig::load(&path)
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            message.contains("stages[0].binary") && message.contains("setup-python.sh"),
+            "{message}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 pub use config::{
     BackendChoice, Endpoint, ExtraArgs, PipelineConfig, PipelineError, RestartPolicy, StageSection,
-    Supervision, STAGES, SWAPPABLE,
+    Supervision, EXCLUSIVE_BACKENDS, STAGES, SWAPPABLE,
 };
 pub use domain::PrivateDomain;
 pub use supervisor::{Pipeline, StageLogs, StageReport, SupervisorEvent};

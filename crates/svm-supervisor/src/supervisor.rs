@@ -40,7 +40,7 @@ use crate::resolve_binary;
 
 use crate::config::{
     Endpoint, ExtraArgs, PipelineConfig, PipelineError, RestartPolicy, StageSection, Supervision,
-    SWAPPABLE,
+    EXCLUSIVE_BACKENDS, SWAPPABLE,
 };
 
 /// Whether the stages' log lines go to this process's stderr (prefixed `[stage]`).
@@ -1199,6 +1199,16 @@ impl Supervisor {
                 refuse(format!(
                     "`{stage}` cannot be hot-swapped (it holds the episode's state); swappable: {}",
                     SWAPPABLE.join(", ")
+                )),
+            );
+        }
+        let running = self.slots[i].section.backend.as_str();
+        if EXCLUSIVE_BACKENDS.contains(&(stage, running)) {
+            return self.answer(
+                reply,
+                refuse(format!(
+                    "`{stage}` runs `{running}`, which holds a device only one process can \
+                     open: it cannot be hot-swapped (restart the pipeline with another config)"
                 )),
             );
         }

@@ -23,10 +23,10 @@ pub enum Command {
         /// Pipeline config (TOML); default: config/sim.toml.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Scene of the simulated robot.
+        /// Scene of the simulated robot (a real robot's config ignores it).
         #[arg(long, default_value = "light-button")]
         task: String,
-        /// Seed of the scene.
+        /// Seed of the scene (simulated robot only).
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
@@ -61,6 +61,40 @@ pub enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Save the newest wrist-camera frame of a running pipeline as a PNG, to pick a click on.
+    Frame {
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The picture.
+        #[arg(long, default_value = "out/wrist.png")]
+        out: PathBuf,
+        /// The frame as the inpainter painted it, gripper removed.
+        #[arg(long)]
+        inpainted: bool,
+    },
+    /// Give a running pipeline a goal by hand — a click on the newest wrist frame or a label —
+    /// and follow it until done or failed; Ctrl-C cancels it.
+    Goal {
+        /// Pipeline config (TOML); default: config/sim.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The target's pixel, column and row, on the newest frame (see `svm frame`).
+        #[arg(long, value_name = "U,V", value_parser = crate::live::parse_click)]
+        click: Option<[f64; 2]>,
+        /// A label for the detector instead (`knob`, `handle`).
+        #[arg(long, conflicts_with = "click")]
+        label: Option<String>,
+        /// push (buttons, switches, books) or grasp (knobs, handles).
+        #[arg(long, value_enum, default_value_t = GoalInteraction::Push)]
+        interaction: GoalInteraction,
+        /// svm, svm-no-inpaint, open-loop, svm+tool or svm+tool+click.
+        #[arg(long, default_value = "svm+tool+click")]
+        method: svm_eval::Method,
+        /// Give up (and cancel the goal) after this long (s).
+        #[arg(long, default_value_t = 120.0)]
+        timeout_s: f64,
+    },
     /// Record an episode: every camera frame (PNG, 16-bit PNG depth) and robot state with
     /// its stamps and intrinsics, for the camera's `replay` backend.
     Record {
@@ -93,6 +127,15 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+}
+
+/// What `svm goal` does at the target.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GoalInteraction {
+    /// Push it along its surface's normal with the push tool.
+    Push,
+    /// Close the fingers around it.
+    Grasp,
 }
 
 /// What one episode runs (`svm run`, `svm record`).

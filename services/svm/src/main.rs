@@ -1,12 +1,14 @@
 //! `svm`: the SVM command-line interface, a thin layer over the supervisor
 //! (`svm-supervisor`) and the evaluator (`svm-eval`).
 //!
-//! `svm up/down/status/swap` operate the multi-process pipeline; `svm run/record/eval` run
+//! `svm up/down/status/swap` operate the multi-process pipeline; `svm frame/goal` look at it
+//! and give it a goal by hand; `svm run/record/eval` run
 //! episodes through it; `svm sim …` looks at the simulated world; `svm bench …` hands over to
 //! the `svm-bench` binary beside this one.
 
 mod cli;
 mod episodes;
+mod live;
 mod operate;
 mod sim;
 
@@ -27,6 +29,34 @@ fn dispatch(command: Command) -> Result<()> {
     match command {
         Command::Up { config, task, seed } => operate::up(config, &task, seed),
         Command::Down { config } => operate::down(config),
+        Command::Frame {
+            config,
+            out,
+            inpainted,
+        } => live::frame(&operate::pipeline_config(config)?.1, &out, inpainted),
+        Command::Goal {
+            config,
+            click,
+            label,
+            interaction,
+            method,
+            timeout_s,
+        } => {
+            if !(timeout_s > 0.0 && timeout_s.is_finite()) {
+                anyhow::bail!("--timeout-s {timeout_s} must be positive");
+            }
+            let request = live::GoalRequest {
+                click,
+                label,
+                interaction: match interaction {
+                    cli::GoalInteraction::Push => shm_types::Interaction::Push,
+                    cli::GoalInteraction::Grasp => shm_types::Interaction::Grasp,
+                },
+                method,
+                timeout: std::time::Duration::from_secs_f64(timeout_s),
+            };
+            live::goal(&operate::pipeline_config(config)?.1, &request)
+        }
         Command::Status { config, json } => operate::status(config, json),
         Command::Swap {
             stage,

@@ -38,8 +38,15 @@ pub fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
         signal_hook::flag::register(signal, stop.clone()).context("installing signal handlers")?;
     }
     let mut extra = ExtraArgs::new();
-    let robot = ["--task", family.name(), "--seed", &seed.to_string()].map(String::from);
-    extra.insert("robot".into(), robot.to_vec());
+    // The scene is the simulated robot's; a real robot is where it is.
+    let simulated = config
+        .stages
+        .iter()
+        .any(|s| s.name == "robot" && s.backend == "sim");
+    if simulated {
+        let robot = ["--task", family.name(), "--seed", &seed.to_string()].map(String::from);
+        extra.insert("robot".into(), robot.to_vec());
+    }
     let endpoint = config.endpoint();
     let mut pipeline = Pipeline::start(&config, &endpoint, &extra, StageLogs::Forward)?;
     pipeline.wait_ready(Duration::from_secs_f64(config.pipeline.startup_timeout_s))?;

@@ -1,0 +1,1 @@
+"""A fake `stretch_body` for tests without a robot (python/fakes/README.md)."""
