@@ -5,7 +5,7 @@ from conftest import URDF
 
 from svm_hw.stretch_control import (
     ARM, BASE_FORWARD, GRIPPER, LIFT, WRIST_YAW, ActiveCommand, CommandBox, GripperConversion,
-    JointRange, Limits, LimitsError, bounded_target, clip_velocity,
+    JointRange, gripper_conversion_of, Limits, LimitsError, bounded_target, clip_velocity,
 )
 
 
@@ -65,6 +65,22 @@ def test_gripper_conversion_round_trips_as_hello_robots_driver() -> None:
     assert g.pct_from_finger_rad(g.finger_rad_from_pct(33.0)) == pytest.approx(33.0)
 
 
+def test_the_robots_own_gripper_conversion_is_used_where_it_has_one() -> None:
+    class Own:
+        def robotis_to_finger(self, pct: float) -> float:
+            return pct / 100.0
+
+        def finger_to_robotis(self, rad: float) -> float:
+            return rad * 100.0
+
+    class Motor:
+        gripper_conversion = Own()
+
+    own = gripper_conversion_of(Motor())
+    assert own.finger_rad_from_pct(50.0) == 0.5 and own.pct_from_finger_rad(0.2) == 20.0
+    assert isinstance(gripper_conversion_of(object()), GripperConversion)
+
+
 def test_the_command_box_stops_after_the_deadline() -> None:
     box = CommandBox()
     v, stopped = box.current(0)
@@ -94,3 +110,12 @@ def test_the_state_comes_from_the_status_layout_of_stretch_body(tmp_path, monkey
         robot.stop()
     args = parse_args(["--urdf", URDF])
     assert args.max_speed_scale == 0.5 and args.wrist_rate_hz == 15.0
+
+
+def test_a_held_goal_no_longer_moves_the_robot() -> None:
+    box = CommandBox()
+    box.put(ActiveCommand((0.1,) + (0.0,) * 7, valid_until_ns=1000, goal_id=1))
+    box.hold_current()
+    assert box.current(10) == ((0.0,) * 8, True)
+    box.put(ActiveCommand((0.2,) + (0.0,) * 7, valid_until_ns=1000, goal_id=2))
+    assert box.current(10)[0][BASE_FORWARD] == 0.2

@@ -250,10 +250,21 @@ fn collect_states(input: &Input<RobotState>, window: Duration) -> Vec<RobotState
     out
 }
 
-/// Sends `velocity` (command order) every 20 ms for `duration`, each valid for 300 ms.
+/// Sends `velocity` (command order) for goal 1 every 20 ms for `duration`, each valid for
+/// 300 ms.
 fn command_for(
     out: &mut Output<RobotCommand>,
     states: &Input<RobotState>,
+    velocity: [f64; 8],
+    duration: Duration,
+) -> Vec<RobotState> {
+    command_goal_for(out, states, 1, velocity, duration)
+}
+
+fn command_goal_for(
+    out: &mut Output<RobotCommand>,
+    states: &Input<RobotState>,
+    goal_id: u64,
     velocity: [f64; 8],
     duration: Duration,
 ) -> Vec<RobotState> {
@@ -265,7 +276,7 @@ fn command_for(
             c.stamp_ns = now;
             c.valid_until_ns = now + 300_000_000;
             c.velocity = velocity;
-            c.goal_id = 1;
+            c.goal_id = goal_id;
         })
         .unwrap();
         states.drain(|s| seen.push(*s)).unwrap();
@@ -412,6 +423,47 @@ fn the_stretch_stage_publishes_obeys_limits_stops_at_the_deadline_and_on_sigterm
         "{message}"
     );
     assert!(heartbeat(&health, Duration::from_secs(2)).is_some_and(|h| h.pid == robot_pid));
+
+    // The runstop: the motors stop; after its release the goal that was running stays held,
+    // and only a new goal moves the robot.
+    let lift = |states: &[RobotState]| {
+        let (a, b) = (states.first().unwrap(), states.last().unwrap());
+        b.position[3] - a.position[3]
+    };
+    let up_slowly = [0.0, 0.0, 0.04, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let runstop = private.dir.join("runstop");
+    std::fs::write(&runstop, "").unwrap();
+    let pressed = command_for(
+        &mut commands,
+        &states,
+        up_slowly,
+        Duration::from_millis(800),
+    );
+    assert!(lift(&pressed[5..]).abs() < 1e-4, "moved while runstopped");
+    std::fs::remove_file(&runstop).unwrap();
+    let released = command_for(
+        &mut commands,
+        &states,
+        up_slowly,
+        Duration::from_millis(800),
+    );
+    assert!(
+        lift(&released).abs() < 1e-4,
+        "the held goal moved the robot after the runstop"
+    );
+    assert!(up.wait_for("runstop released", Duration::from_secs(1)));
+    let new_goal = command_goal_for(
+        &mut commands,
+        &states,
+        2,
+        up_slowly,
+        Duration::from_millis(1000),
+    );
+    assert!(
+        lift(&new_goal) > 0.02,
+        "a new goal moves again: {}",
+        lift(&new_goal)
+    );
 
     // SIGTERM to the supervisor: it stops the stage, which stops the robot.
     up.signal(libc::SIGTERM);

@@ -174,7 +174,7 @@ class Robot:
         self.arm = PrismaticJoint("arm", 0.1, 0.0, 0.52)
         self.end_of_arm = EndOfArm()
         self.status: dict[str, Any] = {
-            "pimu": {}, "base": self.base.status, "lift": self.lift.status,
+            "pimu": {"runstop_event": False}, "base": self.base.status, "lift": self.lift.status,
             "arm": self.arm.status, "head": {}, "wacc": {}, "end_of_arm": self.end_of_arm.status,
         }
         self._threads: list[_StatusThread] = []
@@ -206,7 +206,15 @@ class Robot:
         return True
 
     def _step_non_dxl(self, dt: float, now: float) -> None:
+        # The runstop button is a file `runstop` in the fake's folder; while pressed the
+        # motors do not move, as the firmware's runstop does.
+        pressed = os.path.exists(os.path.join(hello_utils.fake_dir(), "runstop"))
         with self.lock:
+            self.status["pimu"]["runstop_event"] = pressed
+            if pressed:
+                self.base._velocity = (0.0, 0.0)
+                self.lift._mode = ("pos", self.lift.status["pos"], 0.1)
+                self.arm._mode = ("pos", self.arm.status["pos"], 0.1)
             self.base.step(dt, now)
             self.lift.step(dt, now)
             self.arm.step(dt, now)

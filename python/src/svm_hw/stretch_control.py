@@ -174,6 +174,29 @@ class GripperConversion:
         return (aperture - self.closed_aperture_m) / self.slope + self.closed_robotis
 
 
+class RobotGripperConversion:
+    """The robot's own conversion, where its stretch_body has one
+    (`StretchGripper.gripper_conversion`, calibrated per robot in its params); the same
+    interface as GripperConversion, whose defaults serve older stretch_body releases."""
+
+    def __init__(self, conversion: object) -> None:
+        self._conversion = conversion
+
+    def finger_rad_from_pct(self, pct: float) -> float:
+        return float(self._conversion.robotis_to_finger(pct))  # type: ignore[attr-defined]
+
+    def pct_from_finger_rad(self, finger_rad: float) -> float:
+        return float(self._conversion.finger_to_robotis(finger_rad))  # type: ignore[attr-defined]
+
+
+def gripper_conversion_of(motor: object) -> "GripperConversion | RobotGripperConversion":
+    """The gripper motor's own conversion if it has one, else Hello Robot's defaults."""
+    own = getattr(motor, "gripper_conversion", None)
+    if own is not None and hasattr(own, "robotis_to_finger") and hasattr(own, "finger_to_robotis"):
+        return RobotGripperConversion(own)
+    return GripperConversion()
+
+
 @dataclass
 class ActiveCommand:
     """The newest command as the motion loops see it."""
@@ -185,26 +208,36 @@ class ActiveCommand:
 
 class CommandBox:
     """The newest clipped command, shared by the iceoryx2 loop (writer) and the stepper and
-    wrist loops (readers). After its deadline a reader gets zero velocities and the stop is
-    reported once."""
+    wrist loops (readers). After its deadline a reader gets zero velocities. Commands of a
+    held goal (the one running when the runstop was pressed) are zero too: after a runstop the
+    robot moves only for a goal given after it."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._command: ActiveCommand | None = None
-        self._deadline_stopped = True
+        self._held_goals: set[int] = set()
 
     def put(self, command: ActiveCommand) -> None:
         with self._lock:
             self._command = command
 
+    def hold(self, goal_id: int) -> None:
+        """Commands of `goal_id` no longer move the robot."""
+        with self._lock:
+            self._held_goals.add(goal_id)
+
+    def hold_current(self) -> None:
+        with self._lock:
+            if self._command is not None:
+                self._held_goals.add(self._command.goal_id)
+
     def current(self, now_ns: int) -> tuple[tuple[float, ...], bool]:
-        """The velocities to act on at `now_ns` and whether they are a deadline stop."""
+        """The velocities to act on at `now_ns` and whether they are a stop (the deadline
+        passed, or the goal is held)."""
         with self._lock:
             c = self._command
-            if c is None or now_ns > c.valid_until_ns:
-                self._deadline_stopped = True
+            if c is None or now_ns > c.valid_until_ns or c.goal_id in self._held_goals:
                 return (0.0,) * len(COMMAND_NAMES), True
-            self._deadline_stopped = False
             return c.velocity, False
 
     def deadline_stopped(self, now_ns: int) -> bool:

@@ -38,8 +38,8 @@ from .stage import (
 )
 from .stretch_control import (
     ARM, BASE_FORWARD, BASE_ROTATION, GRIPPER, LIFT, WRIST_PITCH, WRIST_ROLL, WRIST_YAW,
-    ActiveCommand, CommandBox, GripperConversion, Limits, LimitsError, bounded_target,
-    clip_velocity,
+    ActiveCommand, CommandBox, GripperConversion, Limits, LimitsError, RobotGripperConversion,
+    bounded_target, clip_velocity, gripper_conversion_of,
 )
 
 log = logging.getLogger("svm_hw.stretch")
@@ -60,7 +60,8 @@ class MotionConfig:
     state_rate_hz: float
 
 
-def _status_positions(status: dict[str, Any], gripper: GripperConversion) -> tuple[
+def _status_positions(status: dict[str, Any],
+                      gripper: GripperConversion | RobotGripperConversion) -> tuple[
         list[float], list[float], float]:
     """Positions and velocities in `RobotState` order, and the stepper status's wall-clock
     stamp, from `robot.get_status()`."""
@@ -98,7 +99,7 @@ class StretchStage:
     """The robot stage over a started `stretch_body` Robot."""
 
     def __init__(self, robot: Any, stage: Stage, limits: Limits, motion: MotionConfig,
-                 gripper: GripperConversion) -> None:
+                 gripper: GripperConversion | RobotGripperConversion) -> None:
         self.robot = robot
         self.stage = stage
         self.limits = limits
@@ -117,6 +118,7 @@ class StretchStage:
         self._stopped_moving = {"stepper": True, "wrist": True}
         self.clipped = 0
         self._last_finger: tuple[int, float] | None = None
+        self.runstopped = False
 
     # --- iceoryx2 side ---------------------------------------------------------------------
 
@@ -125,6 +127,8 @@ class StretchStage:
             started = time.perf_counter()
             with self._position_lock:
                 position = _command_order(self._latest_position)
+            if self.runstopped:
+                self.commands.hold(int(command.goal_id))
             clipped = clip_velocity(list(command.velocity), position, self.limits)
             if clipped.refused:
                 log.error("command refused (%s): stopping", clipped.refused)
@@ -147,6 +151,7 @@ class StretchStage:
         position, velocity, stamp_wall = _status_positions(status, self.gripper)
         with self._position_lock:
             self._latest_position = position
+        self._watch_runstop(bool(status.get("pimu", {}).get("runstop_event", False)))
         if stamp_wall == self.last_stamp_wall:
             return  # no new status since the last state
         self.last_stamp_wall = stamp_wall
@@ -167,6 +172,18 @@ class StretchStage:
 
         self.state_out.publish(fill)
         self.stage.record(started, self.sequence)
+
+    def _watch_runstop(self, pressed: bool) -> None:
+        """The runstop stops the motors in firmware; on release, motion would resume with the
+        next command. The stage holds the goal that was running (and any goal given while
+        pressed): after a runstop only a goal given after its release moves the robot."""
+        if pressed and not self.runstopped:
+            self.commands.hold_current()
+            log.warning("runstop pressed: the running goal is held; after release the robot "
+                        "moves only for a new goal")
+        elif self.runstopped and not pressed:
+            log.warning("runstop released: waiting for a new goal")
+        self.runstopped = pressed
 
     # --- motion loops ----------------------------------------------------------------------
 
@@ -349,7 +366,8 @@ def main(argv: list[str] | None = None) -> int:
         stage_node = Stage(StageArgs.from_namespace("robot", args))
         # After robot.startup(), which installs stretch_body's own handlers.
         stage_node.install_signal_handlers()
-        stretch = StretchStage(robot, stage_node, limits, motion, GripperConversion())
+        gripper = gripper_conversion_of(robot.end_of_arm.get_joint(GRIPPER_MOTOR))
+        stretch = StretchStage(robot, stage_node, limits, motion, gripper)
         log.info("stretch robot stage running (pid %d): speed scale %.2f, stepper %.0f Hz, "
                  "wrist %.0f Hz", os.getpid(), args.max_speed_scale, args.stepper_rate_hz,
                  args.wrist_rate_hz)

@@ -41,8 +41,21 @@ fn wait_latest<T: bytemuck::Pod + std::fmt::Debug + iceoryx2::prelude::ZeroCopyS
     }
 }
 
+/// Runs `work` as a short-lived client of the pipeline's domain, then removes the domain's
+/// management segment if no live node is left in it (nothing was running: this client
+/// created it).
+pub fn as_client<T>(config: &PipelineConfig, work: impl FnOnce() -> Result<T>) -> Result<T> {
+    let result = work();
+    svm_supervisor::domain::remove_domain_if_unused(&config.endpoint(), Duration::ZERO);
+    result
+}
+
 /// `svm frame`: the newest wrist frame (raw, or as the inpainter painted it) as a PNG.
 pub fn frame(config: &PipelineConfig, out: &Path, inpainted: bool) -> Result<()> {
+    as_client(config, || save_frame(config, out, inpainted))
+}
+
+fn save_frame(config: &PipelineConfig, out: &Path, inpainted: bool) -> Result<()> {
     let endpoint = config.endpoint();
     let stage = Stage::start(endpoint.config("frame", "svm"))?;
     let names = stage.names().clone();
@@ -113,6 +126,10 @@ pub fn parse_click(text: &str) -> Result<[f64; 2], String> {
 /// `svm goal`: sends the goal, prints each phase the servo reports until it is done or
 /// failed; Ctrl-C (or the timeout) cancels it (a goal with id 0), and the servo holds still.
 pub fn goal(config: &PipelineConfig, request: &GoalRequest) -> Result<()> {
+    as_client(config, || follow_goal(config, request))
+}
+
+fn follow_goal(config: &PipelineConfig, request: &GoalRequest) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, stop.clone()).context("installing signal handlers")?;

@@ -108,6 +108,10 @@ pub fn swap(
 /// `svm status`: the heartbeats of 1.2 s, merged with the supervisor's view.
 pub fn status(config: Option<PathBuf>, json: bool) -> Result<()> {
     let (_, config) = pipeline_config(config)?;
+    crate::live::as_client(&config, || print_status(&config, json))
+}
+
+fn print_status(config: &PipelineConfig, json: bool) -> Result<()> {
     let endpoint = config.endpoint();
     let mut stages = svm_supervisor::status::observe(&endpoint, Duration::from_millis(1200))?;
     let ask = simple_request(ControlKind::Status);
