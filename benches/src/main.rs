@@ -59,6 +59,9 @@ enum Bench {
         /// Write pipeline.json and the plots here.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run the Rerun viewer stage too, recording into this .rrd (its cost to the pipeline).
+        #[arg(long, value_name = "FILE.rrd")]
+        rerun: Option<PathBuf>,
     },
     /// The detector on the same approach views three ways — raw (gripper in view),
     /// inpainted, and rendered without the robot — hit rate of the chosen box per task, and
@@ -164,13 +167,22 @@ fn run(bench: Bench) -> Result<()> {
             seed,
             config,
             out,
+            rerun,
         } => {
             let family: TaskFamily = task.parse()?;
             if !seconds.is_finite() || seconds <= 0.0 {
                 bail!("--seconds must be positive");
             }
-            let report =
-                pipeline::measure(&config_path(config)?, family, seed, seconds, out.as_deref())?;
+            let report = pipeline::measure(
+                &config_path(config)?,
+                &pipeline::Measure {
+                    family,
+                    seed,
+                    seconds,
+                    viewer: rerun.map(svm_eval::viewer::ViewerSink::File),
+                },
+                out.as_deref(),
+            )?;
             println!("{}", pipeline::markdown(&report));
             Ok(())
         }

@@ -286,15 +286,27 @@ pub fn write_json(dir: &Path, report: &PipelineReport) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// Runs `svm run` episodes of `family` (seeds from `seed`) back to back until `seconds` of
+/// What `svm bench pipeline` runs.
+pub struct Measure {
+    /// The task family.
+    pub family: shm_types::TaskFamily,
+    /// The first episode's seed.
+    pub seed: u64,
+    /// Seconds of episodes to measure.
+    pub seconds: f64,
+    /// The viewer stage too, logging there.
+    pub viewer: Option<svm_eval::viewer::ViewerSink>,
+}
+
+/// Runs `svm run` episodes of `what.family` (seeds from `what.seed`) back to back until `what.seconds` of
 /// episodes are measured; with `out`, writes `pipeline.json` and the plots there.
-pub fn measure(
-    config: &Path,
-    family: shm_types::TaskFamily,
-    seed: u64,
-    seconds: f64,
-    out: Option<&Path>,
-) -> Result<PipelineReport> {
+pub fn measure(config: &Path, what: &Measure, out: Option<&Path>) -> Result<PipelineReport> {
+    let Measure {
+        family,
+        seed,
+        seconds,
+        ..
+    } = *what;
     let pictures = std::env::temp_dir().join(format!("svm-bench-pipeline-{}", std::process::id()));
     let mut aggregate = PipelineAggregate::default();
     let mut next_seed = seed;
@@ -312,6 +324,7 @@ pub fn measure(
             faults: Vec::new(),
             record: None,
             telemetry: true,
+            viewer: what.viewer.clone(),
         };
         let result = svm_eval::run_episode(&options)?;
         eprintln!(

@@ -68,6 +68,7 @@ pub fn run(config: &Path, task: TaskFamily, seed: u64) -> Result<Vec<SwapRow>> {
             faults: vec![parsed],
             record: None,
             telemetry: false,
+            viewer: None,
         };
         let result = run_episode(&options).with_context(|| format!("episode with {fault}"))?;
         let record = result.faults.first().cloned().unwrap_or_default();

@@ -57,6 +57,29 @@ pub fn iceoryx_root_files(domain: &str) -> Vec<String> {
     found
 }
 
+/// A binary of the workspace, built into the target folder of the running test (test
+/// executables live in `target/<profile>/deps`, the binaries one level up).
+pub fn target_binary(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_default();
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .unwrap_or(Path::new("."));
+    dir.join(name)
+}
+
+/// A console script of the Python stages' venv (`.venv/bin`, made by
+/// `scripts/setup-python.sh`). Panics with that advice when it is missing.
+pub fn venv_binary(name: &str) -> PathBuf {
+    let path = repo().join(".venv/bin").join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: run scripts/setup-python.sh (scripts/test.sh does)",
+        path.display()
+    );
+    path
+}
+
 /// Whether a process with this PID exists (a PID this test's pipeline started).
 pub fn process_exists(pid: u64) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()

@@ -20,29 +20,10 @@ use shm_types::{
     monotonic_ns, RgbdFrame, RobotCommand, RobotState, StageHealth, StageState,
     ROBOT_FLAG_DEADLINE_STOP,
 };
-use svm_integration_tests::{process_exists, repo};
+use svm_integration_tests::{process_exists, repo, target_binary, venv_binary};
 use svm_stage::{Input, Output, Stage, StageConfig};
 
 const URDF: &str = "assets/stretch_urdf/stretch_description_RE2V0_eoa_wrist_dw3_tool_sg3.urdf";
-
-fn target_binary(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap_or_default();
-    let dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .unwrap_or(Path::new("."));
-    dir.join(name)
-}
-
-fn venv_binary(name: &str) -> PathBuf {
-    let path = repo().join(".venv/bin").join(name);
-    assert!(
-        path.exists(),
-        "{} is missing: run scripts/setup-python.sh (scripts/test.sh does)",
-        path.display()
-    );
-    path
-}
 
 /// One test's private pipeline endpoint and fake-robot folder.
 struct Private {

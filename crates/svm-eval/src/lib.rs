@@ -16,6 +16,7 @@ pub mod runner;
 pub mod stats;
 pub mod table;
 pub mod telemetry;
+pub mod viewer;
 
 pub use faults::{Fault, FaultAction, FaultRecord, SafetyReport};
 pub use result::{DetectorHits, EpisodeResult, InpaintedCounts, Method, PhaseMark, PixelErrors};

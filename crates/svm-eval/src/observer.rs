@@ -905,6 +905,7 @@ mod tests {
             faults: Vec::new(),
             record: None,
             telemetry: false,
+            viewer: None,
         }
     }
 

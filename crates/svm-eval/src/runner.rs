@@ -45,6 +45,8 @@ pub struct EpisodeOptions {
     /// Collect the servo's commands, the stages' heartbeats and their CPU time
     /// (`svm bench pipeline`).
     pub telemetry: bool,
+    /// Log the episode to Rerun through the viewer stage (`svm run --rerun`).
+    pub viewer: Option<crate::viewer::ViewerSink>,
 }
 
 /// Runs one episode end to end on a pipeline of its own.
@@ -56,6 +58,7 @@ pub fn run_episode(opts: &EpisodeOptions) -> Result<EpisodeResult> {
         task: opts.task,
         seed: opts.seed,
         log_stages: opts.log_stages,
+        viewer: opts.viewer.clone(),
     })?;
     runner.run(opts)
 }
@@ -73,6 +76,8 @@ pub struct RunnerOptions {
     pub task: TaskFamily,
     /// Its seed.
     pub seed: u64,
+    /// A viewer stage added to the pipeline, and where it logs.
+    pub viewer: Option<crate::viewer::ViewerSink>,
     /// Whether the stages' log lines are forwarded.
     pub log_stages: StageLogs,
 }
@@ -116,6 +121,11 @@ impl EpisodeRunner {
             config
                 .choose_backend(choice)
                 .map_err(|e| anyhow::anyhow!("--backend {choice}: {e}"))?;
+        }
+        if let Some(sink) = &options.viewer {
+            if !config.stages.iter().any(|s| s.name == "viewer") {
+                config.stages.push(crate::viewer::viewer_stage(sink)?);
+            }
         }
         let spec = SceneSpec::load_or_default(options.scenes.as_deref())?;
         let (kinematics, gripper) = svm_sim::shipped_robot()?;

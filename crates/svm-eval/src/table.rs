@@ -247,6 +247,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
         task: first_task,
         seed: opts.seed,
         log_stages: svm_supervisor::StageLogs::Quiet,
+        viewer: None,
     })?;
     let startup_s = started.elapsed().as_secs_f64();
     eprintln!("pipeline running ({startup_s:.1} s to start); {total} episodes");
@@ -269,6 +270,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
                         faults: Vec::new(),
                         record: None,
                         telemetry: false,
+                        viewer: None,
                     })
                     .with_context(|| format!("{task} {} seed {seed}", method.name()))?;
                 let entry =

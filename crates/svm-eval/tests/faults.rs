@@ -33,6 +33,7 @@ fn episode_with_faults(faults: &[&str]) -> EpisodeResult {
         faults,
         record: None,
         telemetry: false,
+        viewer: None,
     };
     let result = run_episode(&options).expect("the episode ran");
     let _ = std::fs::remove_dir_all(&out);

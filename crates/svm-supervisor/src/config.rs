@@ -298,13 +298,14 @@ pub struct PipelineConfig {
 }
 
 /// The stage names a pipeline may have.
-pub const STAGES: [&str; 6] = [
+pub const STAGES: [&str; 7] = [
     "robot",
     "camera",
     "inpainter",
     "perception",
     "lifter",
     "servo",
+    "viewer",
 ];
 
 /// Why a pipeline config was refused or a pipeline could not start.

@@ -15,11 +15,39 @@ from enum import IntEnum
 MAX_WIDTH = 640
 MAX_HEIGHT = 480
 MAX_PIXELS = MAX_WIDTH * MAX_HEIGHT
+MAX_INPAINT_SOURCES = 10
 ROBOT_JOINTS = 9
 COMMAND_JOINTS = 8
 
 ROBOT_FLAG_DEADLINE_STOP = 1
 ROBOT_FLAG_CONTACT = 2
+
+
+class TargetStatus(IntEnum):
+    """`shm_types::TargetStatus` wire codes."""
+
+    VALID = 1
+    LOST = 2
+    OCCLUDED = 3
+    INVALID = 4
+
+
+class TaskPhase(IntEnum):
+    """`shm_types::TaskPhase` wire codes; `name_of` gives the CLI's names."""
+
+    IDLE = 0
+    LOOK_AROUND = 1
+    SERVO = 2
+    PRIMITIVE = 3
+    DONE = 4
+    FAILED = 5
+
+    @staticmethod
+    def name_of(code: int) -> str:
+        try:
+            return TaskPhase(code).name.lower().replace("_", "-")
+        except ValueError:
+            return f"phase {code}"
 
 
 class StageState(IntEnum):
@@ -128,6 +156,125 @@ class RgbdFrame(ctypes.Structure):
         return "svm::v1::RgbdFrame"
 
 
+class GripperCorrection(ctypes.Structure):
+    """Where the fingers are seen against the URDF (`shm_types::GripperCorrection`)."""
+
+    _fields_ = [
+        ("translation_m", ctypes.c_double * 3),
+        ("rotation_rad", ctypes.c_double * 3),
+        ("frames", ctypes.c_uint32),
+        ("residual_mm", ctypes.c_float),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "svm::v1::GripperCorrection"
+
+
+class InpaintedFrame(ctypes.Structure):
+    """A frame after the inpainter (`shm_types::InpaintedFrame`)."""
+
+    _fields_ = [
+        ("header", FrameHeader),
+        ("rgb", ctypes.c_uint8 * (MAX_PIXELS * 3)),
+        ("depth", ctypes.c_uint16 * MAX_PIXELS),
+        ("mask", ctypes.c_uint8 * MAX_PIXELS),
+        ("source_sequences", ctypes.c_uint64 * MAX_INPAINT_SOURCES),
+        ("source_count", ctypes.c_uint32),
+        ("filled_from_sources", ctypes.c_uint32),
+        ("filled_by_fallback", ctypes.c_uint32),
+        ("inpainted", ctypes.c_uint32),
+        ("gripper_correction", GripperCorrection),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "svm::v2::InpaintedFrame"
+
+
+class PixelTarget(ctypes.Structure):
+    """A 2D target (`shm_types::PixelTarget`)."""
+
+    _fields_ = [
+        ("frame_sequence", ctypes.c_uint64),
+        ("capture_ns", ctypes.c_uint64),
+        ("goal_id", ctypes.c_uint64),
+        ("u", ctypes.c_double),
+        ("v", ctypes.c_double),
+        ("score", ctypes.c_float),
+        ("source", ctypes.c_uint32),
+        ("bbox", ctypes.c_float * 4),
+        ("status", ctypes.c_uint32),
+        ("inliers", ctypes.c_uint32),
+        ("trace", LatencyTrace),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "svm::v1::PixelTarget"
+
+
+class PointTarget(ctypes.Structure):
+    """A 3D target (`shm_types::PointTarget`)."""
+
+    _fields_ = [
+        ("frame_sequence", ctypes.c_uint64),
+        ("capture_ns", ctypes.c_uint64),
+        ("goal_id", ctypes.c_uint64),
+        ("point_camera", ctypes.c_double * 3),
+        ("point_odom", ctypes.c_double * 3),
+        ("depth_source", ctypes.c_uint32),
+        ("status", ctypes.c_uint32),
+        ("reason", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+        ("axis_odom", ctypes.c_double * 3),
+        ("size_m", ctypes.c_double * 2),
+        ("normal_odom", ctypes.c_double * 3),
+        ("gripper_correction", GripperCorrection),
+        ("trace", LatencyTrace),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "svm::v3::PointTarget"
+
+
+class TaskGoal(ctypes.Structure):
+    """What to reach and how (`shm_types::TaskGoal`)."""
+
+    _fields_ = [
+        ("goal_id", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+        ("label", Text64),
+        ("click_u", ctypes.c_double),
+        ("click_v", ctypes.c_double),
+        ("click_frame_sequence", ctypes.c_uint64),
+        ("interaction", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "svm::v1::TaskGoal"
+
+
+class TaskStatus(ctypes.Structure):
+    """Where the task is (`shm_types::TaskStatus`)."""
+
+    _fields_ = [
+        ("goal_id", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+        ("phase", ctypes.c_uint32),
+        ("_pad", ctypes.c_uint32),
+        ("remaining_error_m", ctypes.c_double),
+        ("reason", Text64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "svm::v1::TaskStatus"
+
+
 class RobotState(ctypes.Structure):
     """The robot's reported state (`shm_types::RobotState`): base x, y, theta (odometry), lift,
     arm, wrist yaw, pitch, roll, gripper (finger angle, rad)."""
@@ -205,6 +352,12 @@ _SIZES: dict[type[ctypes.Structure], int] = {
     LatencyTrace: 40,
     FrameHeader: 104,
     RgbdFrame: 104 + MAX_PIXELS * 5,
+    GripperCorrection: 56,
+    InpaintedFrame: 104 + MAX_PIXELS * 6 + 8 * MAX_INPAINT_SOURCES + 72,
+    PixelTarget: 112,
+    PointTarget: 248,
+    TaskGoal: 112,
+    TaskStatus: 96,
     RobotState: 168,
     RobotCommand: 128,
     StageHealth: 184,

@@ -169,12 +169,24 @@ class Input(Generic[T]):
             raise StageError(f"cannot receive from `{self.service}`: {e}") from e
 
     def latest(self) -> Optional[T]:
-        """The newest waiting sample; older ones are counted in `skipped`."""
-        values = self.drain()
-        if not values:
+        """The newest waiting sample, copied out of shared memory; older ones are released
+        uncopied and counted in `skipped`."""
+        newest = None
+        try:
+            while True:
+                sample = self._subscriber.receive()
+                if sample is None:
+                    break
+                if newest is not None:
+                    self.skipped += 1
+                newest = sample
+        except Exception as e:
+            raise StageError(f"cannot receive from `{self.service}`: {e}") from e
+        if newest is None:
             return None
-        self.skipped += len(values) - 1
-        return values[-1]
+        value = self._payload()
+        ctypes.memmove(ctypes.addressof(value), newest.payload(), ctypes.sizeof(self._payload))
+        return value
 
     def consume_events(self) -> None:
         try:

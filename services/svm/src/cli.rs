@@ -29,6 +29,11 @@ pub enum Command {
         /// Seed of the scene (simulated robot only).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Stream every stage's output to a running Rerun viewer (`rerun` from .venv) at this
+        /// gRPC URL, through the viewer stage.
+        #[arg(long, value_name = "URL", num_args = 0..=1,
+              default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
+        rerun: Option<String>,
     },
     /// Stop a pipeline started by `svm up` (asks its supervisor over iceoryx2).
     Down {
@@ -172,6 +177,10 @@ pub struct EpisodeArgs {
     /// perception=tracker:klt,points=30 (the settings as `svm swap --set` takes them).
     #[arg(long = "backend", value_name = "STAGE=BACKEND")]
     pub backends: Vec<svm_supervisor::BackendChoice>,
+    /// Log the episode to this Rerun recording (.rrd) through the viewer stage (`rerun FILE`
+    /// opens it; docs/operating.md#watching-an-episode).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun: Option<PathBuf>,
     #[command(flatten)]
     pub imperfections: ImperfectionArgs,
 }

@@ -37,6 +37,7 @@ pub fn run(episode: EpisodeArgs, out: PathBuf, record: Option<PathBuf>) -> Resul
         faults: episode.faults,
         record,
         telemetry: false,
+        viewer: episode.rerun.map(svm_eval::viewer::ViewerSink::File),
     };
     let result = run_episode(&options)?;
     println!("{}", serde_json::to_string_pretty(&result)?);

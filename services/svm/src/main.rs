@@ -27,7 +27,12 @@ fn main() {
 
 fn dispatch(command: Command) -> Result<()> {
     match command {
-        Command::Up { config, task, seed } => operate::up(config, &task, seed),
+        Command::Up {
+            config,
+            task,
+            seed,
+            rerun,
+        } => operate::up(config, &task, seed, rerun),
         Command::Down { config } => operate::down(config),
         Command::Frame {
             config,

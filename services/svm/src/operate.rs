@@ -19,9 +19,15 @@ pub fn pipeline_config(path: Option<PathBuf>) -> Result<(PathBuf, PipelineConfig
 }
 
 /// `svm up`: every stage under a supervisor until Ctrl-C, SIGTERM or `svm down`.
-pub fn up(config: Option<PathBuf>, task: &str, seed: u64) -> Result<()> {
+pub fn up(config: Option<PathBuf>, task: &str, seed: u64, rerun: Option<String>) -> Result<()> {
     let family: TaskFamily = task.parse()?;
-    let (path, config) = pipeline_config(config)?;
+    let (path, mut config) = pipeline_config(config)?;
+    if let Some(url) = rerun {
+        if !config.stages.iter().any(|s| s.name == "viewer") {
+            let sink = svm_eval::viewer::ViewerSink::Connect(url);
+            config.stages.push(svm_eval::viewer::viewer_stage(&sink)?);
+        }
+    }
     let prefix = config.pipeline.prefix.clone();
     let pid_path = pidfile(&prefix);
     if let Ok(text) = std::fs::read_to_string(&pid_path) {
