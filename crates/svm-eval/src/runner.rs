@@ -123,9 +123,7 @@ impl EpisodeRunner {
                 .map_err(|e| anyhow::anyhow!("--backend {choice}: {e}"))?;
         }
         if let Some(sink) = &options.viewer {
-            if !config.stages.iter().any(|s| s.name == "viewer") {
-                config.stages.push(crate::viewer::viewer_stage(sink)?);
-            }
+            crate::viewer::add_viewer(&mut config, sink)?;
         }
         let spec = SceneSpec::load_or_default(options.scenes.as_deref())?;
         let (kinematics, gripper) = svm_sim::shipped_robot()?;

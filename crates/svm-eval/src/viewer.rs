@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
-use svm_supervisor::StageSection;
+use svm_supervisor::{PipelineConfig, StageSection};
 
 /// The viewer's console script, installed by `scripts/setup-python.sh`.
 pub const VIEWER_BINARY: &str = ".venv/bin/svm-viewer";
@@ -45,6 +45,14 @@ pub fn viewer_stage(sink: &ViewerSink) -> Result<StageSection> {
         files: Default::default(),
         supervision: Default::default(),
     })
+}
+
+/// Adds the viewer stage logging to `sink` to `config`, unless the config lists one already.
+pub fn add_viewer(config: &mut PipelineConfig, sink: &ViewerSink) -> Result<()> {
+    if !config.stages.iter().any(|s| s.name == "viewer") {
+        config.stages.push(viewer_stage(sink)?);
+    }
+    Ok(())
 }
 
 fn absolute(path: &Path) -> Result<PathBuf> {

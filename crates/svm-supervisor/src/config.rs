@@ -421,10 +421,11 @@ impl PipelineConfig {
             // A binary given as a path (a Python stage's console script in .venv/bin) is
             // relative to this config, as its files are; a bare name is looked up next to
             // `svm`, then on PATH.
-            if stage.binary.contains('/') && Path::new(&stage.binary).is_relative() {
+            let given_as_path = stage.binary.contains('/');
+            if given_as_path && Path::new(&stage.binary).is_relative() {
                 stage.binary = base.join(&stage.binary).to_string_lossy().into_owned();
             }
-            if stage.binary.contains('/') && !Path::new(&stage.binary).exists() {
+            if given_as_path && !Path::new(&stage.binary).exists() {
                 return Err(invalid(
                     format!("stages[{i}].binary"),
                     format!(

@@ -24,10 +24,13 @@ import threading
 import time
 from typing import Any, Optional
 
+import numpy as np
+
 from .clock import DeviceClock, monotonic_from_wall_s, monotonic_ns
 from .messages import MAX_HEIGHT, MAX_WIDTH, RgbdFrame
 from .stage import (
-    Stage, StageArgs, StageError, check_backend, set_parent_death_signal, setup_logging,
+    Stage, StageArgs, StageError, check_backend, check_ranges, set_parent_death_signal,
+    setup_logging,
 )
 
 log = logging.getLogger("svm_hw.d405")
@@ -170,11 +173,9 @@ class Camera:
 
 
 def _address(view: memoryview) -> int:
-    """The address of a (read-only) buffer, for memmove."""
-    import numpy as np  # noqa: PLC0415 - pyrealsense2's buffers are read through numpy
-
-    array = np.frombuffer(view, dtype=np.uint8)
-    return int(array.ctypes.data)
+    """The address of a (read-only) buffer, for memmove: pyrealsense2's buffers are read
+    through numpy, without a copy."""
+    return int(np.frombuffer(view, dtype=np.uint8).ctypes.data)
 
 
 def find_device(serial: Optional[str]) -> tuple[Any, Any]:
@@ -260,9 +261,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     args = parse_args(argv)
     if not check_backend(args.backend, "d405", "camera"):
         return 2
-    if not (0.1 <= args.frame_timeout_s <= 10.0):
-        print(f"error: --frame-timeout-s {args.frame_timeout_s} must lie in [0.1, 10]",
-              file=sys.stderr)
+    if not check_ranges([("--frame-timeout-s", args.frame_timeout_s, 0.1, 10.0)]):
         return 2
     camera: Optional[Camera] = None
     feeder: Any = None

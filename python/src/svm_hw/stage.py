@@ -114,14 +114,11 @@ class Output(Generic[T]):
         self.service = service
         self._payload = payload
         self._active = active
-        self.sent = 0
-        self.withheld = 0
 
     def publish(self, fill: Callable[[T], None]) -> None:
         """Loans a sample, zeroes it, lets `fill` write it in place, sends it and notifies. In
         standby nothing is sent (the stage still does its work)."""
         if not self._active():
-            self.withheld += 1
             return
         try:
             sample = self._publisher.loan_uninit()
@@ -132,7 +129,6 @@ class Output(Generic[T]):
             self._notifier.notify()
         except Exception as e:
             raise StageError(f"cannot publish on `{self.service}`: {e}") from e
-        self.sent += 1
 
     def update_connections(self) -> None:
         """Delivers the history to subscribers that joined since the last send."""
@@ -153,40 +149,44 @@ class Input(Generic[T]):
         self._payload = payload
         self.skipped = 0
 
+    def _receive(self) -> Any:
+        try:
+            return self._subscriber.receive()
+        except Exception as e:
+            raise StageError(f"cannot receive from `{self.service}`: {e}") from e
+
+    def _copy(self, sample: Any) -> T:
+        value = self._payload()
+        ctypes.memmove(ctypes.addressof(value), sample.payload(), ctypes.sizeof(self._payload))
+        return value
+
     def drain(self) -> list[T]:
         """Every waiting sample, oldest first, copied out of shared memory."""
         out: list[T] = []
-        try:
-            while True:
-                sample = self._subscriber.receive()
-                if sample is None:
-                    return out
-                value = self._payload()
-                ctypes.memmove(ctypes.addressof(value), sample.payload(),
-                               ctypes.sizeof(self._payload))
-                out.append(value)
-        except Exception as e:
-            raise StageError(f"cannot receive from `{self.service}`: {e}") from e
+        while (sample := self._receive()) is not None:
+            out.append(self._copy(sample))
+        return out
 
     def latest(self) -> Optional[T]:
         """The newest waiting sample, copied out of shared memory; older ones are released
         uncopied and counted in `skipped`."""
         newest = None
+        while (sample := self._receive()) is not None:
+            if newest is not None:
+                self.skipped += 1
+            newest = sample
+        return None if newest is None else self._copy(newest)
+
+    def has_samples(self) -> bool:
         try:
-            while True:
-                sample = self._subscriber.receive()
-                if sample is None:
-                    break
-                if newest is not None:
-                    self.skipped += 1
-                newest = sample
+            return bool(self._subscriber.has_samples())
         except Exception as e:
             raise StageError(f"cannot receive from `{self.service}`: {e}") from e
-        if newest is None:
-            return None
-        value = self._payload()
-        ctypes.memmove(ctypes.addressof(value), newest.payload(), ctypes.sizeof(self._payload))
-        return value
+
+    def discard(self) -> None:
+        """Releases every waiting sample uncopied, counted in `skipped`."""
+        while self._receive() is not None:
+            self.skipped += 1
 
     def consume_events(self) -> None:
         try:
@@ -205,9 +205,11 @@ class Stage:
         self._stop = threading.Event()
         self._stop_reason = ""
         self._outputs: list[Output] = []
+        self._inputs: list[Input] = []
         self.processed = 0
         self.last_sequence = 0
-        self.dropped = 0
+        # Items the stage refused; what its inputs skip for newer ones is added in `dropped`.
+        self.refused = 0
         self.wakes = 0
         self._times_us: list[float] = []
         iox.set_log_level_from_env_or(iox.LogLevel.Warn)
@@ -236,10 +238,6 @@ class Stage:
 
     def name(self, topic: str) -> str:
         return service_name(self.args.prefix, topic)
-
-    @property
-    def active(self) -> bool:
-        return self._active
 
     def _open(self, service: str, payload: type[T]) -> tuple[Any, Any]:
         buffer = 2 if is_large(payload) else 16
@@ -295,7 +293,9 @@ class Stage:
             listener = event.listener_builder().create()
         except Exception as e:
             raise StageError(f"cannot create a port on `{service}`: {e}") from e
-        return Input(subscriber, listener, service, payload)
+        inp = Input(subscriber, listener, service, payload)
+        self._inputs.append(inp)
+        return inp
 
     # --- statistics and heartbeat ---------------------------------------------------------
 
@@ -305,6 +305,11 @@ class Stage:
         del self._times_us[:-256]
         self.processed += items
         self.last_sequence = sequence
+
+    @property
+    def dropped(self) -> int:
+        """Items refused, plus those every input skipped for newer ones."""
+        return self.refused + sum(i.skipped for i in self._inputs)
 
     def heartbeat(self) -> None:
         times = sorted(self._times_us)
@@ -370,10 +375,6 @@ class Stage:
     def stopping(self) -> bool:
         return self._stop.is_set()
 
-    @property
-    def stop_reason(self) -> str:
-        return self._stop_reason
-
     def run(self, inputs: list[tuple[Input, Callable[[], None]]],
             ticks: list[tuple[float, Callable[[], None]]]) -> str:
         """Runs until a signal or `request_stop`: each input's handler when its publishers
@@ -388,16 +389,16 @@ class Stage:
         except Exception as e:
             raise StageError(f"the stage's WaitSet failed: {e}") from e
         guards = []
-        listeners: list[tuple[object, Input, Optional[Callable[[], None]]]] = []
-        for inp, handler in [(self.control, None), *inputs]:
+        # What each attachment wakes: an input's events are consumed before its handler runs.
+        wakes: dict[Any, Callable[[], None]] = {}
+        for inp, handler in [(self.control, self._on_control), *inputs]:
             guard = waitset.attach_notification(inp.listener)
             guards.append(guard)
-            listeners.append((iox.WaitSetAttachmentId.from_guard(guard), inp, handler))
-        intervals: list[tuple[object, Callable[[], None]]] = []
+            wakes[iox.WaitSetAttachmentId.from_guard(guard)] = _after_events(inp, handler)
         for period, handler in [(HEARTBEAT_PERIOD_S, self._on_heartbeat), *ticks]:
             guard = waitset.attach_interval(iox.Duration.from_secs_f64(period))
             guards.append(guard)
-            intervals.append((iox.WaitSetAttachmentId.from_guard(guard), handler))
+            wakes[iox.WaitSetAttachmentId.from_guard(guard)] = handler
         self.heartbeat()
         while not self._stop.is_set():
             try:
@@ -406,18 +407,10 @@ class Stage:
                 raise StageError(f"the stage's WaitSet failed: {e}") from e
             # A signal interrupts the wait; its handler has set the flag by now.
             for attachment in attachments:
-                for guard_id, inp, handler in listeners:
-                    if attachment == guard_id:
-                        inp.consume_events()
-                        self.wakes += 1
-                        if handler is None:
-                            self._on_control()
-                        else:
-                            handler()
-                for guard_id, tick in intervals:
-                    if attachment == guard_id:
-                        self.wakes += 1
-                        tick()
+                wake = wakes.get(attachment)
+                if wake is not None:
+                    self.wakes += 1
+                    wake()
                 if self._stop.is_set():
                     break
         del guards
@@ -427,6 +420,24 @@ class Stage:
         for out in self._outputs:
             out.update_connections()
         self.heartbeat()
+
+
+def _after_events(inp: Input, handler: Callable[[], None]) -> Callable[[], None]:
+    def wake() -> None:
+        inp.consume_events()
+        handler()
+
+    return wake
+
+
+def check_ranges(checks: list[tuple[str, float, float, float]]) -> bool:
+    """Whether every `(flag, value, lowest, highest)` holds; the first that does not is said
+    on stderr."""
+    for flag, value, lo, hi in checks:
+        if not (lo <= value <= hi):
+            print(f"error: {flag} {value} must lie in [{lo}, {hi}]", file=sys.stderr)
+            return False
+    return True
 
 
 def set_parent_death_signal() -> None:

@@ -34,7 +34,7 @@ from typing import Any, Callable
 from .clock import monotonic_from_wall_s, monotonic_ns
 from .messages import ROBOT_FLAG_DEADLINE_STOP, RobotCommand, RobotState
 from .stage import (
-    Stage, StageArgs, StageError, check_backend, set_parent_death_signal, setup_logging,
+    Stage, StageArgs, check_backend, check_ranges, set_parent_death_signal, setup_logging,
 )
 from .stretch_control import (
     ARM, BASE_FORWARD, BASE_ROTATION, GRIPPER, LIFT, WRIST_PITCH, WRIST_ROLL, WRIST_YAW,
@@ -112,10 +112,11 @@ class StretchStage:
         self.last_stamp_wall = -1.0
         self.failure: BaseException | None = None
         self.loop_counts = {"stepper": 0, "wrist": 0}
-        self._latest_position = [0.0] * 9
+        # The newest reported positions in command order (base entries zero), for the limits
+        # and the bounded steps.
+        self._joint_positions = [0.0] * 8
         self._position_lock = threading.Lock()
         self._threads: list[threading.Thread] = []
-        self._stopped_moving = {"stepper": True, "wrist": True}
         self.clipped = 0
         self._last_finger: tuple[int, float] | None = None
         self.runstopped = False
@@ -126,13 +127,13 @@ class StretchStage:
         for command in self.command_in.drain():
             started = time.perf_counter()
             with self._position_lock:
-                position = _command_order(self._latest_position)
+                position = list(self._joint_positions)
             if self.runstopped:
                 self.commands.hold(int(command.goal_id))
             clipped = clip_velocity(list(command.velocity), position, self.limits)
             if clipped.refused:
                 log.error("command refused (%s): stopping", clipped.refused)
-                self.stage.dropped += 1
+                self.stage.refused += 1
                 self.commands.put(ActiveCommand((0.0,) * 8, 0, command.goal_id))
                 continue
             if clipped.scaled_by < 1.0 or clipped.at_limit:
@@ -150,7 +151,7 @@ class StretchStage:
         status = self.robot.get_status()
         position, velocity, stamp_wall = _status_positions(status, self.gripper)
         with self._position_lock:
-            self._latest_position = position
+            self._joint_positions = _command_order(position)
         self._watch_runstop(bool(status.get("pimu", {}).get("runstop_event", False)))
         if stamp_wall == self.last_stamp_wall:
             return  # no new status since the last state
@@ -187,13 +188,25 @@ class StretchStage:
 
     # --- motion loops ----------------------------------------------------------------------
 
-    def _loop(self, name: str, rate_hz: float, step: Callable[[tuple[float, ...], bool], None]) -> None:
+    def _loop(self, name: str, rate_hz: float, joints: tuple[int, ...],
+              move: Callable[[tuple[float, ...]], None], hold: Callable[[], None]) -> None:
+        """Every period: `move` while the newest command moves one of `joints`; `hold` once
+        when it stops moving them (zero, past its deadline, or a held goal)."""
         period = 1.0 / rate_hz
         next_at = time.monotonic()
+        held = True
         try:
             while not self.stage.stopping:
-                velocity, deadline = self.commands.current(monotonic_ns())
-                step(velocity, deadline)
+                velocity, stopped = self.commands.current(monotonic_ns())
+                if any(velocity[j] != 0.0 for j in joints):
+                    move(velocity)
+                    held = False
+                elif not held:
+                    hold()
+                    held = True
+                    if stopped:
+                        log.warning("%s loop: command deadline passed or goal held: stopping",
+                                    name)
                 self.loop_counts[name] += 1
                 next_at += period
                 delay = next_at - time.monotonic()
@@ -207,18 +220,9 @@ class StretchStage:
 
     def _position(self, joint: int) -> float:
         with self._position_lock:
-            return _command_order(self._latest_position)[joint]
+            return self._joint_positions[joint]
 
-    def step_steppers(self, velocity: tuple[float, ...], deadline: bool) -> None:
-        moving = any(abs(velocity[j]) > 0.0 for j in (BASE_FORWARD, BASE_ROTATION, LIFT, ARM))
-        if not moving:
-            if not self._stopped_moving["stepper"]:
-                self._stop_steppers()
-                self._stopped_moving["stepper"] = True
-                if deadline:
-                    log.warning("command deadline passed: stopping")
-            return
-        self._stopped_moving["stepper"] = False
+    def move_steppers(self, velocity: tuple[float, ...]) -> None:
         self.robot.base.set_velocity(velocity[BASE_FORWARD], velocity[BASE_ROTATION])
         for joint, device in ((LIFT, self.robot.lift), (ARM, self.robot.arm)):
             v = velocity[joint]
@@ -232,7 +236,7 @@ class StretchStage:
                 device.move_to(target, v_m=abs(v))
         self.robot.push_command()
 
-    def _stop_steppers(self) -> None:
+    def hold_steppers(self) -> None:
         self.robot.base.set_velocity(0.0, 0.0)
         for joint, device in ((LIFT, self.robot.lift), (ARM, self.robot.arm)):
             rng = self.limits.position(joint)
@@ -240,14 +244,7 @@ class StretchStage:
             device.move_to(rng.clamp(self._position(joint)))
         self.robot.push_command()
 
-    def step_wrist(self, velocity: tuple[float, ...], deadline: bool) -> None:
-        moving = any(abs(velocity[j]) > 0.0 for j in (WRIST_YAW, WRIST_PITCH, WRIST_ROLL, GRIPPER))
-        if not moving:
-            if not self._stopped_moving["wrist"]:
-                self._hold_wrist()
-                self._stopped_moving["wrist"] = True
-            return
-        self._stopped_moving["wrist"] = False
+    def move_wrist(self, velocity: tuple[float, ...]) -> None:
         eoa = self.robot.end_of_arm
         for joint, motor in WRIST_JOINTS:
             v = velocity[joint]
@@ -263,7 +260,7 @@ class StretchStage:
                                     self.limits.gripper)
             eoa.move_to(GRIPPER_MOTOR, self.gripper.pct_from_finger_rad(target))
 
-    def _hold_wrist(self) -> None:
+    def hold_wrist(self) -> None:
         eoa = self.robot.end_of_arm
         for joint, motor in WRIST_JOINTS:
             rng = self.limits.position(joint)
@@ -275,9 +272,14 @@ class StretchStage:
 
     def run(self) -> str:
         self.on_state_tick()  # the loops start from a real position
-        for name, rate, step in (("stepper", self.motion.stepper_rate_hz, self.step_steppers),
-                                 ("wrist", self.motion.wrist_rate_hz, self.step_wrist)):
-            thread = threading.Thread(target=self._loop, args=(name, rate, step),
+        loops = (
+            ("stepper", self.motion.stepper_rate_hz, (BASE_FORWARD, BASE_ROTATION, LIFT, ARM),
+             self.move_steppers, self.hold_steppers),
+            ("wrist", self.motion.wrist_rate_hz, (WRIST_YAW, WRIST_PITCH, WRIST_ROLL, GRIPPER),
+             self.move_wrist, self.hold_wrist),
+        )
+        for name, rate, joints, move, hold in loops:
+            thread = threading.Thread(target=self._loop, args=(name, rate, joints, move, hold),
                                       name=f"svm-{name}", daemon=True)
             thread.start()
             self._threads.append(thread)
@@ -341,13 +343,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if not check_backend(args.backend, "stretch", "robot"):
         return 2
-    for flag, value, lo, hi in (("--stepper-rate-hz", args.stepper_rate_hz, 1.0, 100.0),
-                                ("--wrist-rate-hz", args.wrist_rate_hz, 1.0, 15.0),
-                                ("--state-rate-hz", args.state_rate_hz, 5.0, 200.0),
-                                ("--step-horizon-s", args.step_horizon_s, 0.02, 0.5)):
-        if not (lo <= value <= hi):
-            print(f"error: {flag} {value} must lie in [{lo}, {hi}]", file=sys.stderr)
-            return 2
+    if not check_ranges([("--stepper-rate-hz", args.stepper_rate_hz, 1.0, 100.0),
+                         ("--wrist-rate-hz", args.wrist_rate_hz, 1.0, 15.0),
+                         ("--state-rate-hz", args.state_rate_hz, 5.0, 200.0),
+                         ("--step-horizon-s", args.step_horizon_s, 0.02, 0.5)]):
+        return 2
     try:
         limits = Limits.from_urdf(args.urdf).scaled(args.max_speed_scale)
     except LimitsError as e:

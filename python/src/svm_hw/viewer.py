@@ -35,7 +35,8 @@ from .messages import (
     TaskGoal, TaskPhase, TaskStatus,
 )
 from .stage import (
-    Input, Stage, StageArgs, StageError, check_backend, set_parent_death_signal, setup_logging,
+    Input, Stage, StageArgs, StageError, check_backend, check_ranges, set_parent_death_signal,
+    setup_logging,
 )
 from .urdf_fk import CAMERA_LINK, GRASP_CENTER_LINK, UrdfChain, odom_from_base, stretch_positions
 
@@ -88,11 +89,11 @@ class Viewer:
         self.rr.set_time("capture", duration=ns * 1e-9)
 
     def _state_at(self, ns: int) -> Optional[RobotState]:
-        best = None
-        for s in self.recent_states:
+        """The newest state at or before `ns` (the oldest kept, if all are later)."""
+        for s in reversed(self.recent_states):
             if s.stamp_ns <= ns:
-                best = s
-        return best or (self.recent_states[0] if self.recent_states else None)
+                return s
+        return self.recent_states[0] if self.recent_states else None
 
     def _poses(self, ns: int) -> Optional[tuple[np.ndarray, np.ndarray]]:
         """odom_from_camera and the tool point in odom at `ns`."""
@@ -112,6 +113,18 @@ class Viewer:
         image = np.frombuffer(rgb, dtype=np.uint8, count=3 * width * height)
         self.rr.log(entity, self.rr.Image(image.reshape(height, width, 3)).compress(
             jpeg_quality=self.jpeg_quality))
+
+    def _next_due(self, frames: Input[Any], count: int) -> tuple[int, Any, bool]:
+        """The new frame count, the newest frame of `frames` if it is a `frame_every`-th one
+        (else None), and whether depth and mask are due with it. Frames not due are released
+        uncopied: each is 1.5 MB."""
+        if not frames.has_samples():
+            return count, None, False
+        count += 1
+        if (count - 1) % self.frame_every:
+            frames.discard()
+            return count, None, False
+        return count, frames.latest(), (count - 1) % (self.frame_every * self.depth_every) == 0
 
     # --- handlers --------------------------------------------------------------------------
 
@@ -154,12 +167,8 @@ class Viewer:
 
     def on_frame(self) -> None:
         started = time.perf_counter()
-        f = self.frames.latest()
-        self.stage.dropped = self.dropped()
+        self.frame_count, f, full = self._next_due(self.frames, self.frame_count)
         if f is None:
-            return
-        self.frame_count += 1
-        if (self.frame_count - 1) % self.frame_every:
             return
         rr = self.rr
         h = f.header
@@ -176,18 +185,15 @@ class Viewer:
             image_from_camera=[[i.fx, 0, i.cx], [0, i.fy, i.cy], [0, 0, 1]],
             resolution=[w, hh], camera_xyz=rr.ViewCoordinates.RDF))
         self._log_jpeg("world/camera/image/raw", f.rgb, w, hh)
-        if (self.frame_count - 1) % (self.frame_every * self.depth_every) == 0:
+        if full:
             depth = np.frombuffer(f.depth, dtype=np.uint16, count=n).reshape(hh, w)
             rr.log("world/camera/image/depth",
                    rr.DepthImage(depth, meter=1.0 / h.depth_scale_m if h.depth_scale_m else 1000.0))
         self.stage.record(started, int(h.sequence))
 
     def on_inpainted(self) -> None:
-        f = self.inpainted.latest()
+        self.inpainted_count, f, full = self._next_due(self.inpainted, self.inpainted_count)
         if f is None:
-            return
-        self.inpainted_count += 1
-        if (self.inpainted_count - 1) % self.frame_every:
             return
         rr = self.rr
         h = f.header
@@ -195,7 +201,7 @@ class Viewer:
         n = w * hh
         self._time(int(h.capture_ns))
         self._log_jpeg("world/camera/image/inpainted", f.rgb, w, hh)
-        if (self.inpainted_count - 1) % (self.frame_every * self.depth_every) == 0:
+        if full:
             mask = np.frombuffer(f.mask, dtype=np.uint8, count=n).reshape(hh, w)
             rr.log("world/camera/image/mask", rr.SegmentationImage(mask))
         rr.log("metrics/masked_from_history", rr.Scalars(float(f.filled_from_sources)))
@@ -237,9 +243,6 @@ class Viewer:
                 rr.log("metrics/target_to_tool_m",
                        rr.Scalars(float(np.linalg.norm(np.array(p.point_odom) - tool))))
 
-    def dropped(self) -> int:
-        return sum(i.skipped for i in (self.frames, self.inpainted, self.commands))
-
 
 def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="svm-viewer", description="SVM viewer stage, backend `rerun`")
@@ -263,12 +266,10 @@ def main(argv: Optional[list[str]] = None) -> int:
     args = parse_args(argv)
     if not check_backend(args.backend, "rerun", "viewer"):
         return 2
-    for flag, value, lo, hi in (("--frame-every", args.frame_every, 1, 100),
-                                ("--depth-every", args.depth_every, 1, 100),
-                                ("--jpeg-quality", args.jpeg_quality, 10, 100)):
-        if not (lo <= value <= hi):
-            print(f"error: {flag} {value} must lie in [{lo}, {hi}]", file=sys.stderr)
-            return 2
+    if not check_ranges([("--frame-every", args.frame_every, 1, 100),
+                         ("--depth-every", args.depth_every, 1, 100),
+                         ("--jpeg-quality", args.jpeg_quality, 10, 100)]):
+        return 2
     rr = None
     try:
         rr = _rr()
@@ -290,8 +291,9 @@ def main(argv: Optional[list[str]] = None) -> int:
             (viewer.frames, viewer.on_frame), (viewer.inpainted, viewer.on_inpainted),
             (viewer.pixels, viewer.on_pixel), (viewer.points, viewer.on_point),
         ], [])
-        log.info("stopping (%s): %d camera frames seen, %d skipped for newer ones; %d "
-                 "inpainted frames skipped; %d commands skipped", reason, viewer.frame_count,
+        log.info("stopping (%s): %d camera frames seen, %d not logged (not due, or a newer one "
+                 "waiting); %d inpainted frames not logged; %d commands skipped for newer ones",
+                 reason, viewer.frame_count,
                  viewer.frames.skipped, viewer.inpainted.skipped, viewer.commands.skipped)
         return 0
     except (StageError, OSError, ValueError) as e:

@@ -41,6 +41,15 @@ fn wait_latest<T: bytemuck::Pod + std::fmt::Debug + iceoryx2::prelude::ZeroCopyS
     }
 }
 
+/// What `svm frame` and `svm goal` say when no frame came.
+fn no_frame(config: &PipelineConfig, service: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "no frame on `{service}` within {} s: is the pipeline `{}` up?",
+        FRAME_WAIT.as_secs(),
+        config.pipeline.prefix
+    )
+}
+
 /// Runs `work` as a short-lived client of the pipeline's domain, then removes the domain's
 /// management segment if no live node is left in it (nothing was running: this client
 /// created it).
@@ -59,22 +68,15 @@ fn save_frame(config: &PipelineConfig, out: &Path, inpainted: bool) -> Result<()
     let endpoint = config.endpoint();
     let stage = Stage::start(endpoint.config("frame", "svm"))?;
     let names = stage.names().clone();
-    let no_frame = |service: &str| {
-        anyhow::anyhow!(
-            "no frame on `{service}` within {} s: is the pipeline `{}` up?",
-            FRAME_WAIT.as_secs(),
-            config.pipeline.prefix
-        )
-    };
     let (header, rgb) = if inpainted {
         let service = names.inpainter_frame();
         let input = stage.input::<InpaintedFrame>(&service)?;
-        let f = wait_latest(&input, FRAME_WAIT)?.ok_or_else(|| no_frame(&service))?;
+        let f = wait_latest(&input, FRAME_WAIT)?.ok_or_else(|| no_frame(config, &service))?;
         (f.header, f.rgb[..3 * f.header.pixels()].to_vec())
     } else {
         let service = names.camera_rgbd();
         let input = stage.input::<RgbdFrame>(&service)?;
-        let f = wait_latest(&input, FRAME_WAIT)?.ok_or_else(|| no_frame(&service))?;
+        let f = wait_latest(&input, FRAME_WAIT)?.ok_or_else(|| no_frame(config, &service))?;
         (f.header, f.rgb[..3 * f.header.pixels()].to_vec())
     };
     let (sequence, width, height) = (header.sequence, header.width, header.height);
@@ -140,14 +142,8 @@ fn follow_goal(config: &PipelineConfig, request: &GoalRequest) -> Result<()> {
     let frames = stage.input::<RgbdFrame>(&names.camera_rgbd())?;
     let status = stage.input::<TaskStatus>(&names.task_status())?;
     let mut goals = stage.output::<TaskGoal>(&names.task_goal())?;
-    let Some(frame) = wait_latest(&frames, FRAME_WAIT)? else {
-        bail!(
-            "no frame on `{}` within {} s: is the pipeline `{}` up?",
-            names.camera_rgbd(),
-            FRAME_WAIT.as_secs(),
-            config.pipeline.prefix
-        );
-    };
+    let frame =
+        wait_latest(&frames, FRAME_WAIT)?.ok_or_else(|| no_frame(config, &names.camera_rgbd()))?;
     let header = frame.header;
     let (label, click) = match (&request.click, &request.label) {
         (Some([u, v]), None) => {

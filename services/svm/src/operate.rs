@@ -23,10 +23,7 @@ pub fn up(config: Option<PathBuf>, task: &str, seed: u64, rerun: Option<String>)
     let family: TaskFamily = task.parse()?;
     let (path, mut config) = pipeline_config(config)?;
     if let Some(url) = rerun {
-        if !config.stages.iter().any(|s| s.name == "viewer") {
-            let sink = svm_eval::viewer::ViewerSink::Connect(url);
-            config.stages.push(svm_eval::viewer::viewer_stage(&sink)?);
-        }
+        svm_eval::viewer::add_viewer(&mut config, &svm_eval::viewer::ViewerSink::Connect(url))?;
     }
     let prefix = config.pipeline.prefix.clone();
     let pid_path = pidfile(&prefix);
