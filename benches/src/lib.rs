@@ -12,6 +12,7 @@
 //! - [`swap`]: what a hot swap and a restart cost the running pipeline.
 
 mod approach;
+pub mod bridge;
 pub mod detector;
 pub mod models;
 pub mod pipeline;

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use shm_types::TaskFamily;
-use svm_bench::{detector, models, pipeline, plots, render, swap, transport};
+use svm_bench::{bridge, detector, models, pipeline, plots, render, swap, transport};
 
 #[derive(Parser)]
 #[command(name = "svm bench", about = "Benchmarks that print numbers and ratios")]
@@ -62,6 +62,27 @@ enum Bench {
         /// Run the Rerun viewer stage too, recording into this .rrd (its cost to the pipeline).
         #[arg(long, value_name = "FILE.rrd")]
         rerun: Option<PathBuf>,
+    },
+    /// Perception on another host: the same episodes on one host and split over the two
+    /// bridge stages (Zenoh on loopback), at each camera rate: capture→command latency and
+    /// what the bridge adds, bytes per frame on the wire, frames dropped before, on and after
+    /// the wire, codec times, ping round trip.
+    Bridge {
+        /// Seconds of episodes per setup and rate.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        /// Task family.
+        #[arg(long, default_value = "book-push")]
+        task: String,
+        /// Seed of the first episode of each setup (the next ones count up).
+        #[arg(long, default_value_t = 100)]
+        seed: u64,
+        /// Camera rates, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "15,30")]
+        fps: Vec<u32>,
+        /// Write bridge.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// The detector on the same approach views three ways — raw (gripper in view),
     /// inpainted, and rendered without the robot — hit rate of the chosen box per task, and
@@ -180,11 +201,34 @@ fn run(bench: Bench) -> Result<()> {
                     seed,
                     seconds,
                     viewer: rerun.map(svm_eval::viewer::ViewerSink::File),
+                    backends: Vec::new(),
                 },
                 out.as_deref(),
             )?;
             println!("{}", pipeline::markdown(&report));
             Ok(())
+        }
+        Bench::Bridge {
+            seconds,
+            task,
+            seed,
+            fps,
+            out,
+        } => {
+            let family: TaskFamily = task.parse()?;
+            if !seconds.is_finite() || seconds <= 0.0 {
+                bail!("--seconds must be positive");
+            }
+            bridge::run(
+                &bridge::BridgeBench {
+                    family,
+                    seed,
+                    seconds,
+                    fps,
+                },
+                out.as_deref(),
+            )
+            .map(drop)
         }
         Bench::Detector {
             detector: file,

@@ -110,6 +110,8 @@ pub struct PipelineAggregate {
     seconds: f64,
     episodes: usize,
     frames_captured: u64,
+    /// Each episode's last bridge link report (a pipeline with a bridge stage).
+    bridge: Vec<shm_types::BridgeLink>,
 }
 
 const NOMINAL_PERIOD_MS: f64 = 10.0;
@@ -118,6 +120,7 @@ impl PipelineAggregate {
     /// Adds one episode's telemetry.
     pub fn add(&mut self, t: &Telemetry) {
         self.episodes += 1;
+        self.bridge.extend(t.bridge);
         self.seconds += t.window_s;
         let ms = |a: u64, b: u64| (b as f64 - a as f64) * 1e-6;
         let mut seen = std::collections::BTreeSet::new();
@@ -157,6 +160,11 @@ impl PipelineAggregate {
                 None => self.cpu_s.push((name.clone(), *s)),
             }
         }
+    }
+
+    /// Each episode's last bridge link report.
+    pub fn bridge_links(&self) -> &[shm_types::BridgeLink] {
+        &self.bridge
     }
 
     /// Seconds measured so far.
@@ -296,11 +304,23 @@ pub struct Measure {
     pub seconds: f64,
     /// The viewer stage too, logging there.
     pub viewer: Option<svm_eval::viewer::ViewerSink>,
+    /// Stages on other backends or settings than the config says (`svm bench bridge`: the
+    /// camera's rate, the bridge's port).
+    pub backends: Vec<svm_supervisor::BackendChoice>,
 }
 
 /// Runs `svm run` episodes of `what.family` (seeds from `what.seed`) back to back until `what.seconds` of
 /// episodes are measured; with `out`, writes `pipeline.json` and the plots there.
 pub fn measure(config: &Path, what: &Measure, out: Option<&Path>) -> Result<PipelineReport> {
+    Ok(measure_aggregate(config, what, out)?.1)
+}
+
+/// [`measure`], with the aggregate the report was made of.
+pub fn measure_aggregate(
+    config: &Path,
+    what: &Measure,
+    out: Option<&Path>,
+) -> Result<(PipelineAggregate, PipelineReport)> {
     let Measure {
         family,
         seed,
@@ -313,7 +333,7 @@ pub fn measure(config: &Path, what: &Measure, out: Option<&Path>) -> Result<Pipe
     while aggregate.seconds() < seconds {
         let options = svm_eval::EpisodeOptions {
             config: config.to_path_buf(),
-            backends: Vec::new(),
+            backends: what.backends.clone(),
             scenes: None,
             task: family,
             seed: next_seed,
@@ -353,7 +373,7 @@ pub fn measure(config: &Path, what: &Measure, out: Option<&Path>) -> Result<Pipe
                 .join(", ")
         );
     }
-    Ok(report)
+    Ok((aggregate, report))
 }
 
 #[cfg(test)]

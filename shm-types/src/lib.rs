@@ -435,6 +435,70 @@ pub struct StageHealth {
     pub wakes: u64,
 }
 
+/// Topics one [`BridgeLink`] reports on.
+pub const MAX_BRIDGE_TOPICS: usize = 8;
+
+/// One topic a bridge forwards, as [`BridgeLink`] reports it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::BridgeTopic")]
+pub struct BridgeTopic {
+    /// The topic under the pipeline's prefix (`inpainter/frame`).
+    pub name: Text64,
+    /// 0: this host to the other ([`BRIDGE_SEND`]); 1: the other to this one
+    /// ([`BRIDGE_RECEIVE`]).
+    pub direction: u32,
+    /// Padding (zero).
+    pub _pad: u32,
+    /// Messages put on the wire, or published here from it.
+    pub messages: u64,
+    /// Their bytes on the wire (encoded, without Zenoh's own framing).
+    pub wire_bytes: u64,
+    /// Messages dropped for a newer one: a local sample the bridge skipped while it was
+    /// encoding (send), or a received one replaced before it was published (receive).
+    pub dropped: u64,
+    /// Received messages refused as malformed (receive only).
+    pub refused: u64,
+    /// Median time to encode (send) or decode (receive) one message over the recent ones (µs).
+    pub codec_p50_us: f32,
+    /// Padding (zero).
+    pub _pad2: u32,
+}
+
+/// [`BridgeTopic::direction`]: this host's samples go out on the wire.
+pub const BRIDGE_SEND: u32 = 0;
+/// [`BridgeTopic::direction`]: samples from the wire are published on this host.
+pub const BRIDGE_RECEIVE: u32 = 1;
+
+/// A bridge stage's view of its link to the other host (`<prefix>/<stage>/link`, twice a
+/// second): whether the peer answers, the round-trip time of its answers and what crossed.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("svm::v1::BridgeLink")]
+pub struct BridgeLink {
+    /// When it was sent (this host's clock).
+    pub stamp_ns: u64,
+    /// The bridge stage's name.
+    pub stage: Text64,
+    /// The Zenoh endpoint, as `listen tcp/…` or `connect tcp/…`.
+    pub endpoint: Text64,
+    /// 1 while the peer bridge answered a ping within the last [`BRIDGE_LINK_TIMEOUT_S`].
+    pub connected: u32,
+    /// Entries of `topics` in use.
+    pub topic_count: u32,
+    /// The newest ping's round trip (µs; 0 before the first answer).
+    pub rtt_last_us: f32,
+    /// Median round trip of the recent pings (µs).
+    pub rtt_p50_us: f32,
+    /// Pings answered so far.
+    pub pongs: u64,
+    /// Every forwarded topic.
+    pub topics: [BridgeTopic; MAX_BRIDGE_TOPICS],
+}
+
+/// [`BridgeLink::connected`]: a peer silent this long (s) counts as lost.
+pub const BRIDGE_LINK_TIMEOUT_S: f64 = 1.5;
+
 /// The supervisor to one stage instance (addressed by pid): start or stop publishing.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
@@ -577,6 +641,8 @@ const _: () = assert!(size_of::<TaskGoal>() == 112);
 const _: () = assert!(size_of::<TaskStatus>() == 96);
 const _: () = assert!(size_of::<StageHealth>() == 184);
 const _: () = assert!(size_of::<StageControl>() == 16);
+const _: () = assert!(size_of::<BridgeTopic>() == 112);
+const _: () = assert!(size_of::<BridgeLink>() == 160 + MAX_BRIDGE_TOPICS * 112);
 const _: () = assert!(size_of::<ControlRequest>() == 648);
 const _: () = assert!(size_of::<SupervisedStage>() == 400);
 const _: () = assert!(size_of::<ControlResponse>() == 16 + 256 + 8 * 400);
@@ -652,6 +718,10 @@ impl ServiceNames {
     /// Heartbeats of one stage.
     pub fn health(&self, stage: &str) -> String {
         self.name(&format!("{stage}/health"))
+    }
+    /// A bridge stage's link report ([`BridgeLink`]).
+    pub fn bridge_link(&self, stage: &str) -> String {
+        self.name(&format!("{stage}/link"))
     }
     /// The supervisor's commands to the instances of one stage.
     pub fn stage_control(&self, stage: &str) -> String {

@@ -11,6 +11,7 @@ pub mod budget;
 pub mod faults;
 pub mod observer;
 pub mod picture;
+pub mod remote;
 pub mod result;
 pub mod runner;
 pub mod stats;

@@ -12,9 +12,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use shm_types::{
-    monotonic_ns, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame, RobotCommand,
-    RobotState, SimReset, SimWorld, StageHealth, TargetStatus, TaskGoal, TaskPhase, TaskStatus,
-    Text64, ROBOT_FLAG_DEADLINE_STOP,
+    monotonic_ns, BridgeLink, InpaintedFrame, PixelSource, PixelTarget, PointTarget, RgbdFrame,
+    RobotCommand, RobotState, SimReset, SimWorld, StageHealth, TargetStatus, TaskGoal, TaskPhase,
+    TaskStatus, Text64, ROBOT_FLAG_DEADLINE_STOP,
 };
 use svm_recording::Recorder;
 use svm_sim::{Contact, Interaction, World};
@@ -739,6 +739,11 @@ struct EpisodePorts<'a> {
     lifted: Input<PointTarget>,
     commands: Input<RobotCommand>,
     healths: Vec<(String, Input<StageHealth>)>,
+    bridge_link: Input<BridgeLink>,
+    /// While the pipeline's bridge has not heard its peer: when the wait began. A goal
+    /// given before the other half hears it would be lost or stale (perception takes a
+    /// click older than its first frame for a restart's), so none is given until then.
+    link_wait: Option<Instant>,
     goals: Output<TaskGoal>,
     resets: Output<SimReset>,
 }
@@ -766,6 +771,12 @@ impl<'a> EpisodePorts<'a> {
             lifted: stage.input(&names.lifter_point())?,
             commands: stage.input(&names.robot_command())?,
             healths,
+            bridge_link: stage.input(&names.bridge_link("bridge"))?,
+            link_wait: pipeline
+                .report()
+                .iter()
+                .any(|s| s.name == "bridge")
+                .then(Instant::now),
             goals: stage.output(&names.task_goal())?,
             resets: stage.output(&names.sim_reset())?,
         };
@@ -792,6 +803,32 @@ impl<'a> EpisodePorts<'a> {
         Ok(())
     }
 
+    /// Whether the episode still waits for the bridge's peer (frames before it are skipped);
+    /// an error once it waited [`LINK_WAIT`].
+    fn link_pending(&mut self) -> Result<bool> {
+        let Some(since) = self.link_wait else {
+            return Ok(false);
+        };
+        if let Some(link) = self.bridge_link.latest()? {
+            if link.connected == 1 {
+                tracing::info!(
+                    waited_s = since.elapsed().as_secs_f64(),
+                    rtt_ms = link.rtt_last_us * 1e-3,
+                    "the bridge hears its peer: giving the goal"
+                );
+                self.link_wait = None;
+                return Ok(false);
+            }
+        }
+        if since.elapsed() > LINK_WAIT {
+            bail!(
+                "the pipeline's bridge heard no peer within {} s: is the other half running (e.g. `svm up --config config/remote-gpu.toml`), and do its --connect and this --listen name one endpoint?",
+                LINK_WAIT.as_secs()
+            );
+        }
+        Ok(true)
+    }
+
     /// The result, after one last look at the truth and at every stage's heartbeat.
     fn finish(mut self) -> Result<EpisodeResult> {
         let o = &mut self.observer;
@@ -801,9 +838,17 @@ impl<'a> EpisodePorts<'a> {
                 o.on_final_health(name, &h);
             }
         }
+        if let Some(link) = self.bridge_link.latest()? {
+            if let Some(t) = o.telemetry.as_mut() {
+                t.bridge = Some(*link);
+            }
+        }
         self.observer.finish()
     }
 }
+
+/// How long an episode waits for the bridge's peer before it gives up.
+const LINK_WAIT: Duration = Duration::from_secs(30);
 
 impl svm_stage::Node for EpisodePorts<'_> {
     type Input = EpisodeInput;
@@ -812,6 +857,7 @@ impl svm_stage::Node for EpisodePorts<'_> {
 
     fn on_input(&mut self, input: EpisodeInput) -> Result<Handled> {
         self.take_common()?;
+        let waiting_for_link = input == EpisodeInput::Frame && self.link_pending()?;
         let o = &mut self.observer;
         match input {
             EpisodeInput::Truth => {}
@@ -823,6 +869,7 @@ impl svm_stage::Node for EpisodePorts<'_> {
                     o.on_inpainted(&f);
                 }
             }
+            EpisodeInput::Frame if waiting_for_link => {}
             EpisodeInput::Frame => {
                 if let Some(frame) = self.frames.latest()? {
                     if let Some(goal) = o.on_frame(&frame)? {

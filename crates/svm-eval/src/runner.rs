@@ -208,7 +208,11 @@ impl EpisodeRunner {
                 self.options.scenes.as_deref().map_or("the default scenes".to_string(), |p| p.display().to_string())
             );
         }
-        if opts.task.semantic() {
+        let has = |name: &str| self.config.stages.iter().any(|s| s.name == name);
+        // Perception behind a bridge runs in the other half's config: its backend is that
+        // half's to choose.
+        let remote_perception = has("bridge") && !has("perception");
+        if opts.task.semantic() && !remote_perception {
             let perception = self.config.stages.iter().find(|s| s.name == "perception");
             if perception.is_none_or(|s| s.backend != "detector:onnx") {
                 bail!(

@@ -2,7 +2,7 @@
 //! carries the stamps of the frame it acts on), the stages' last heartbeats, and each stage
 //! process's CPU time over the measured window.
 
-use shm_types::{RobotCommand, StageHealth};
+use shm_types::{BridgeLink, RobotCommand, StageHealth};
 
 /// What an episode collects when telemetry is on.
 #[derive(Clone, Debug, Default)]
@@ -11,6 +11,8 @@ pub struct Telemetry {
     pub commands: Vec<RobotCommand>,
     /// The last heartbeat of each stage.
     pub health: Vec<(String, StageHealth)>,
+    /// The bridge stage's last link report, when the pipeline has one (`svm bench bridge`).
+    pub bridge: Option<BridgeLink>,
     /// CPU time (s) of each stage process over the measured window.
     pub cpu_s: Vec<(String, f64)>,
     /// The measured window: from the goal to the end (s).

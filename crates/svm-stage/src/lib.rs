@@ -13,6 +13,7 @@
 mod node;
 mod ports;
 mod stage;
+mod wake;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -23,6 +24,7 @@ use shm_types::ServiceNames;
 pub use node::{Handled, HealthStats, Never, Node, StopReason, Wakes};
 pub use ports::{Input, Output};
 pub use stage::Stage;
+pub use wake::{ExternalWake, ExternalWaker};
 
 /// How an instance starts: publishing at once, or in standby until the supervisor activates
 /// it (the new instance of a make-before-break hot swap).

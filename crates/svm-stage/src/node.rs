@@ -106,6 +106,12 @@ impl<I: Copy, T: Copy> Wakes<I, T> {
         self
     }
 
+    /// A wake from another thread ([`crate::ExternalWaker::wake`]) wakes the node as `name`.
+    pub fn on_external(mut self, wake: &crate::ExternalWake, name: I) -> Self {
+        self.inputs.push((wake.listener.clone(), name));
+        self
+    }
+
     /// Every `period` wakes the node as `name`.
     pub fn every(mut self, period: Duration, name: T) -> Self {
         self.ticks.push((period, name));

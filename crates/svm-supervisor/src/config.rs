@@ -298,7 +298,7 @@ pub struct PipelineConfig {
 }
 
 /// The stage names a pipeline may have.
-pub const STAGES: [&str; 7] = [
+pub const STAGES: [&str; 8] = [
     "robot",
     "camera",
     "inpainter",
@@ -306,6 +306,7 @@ pub const STAGES: [&str; 7] = [
     "lifter",
     "servo",
     "viewer",
+    "bridge",
 ];
 
 /// Why a pipeline config was refused or a pipeline could not start.

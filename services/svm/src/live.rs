@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use shm_types::{
-    monotonic_ns, InpaintedFrame, Interaction, RgbdFrame, TaskGoal, TaskPhase, TaskStatus, Text64,
+    monotonic_ns, BridgeLink, InpaintedFrame, Interaction, RgbdFrame, TaskGoal, TaskPhase,
+    TaskStatus, Text64,
 };
 use svm_eval::Method;
 use svm_stage::{Input, Stage};
@@ -17,6 +18,8 @@ use svm_supervisor::PipelineConfig;
 
 /// How long `svm frame` and `svm goal` wait for a camera frame.
 const FRAME_WAIT: Duration = Duration::from_secs(5);
+/// A bridge reports its link twice a second.
+const LINK_REPORT_WAIT: Duration = Duration::from_secs(2);
 
 /// The newest sample of `input`, waiting up to `timeout` for one.
 fn wait_latest<T: bytemuck::Pod + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
@@ -145,6 +148,16 @@ fn follow_goal(config: &PipelineConfig, request: &GoalRequest) -> Result<()> {
     let frame =
         wait_latest(&frames, FRAME_WAIT)?.ok_or_else(|| no_frame(config, &names.camera_rgbd()))?;
     let header = frame.header;
+    if config.stages.iter().any(|s| s.name == "bridge") {
+        // Perception runs on the other half: a goal it cannot hear would be lost.
+        let link = stage.input::<BridgeLink>(&names.bridge_link("bridge"))?;
+        let heard = wait_latest(&link, LINK_REPORT_WAIT)?;
+        if heard.is_none_or(|l| l.connected != 1) {
+            bail!(
+                "the bridge hears no peer: start the other half of the pipeline (docs/remote.md) and check `svm status`; no goal was sent"
+            );
+        }
+    }
     let (label, click) = match (&request.click, &request.label) {
         (Some([u, v]), None) => {
             if *u >= header.width as f64 || *v >= header.height as f64 {

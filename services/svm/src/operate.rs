@@ -116,25 +116,25 @@ pub fn status(config: Option<PathBuf>, json: bool) -> Result<()> {
 
 fn print_status(config: &PipelineConfig, json: bool) -> Result<()> {
     let endpoint = config.endpoint();
-    let mut stages = svm_supervisor::status::observe(&endpoint, Duration::from_millis(1200))?;
+    let mut observed = svm_supervisor::status::observe(&endpoint, Duration::from_millis(1200))?;
     let ask = simple_request(ControlKind::Status);
     let supervisor_note = match request(&endpoint, &ask, Duration::from_secs(2)) {
         Ok(r) => {
-            svm_supervisor::status::merge(&mut stages, &response_rows(&r));
+            svm_supervisor::status::merge(&mut observed.stages, &response_rows(&r));
             format!("supervisor pid {}", r.supervisor_pid)
         }
         Err(e) => e.to_string(),
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&stages)?);
+        println!("{}", serde_json::to_string_pretty(&observed)?);
         return Ok(());
     }
     let prefix = &config.pipeline.prefix;
-    if stages.is_empty() {
+    if observed.stages.is_empty() {
         println!("no stage of pipeline `{prefix}` is sending heartbeats; {supervisor_note}");
         return Ok(());
     }
     println!("pipeline `{prefix}`: {supervisor_note}");
-    print!("{}", svm_supervisor::status::table(&stages));
+    print!("{}", svm_supervisor::status::table(&observed));
     Ok(())
 }

@@ -27,7 +27,7 @@ fn status(config: &str) -> Vec<serde_json::Value> {
     let out = svm(&["status", "--config", config, "--json"]);
     serde_json::from_slice::<serde_json::Value>(&out.stdout)
         .ok()
-        .and_then(|v| v.as_array().cloned())
+        .and_then(|v| v["stages"].as_array().cloned())
         .unwrap_or_default()
 }
 
