@@ -339,6 +339,11 @@ fn declare_error(key: &str) -> impl Fn(zenoh::Error) -> LinkError + '_ {
     }
 }
 
+/// Where the receiving bridge acknowledges each frame of `topic`.
+fn ack_key(key: &str, topic: &str) -> String {
+    format!("{key}/_link/ack/{topic}")
+}
+
 /// A nonce that tells this bridge instance's pings from its peer's.
 fn instance_nonce() -> u64 {
     (std::process::id() as u64) << 32 ^ monotonic_ns()
@@ -363,6 +368,16 @@ impl BridgeStage {
         let mut outgoing: Vec<Box<dyn Outgoing>> = Vec::new();
         let mut incoming: Vec<(Box<dyn Incoming>, u64)> = Vec::new();
         let mut subscribers = Vec::new();
+        // Pings, their answers and frame acknowledgements: tiny, first in every queue.
+        let link_publisher = |key: &str| {
+            session
+                .declare_publisher(key.to_string())
+                .congestion_control(CongestionControl::Drop)
+                .priority(Priority::RealTime)
+                .express(true)
+                .wait()
+                .map_err(declare_error(key))
+        };
         for route in &config.routes {
             let local = format!("{}/{}", names.prefix(), route.topic);
             let key = format!("{}/{}", config.key, route.topic);
@@ -389,13 +404,13 @@ impl BridgeStage {
                     if !small {
                         let since = Arc::new(AtomicU64::new(0));
                         let acked = since.clone();
-                        let ack_key = format!("{}/_link/ack/{}", config.key, route.topic);
+                        let acks = ack_key(&config.key, &route.topic);
                         subscribers.push(
                             session
-                                .declare_subscriber(ack_key.clone())
+                                .declare_subscriber(acks.clone())
                                 .callback(move |_| acked.store(0, Ordering::Release))
                                 .wait()
-                                .map_err(declare_error(&ack_key))?,
+                                .map_err(declare_error(&acks))?,
                         );
                         out.pace(since);
                     }
@@ -414,18 +429,7 @@ impl BridgeStage {
                     );
                     // A frame is acknowledged on arrival, so that the sender sends the next.
                     let ack = match frames {
-                        true => {
-                            let ack_key = format!("{}/_link/ack/{}", config.key, route.topic);
-                            Some(
-                                session
-                                    .declare_publisher(ack_key.clone())
-                                    .congestion_control(CongestionControl::Drop)
-                                    .priority(Priority::RealTime)
-                                    .express(true)
-                                    .wait()
-                                    .map_err(declare_error(&ack_key))?,
-                            )
-                        }
+                        true => Some(link_publisher(&ack_key(&config.key, &route.topic))?),
                         false => None,
                     };
                     let subscriber = session
@@ -456,15 +460,6 @@ impl BridgeStage {
             format!("{}/_link/ping", config.key),
             format!("{}/_link/pong", config.key),
         );
-        let link_publisher = |key: &str| {
-            session
-                .declare_publisher(key.to_string())
-                .congestion_control(CongestionControl::Drop)
-                .priority(Priority::RealTime)
-                .express(true)
-                .wait()
-                .map_err(declare_error(key))
-        };
         let ping = link_publisher(&ping_key)?;
         let pong = Arc::new(link_publisher(&pong_key)?);
         // The peer's pings are answered on Zenoh's thread at once, so the round trip is the

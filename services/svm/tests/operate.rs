@@ -1,12 +1,13 @@
 //! Operating a running pipeline the way a user does, through the CLI: `svm up` in the
 //! background, `svm status`, `svm swap` (accepted, refused, and failing while the old
-//! instance keeps running), a crashed stage restarted, and `svm down`. The pipeline runs
-//! under a prefix and iceoryx2 domain of its own.
+//! instance keeps running), a crashed stage restarted, `svm up --rerun` streaming to a
+//! running Rerun viewer, and `svm down`. The pipeline runs under a prefix and iceoryx2 domain
+//! of its own.
 
 // A test file: its helpers may panic on a broken fixture, as its tests do.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use svm_integration_tests::{process_exists, shm_files};
+use svm_integration_tests::{process_exists, shm_files, venv_binary};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -51,9 +52,15 @@ impl Drop for UpGuard {
 /// `svm up --config CONFIG --task TASK --seed SEED` in the background, its stderr in
 /// `dir/up.log`.
 fn spawn_up(dir: &Path, config: &str, task: &str, seed: &str) -> UpGuard {
+    spawn_up_with(dir, config, &["--task", task, "--seed", seed])
+}
+
+/// `svm up --config CONFIG ARGS…` in the background, its stderr in `dir/up.log`.
+fn spawn_up_with(dir: &Path, config: &str, args: &[&str]) -> UpGuard {
     let log = std::fs::File::create(dir.join("up.log")).expect("log");
     let child = Command::new(env!("CARGO_BIN_EXE_svm"))
-        .args(["up", "--config", config, "--task", task, "--seed", seed])
+        .args(["up", "--config", config])
+        .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(log)
@@ -64,11 +71,17 @@ fn spawn_up(dir: &Path, config: &str, task: &str, seed: &str) -> UpGuard {
 
 /// `svm status` until six stages heartbeat and the supervisor says they run (60 s at most).
 fn wait_until_up(config: &str) -> Vec<serde_json::Value> {
+    wait_until_stages_up(config, 6)
+}
+
+/// `svm status` until `stages` stages heartbeat and the supervisor says they run (60 s at
+/// most).
+fn wait_until_stages_up(config: &str, stages: usize) -> Vec<serde_json::Value> {
     let start = Instant::now();
     let mut rows = Vec::new();
     while start.elapsed() < Duration::from_secs(60) {
         rows = status(config);
-        if rows.len() == 6 && rows.iter().all(|r| r["supervision"] == "running") {
+        if rows.len() == stages && rows.iter().all(|r| r["supervision"] == "running") {
             break;
         }
         std::thread::sleep(Duration::from_millis(300));
@@ -306,5 +319,147 @@ fn up_and_down_on_the_config_files_domain_leave_nothing_behind() {
         Vec::<String>::new(),
         "node files left under iceoryx2's root"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The Rerun viewer this test started (`rerun --save`), stopped when the test ends.
+struct ViewerGuard(Child);
+
+impl Drop for ViewerGuard {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            // SAFETY: SIGTERM to the `rerun` process this test started.
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// The `rerun` CLI with its analytics off and its config in `dir` (never the user's), and
+/// `CI=1` so that it never waits on a prompt.
+fn rerun(dir: &Path) -> Command {
+    let mut command = Command::new(venv_binary("rerun"));
+    command
+        .env("XDG_CONFIG_HOME", dir.join("config"))
+        .env("CI", "1");
+    command
+}
+
+#[test]
+fn svm_up_with_rerun_streams_every_stage_to_a_running_viewer() {
+    let tag = format!("svmrr{}", std::process::id());
+    let dir = std::env::temp_dir().join(&tag);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let config = private_config(&dir, &tag);
+    let config = config.to_string_lossy().into_owned();
+    let endpoint = svm_supervisor::Endpoint {
+        prefix: tag.clone(),
+        domain: format!("{tag}_"),
+        iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
+        start: svm_stage::StartMode::Active,
+    };
+    let _domain = svm_supervisor::PrivateDomain(endpoint);
+
+    // A viewer without a window: it takes the gRPC stream on a free loopback port and saves
+    // what arrives.
+    assert!(rerun(&dir)
+        .args(["analytics", "disable"])
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let saved = dir.join("live.rrd");
+    let viewer_log = std::fs::File::create(dir.join("rerun.log")).expect("log");
+    let mut viewer = ViewerGuard(
+        rerun(&dir)
+            .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+            .arg(&saved)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(viewer_log)
+            .spawn()
+            .expect("rerun"),
+    );
+    let listening = Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            listening.elapsed() < Duration::from_secs(30),
+            "rerun never listened on {port}: {}",
+            std::fs::read_to_string(dir.join("rerun.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let mut up = spawn_up_with(
+        &dir,
+        &config,
+        &["--task", "light-button", "--seed", "1", "--rerun", &url],
+    );
+    let log_text = || std::fs::read_to_string(dir.join("up.log")).unwrap_or_default();
+    let rows = wait_until_stages_up(&config, 7);
+    assert!(
+        stage(&rows, "viewer").is_some_and(|v| v["backend"] == "rerun"),
+        "{rows:?}\n{}",
+        log_text()
+    );
+    // Frames, states and the camera pose stream for a few seconds.
+    std::thread::sleep(Duration::from_secs(5));
+    assert!(svm(&["down", "--config", &config]).status.success());
+    assert!(up.0.wait().expect("svm up").success(), "{}", log_text());
+    // SAFETY: SIGINT to the `rerun` process this test started: Ctrl-C, on which it finishes
+    // its file (with SIGTERM it leaves the RRD without its footer).
+    unsafe { libc::kill(viewer.0.id() as i32, libc::SIGINT) };
+    let _ = viewer.0.wait();
+
+    let size = std::fs::metadata(&saved).map(|m| m.len()).unwrap_or(0);
+    assert!(size > 100_000, "the viewer saved {size} bytes");
+    // A saved stream is the log messages as they came, without the footer (the chunk index)
+    // a file written by the SDK ends with; `rrd migrate` adds it, so that `rrd verify` can
+    // load and check every chunk.
+    let migrate = rerun(&dir)
+        .args(["rrd", "migrate"])
+        .arg(&saved)
+        .output()
+        .unwrap();
+    assert!(
+        migrate.status.success(),
+        "rerun rrd migrate: {}",
+        String::from_utf8_lossy(&migrate.stderr)
+    );
+    let verify = rerun(&dir)
+        .args(["rrd", "verify"])
+        .arg(&saved)
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "rerun rrd verify: {}{}",
+        String::from_utf8_lossy(&verify.stdout),
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let print = rerun(&dir)
+        .args(["rrd", "print"])
+        .arg(&saved)
+        .output()
+        .unwrap();
+    let listing = String::from_utf8_lossy(&print.stdout);
+    for (entity, component) in [
+        ("/world/camera", "Transform3D"),
+        ("/world/camera/image/raw", "EncodedImage"),
+        ("/world/camera/image/depth", "DepthImage"),
+    ] {
+        assert!(
+            listing
+                .lines()
+                .any(|l| l.contains(&format!(" - {entity} - ")) && l.contains(component)),
+            "no {component} at {entity} in the stream"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
