@@ -335,13 +335,26 @@ fn bench_transport(quick: bool, out: Option<&Path>) -> Result<()> {
     );
     let results = bench.run()?;
     println!("{}", transport::markdown(&results));
-    let frame = results
-        .iter()
-        .filter(|r| r.payload.starts_with("RgbdFrame"))
-        .map(|r| format!("{} {:.1}×", r.transport, r.p50_ratio_to_iceoryx2))
-        .collect::<Vec<_>>()
-        .join(", ");
-    println!("p50 relative to iceoryx2 for a 640x480 RgbdFrame: {frame}");
+    for wait in transport::Wait::ALL {
+        for mode in transport::Mode::ALL {
+            let frame = results
+                .iter()
+                .filter(|r| r.payload.starts_with("RgbdFrame") && r.mode == mode && r.wait == wait)
+                .map(|r| {
+                    format!(
+                        "{} {:.1}× ({:.0} + {:.0} µs CPU)",
+                        r.transport, r.p50_ratio_to_iceoryx2, r.sender_cpu_us, r.receiver_cpu_us
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ");
+            println!(
+                "640x480 RgbdFrame, {} ({}): p50 relative to iceoryx2 (sender + receiver CPU per message): {frame}",
+                mode.name(),
+                wait.name()
+            );
+        }
+    }
     if let Some(dir) = out {
         let json = transport::write_json(dir, &results)?;
         let png = plots::transport(dir, &results)?;

@@ -7,7 +7,7 @@ use std::sync::Once;
 use anyhow::{anyhow, Result};
 use plotters::prelude::*;
 
-use crate::transport::{TransportResult, TRANSPORTS};
+use crate::transport::{Mode, TransportResult, Wait, TRANSPORTS};
 
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -45,13 +45,13 @@ fn draw_error<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> anyhow::Error {
     move |e| anyhow!("cannot draw {shown}: {e:?}")
 }
 
-/// `transport.png`: p50 (line) and p99 (dots) one-way latency against payload size, per
-/// transport, both axes logarithmic.
+/// `transport.png`: one panel per wait (the receiver woken by its event; already awake and
+/// polling), p50 lines and p99 dots per transport, thin for hand-off and thick for read.
 pub fn transport(dir: &Path, results: &[TransportResult]) -> Result<PathBuf> {
     register_font();
     let path = dir.join("transport.png");
     let err = draw_error(&path);
-    let root = BitMapBackend::new(&path, (900, 560)).into_drawing_area();
+    let root = BitMapBackend::new(&path, (1400, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(&err)?;
     let x_max = results.iter().map(|r| r.size_bytes).max().unwrap_or(1) as f64 * 2.0;
     let y_min = results
@@ -61,52 +61,64 @@ pub fn transport(dir: &Path, results: &[TransportResult]) -> Result<PathBuf> {
         .max(0.1)
         / 2.0;
     let y_max = results.iter().map(|r| r.p99_us).fold(1.0, f64::max) * 2.0;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "one-way latency per message (line p50, dots p99)",
-            ("sans-serif", 22),
-        )
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d((32.0..x_max).log_scale(), (y_min..y_max).log_scale())
-        .map_err(&err)?;
-    chart
-        .configure_mesh()
-        .x_desc("payload (bytes)")
-        .y_desc("latency (µs)")
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(&err)?;
-    for (i, transport) in TRANSPORTS.iter().enumerate() {
-        let rows: Vec<&TransportResult> = results
-            .iter()
-            .filter(|r| r.transport == *transport)
-            .collect();
-        let c = colour(i);
+    let panels = root.split_evenly((1, 2));
+    for (panel, wait) in panels.iter().zip(Wait::ALL) {
+        let caption = match wait {
+            Wait::Event => "receiver woken by its event (as every stage waits)",
+            Wait::Poll => "receiver already awake, polling (the transport alone)",
+        };
+        let mut chart = ChartBuilder::on(panel)
+            .caption(caption, ("sans-serif", 18))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d((32.0..x_max).log_scale(), (y_min..y_max).log_scale())
+            .map_err(&err)?;
         chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.size_bytes as f64, r.p50_us)),
-                c.stroke_width(2),
-            ))
-            .map_err(&err)?
-            .label(*transport)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            .configure_mesh()
+            .x_desc("payload (bytes)")
+            .y_desc("one-way latency (µs): p50 line, p99 dots")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(&err)?;
+        for (t, transport) in TRANSPORTS.iter().enumerate() {
+            for mode in Mode::ALL {
+                let rows: Vec<&TransportResult> = results
+                    .iter()
+                    .filter(|r| r.transport == *transport && r.mode == mode && r.wait == wait)
+                    .collect();
+                if rows.is_empty() {
+                    continue;
+                }
+                let c = colour(t);
+                let width = if mode == Mode::Handoff { 1 } else { 3 };
+                chart
+                    .draw_series(LineSeries::new(
+                        rows.iter().map(|r| (r.size_bytes as f64, r.p50_us)),
+                        c.stroke_width(width),
+                    ))
+                    .map_err(&err)?
+                    .label(format!("{transport} {}", mode.name()))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(width))
+                    });
+                chart
+                    .draw_series(
+                        rows.iter()
+                            .map(|r| Circle::new((r.size_bytes as f64, r.p99_us), 4, c.filled())),
+                    )
+                    .map_err(&err)?;
+            }
+        }
         chart
-            .draw_series(
-                rows.iter()
-                    .map(|r| Circle::new((r.size_bytes as f64, r.p99_us), 4, c.filled())),
-            )
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font(("sans-serif", 14))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
             .map_err(&err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 16))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&err)?;
     finish(root, &path)
 }
 

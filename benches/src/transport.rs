@@ -2,10 +2,18 @@
 //! and over the copying transports other robot stacks use (a Unix domain socket with
 //! length-prefixed frames, and TCP on loopback as ZeroMQ-style systems use).
 //!
-//! Each message is timed one way on `CLOCK_MONOTONIC` (shared by both processes): from the
+//! Each message is timed one way on `CLOCK_MONOTONIC` (shared by both processes), from the
 //! moment the sender's payload is written (in place in the loaned sample for iceoryx2, in its
-//! own buffer for the sockets) until the receiver has read every byte of it. The receiver then
-//! acknowledges, so messages never queue and every sample is a cold, isolated latency.
+//! own buffer for the sockets), in two modes:
+//! - **hand-off**: until the receiver holds the message and has read its header, the payload
+//!   untouched: what the transport itself costs (for a socket that includes copying every
+//!   byte into the receiver's buffer; for iceoryx2 it is a pointer becoming visible);
+//! - **read**: until the receiver has read every byte, as a consumer of the whole frame would.
+//!
+//! The receiver then acknowledges, so messages never queue and every sample is a cold,
+//! isolated latency. Both sides also measure their own thread's CPU time per message
+//! (`CLOCK_THREAD_CPUTIME_ID`), the sender's from the written payload to the acknowledgement:
+//! copies cost CPU even where latency hides them.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
@@ -51,11 +59,87 @@ pub fn payloads() -> Vec<Payload> {
     .collect()
 }
 
-/// One row of `transport.json`.
+/// How much of a message the receiver reads before it counts as delivered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The receiver holds the message and has read its header (the send stamp and the first
+    /// 56 bytes after it); the payload is not touched.
+    Handoff,
+    /// The receiver has read every byte.
+    Read,
+}
+
+impl Mode {
+    /// Both modes, hand-off first.
+    pub const ALL: [Mode; 2] = [Mode::Handoff, Mode::Read];
+
+    /// `handoff` or `read`, as in the JSON and the peer's `--mode`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Handoff => "handoff",
+            Mode::Read => "read",
+        }
+    }
+}
+
+impl std::str::FromStr for Mode {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        Mode::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .with_context(|| format!("unknown mode `{s}`; available: handoff, read"))
+    }
+}
+
+/// How the receiver waits for a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Wait {
+    /// Blocked until woken, as every stage waits: on the iceoryx2 event, in the socket's
+    /// `read`. The latency includes the wake-up of the receiving process.
+    Event,
+    /// Already awake, polling (`receive` on the subscriber, non-blocking `read` on the
+    /// socket): the latency is the transport's alone. A measurement technique of this bench
+    /// only; no stage polls.
+    Poll,
+}
+
+impl Wait {
+    /// Both, blocking first.
+    pub const ALL: [Wait; 2] = [Wait::Event, Wait::Poll];
+
+    /// `event` or `poll`, as in the JSON and the peer's `--wait`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Wait::Event => "event",
+            Wait::Poll => "poll",
+        }
+    }
+}
+
+impl std::str::FromStr for Wait {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        Wait::ALL
+            .into_iter()
+            .find(|w| w.name() == s)
+            .with_context(|| format!("unknown wait `{s}`; available: event, poll"))
+    }
+}
+
+/// One row of `transport.json`: one transport, payload size, mode and wait.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct TransportResult {
     /// `iceoryx2`, `uds` or `tcp`.
     pub transport: String,
+    /// `handoff` or `read`.
+    pub mode: Mode,
+    /// `event` (the receiver blocked until woken) or `poll` (already awake).
+    pub wait: Wait,
     /// The payload's label.
     pub payload: String,
     /// Bytes per message.
@@ -72,15 +156,36 @@ pub struct TransportResult {
     pub mean_us: f64,
     /// Payload bytes per second over the whole timed run (messages one after another).
     pub throughput_mb_s: f64,
-    /// This transport's p50 over iceoryx2's at the same size.
+    /// This transport's p50 over iceoryx2's at the same size, mode and wait.
     pub p50_ratio_to_iceoryx2: f64,
+    /// The sender's CPU time per message (µs, mean): sending and taking the acknowledgement,
+    /// writing the payload excluded.
+    pub sender_cpu_us: f64,
+    /// The receiver's CPU time per message (µs, mean): from waiting for the message (`event`;
+    /// time blocked costs none) or from its arrival (`poll`) to sending the acknowledgement.
+    pub receiver_cpu_us: f64,
 }
 
 /// What the receiver reports.
 #[derive(Debug, Serialize, Deserialize)]
 struct PeerReport {
     latencies_ns: Vec<u64>,
+    cpu_ns: Vec<u64>,
     checksum_errors: usize,
+}
+
+/// This thread's CPU time (ns).
+fn thread_cpu_ns() -> u64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid, writable timespec; CLOCK_THREAD_CPUTIME_ID exists on Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if rc != 0 {
+        return 0;
+    }
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 
 /// The bytes of message `i`: a pattern the receiver checks, then the send stamp in the first
@@ -91,11 +196,20 @@ fn fill(buffer: &mut [u8], i: usize) {
     }
 }
 
-/// Reads every byte (summed as 64-bit words, as a consumer that touches the whole frame
-/// would), returns the stamp and whether the pattern is intact at every 4093rd byte.
-fn consume(payload: &[u8], i: usize) -> (u64, bool) {
+/// Bytes of the header the receiver reads in hand-off mode (the stamp included).
+const HEADER_BYTES: usize = 64;
+
+/// What the receiver does with message `i`: returns its stamp and whether the pattern is
+/// intact. Hand-off reads the header only; read sums every byte as 64-bit words (as a
+/// consumer that touches the whole frame would) and checks every 4093rd byte.
+fn consume(payload: &[u8], i: usize, mode: Mode) -> (u64, bool) {
     let mut stamp = [0u8; 8];
     stamp.copy_from_slice(&payload[..8]);
+    let intact_at = |j: usize| payload[j] == (j as u8) ^ (i as u8);
+    if mode == Mode::Handoff {
+        let intact = (8..payload.len().min(HEADER_BYTES)).all(intact_at);
+        return (u64::from_le_bytes(stamp), intact);
+    }
     let body = &payload[8..];
     let mut words = body.chunks_exact(8);
     let mut sum = 0u64;
@@ -108,9 +222,7 @@ fn consume(payload: &[u8], i: usize) -> (u64, bool) {
         sum = sum.wrapping_add(b as u64);
     }
     std::hint::black_box(sum);
-    let intact = (8..payload.len())
-        .step_by(4093)
-        .all(|j| payload[j] == (j as u8) ^ (i as u8));
+    let intact = (8..payload.len()).step_by(4093).all(intact_at);
     (u64::from_le_bytes(stamp), intact)
 }
 
@@ -149,47 +261,72 @@ impl TransportBench {
         }
     }
 
-    /// Runs every transport at every size.
+    /// Runs every transport at every size, in both modes and both waits.
     pub fn run(&self) -> Result<Vec<TransportResult>> {
         let mut results = Vec::new();
         for payload in payloads() {
-            let mut iceoryx_p50 = f64::NAN;
-            for transport in TRANSPORTS {
-                let messages = self.messages(payload.size_bytes);
-                let (latencies, total) = self.one(transport, payload.size_bytes, messages)?;
-                let mut us: Vec<f64> = latencies.iter().map(|&n| n as f64 / 1e3).collect();
-                us.sort_by(|a, b| a.total_cmp(b));
-                let p50 = percentile(&us, 0.5);
-                if transport == "iceoryx2" {
-                    iceoryx_p50 = p50;
+            for (mode, wait) in Mode::ALL
+                .into_iter()
+                .flat_map(|m| Wait::ALL.map(|w| (m, w)))
+            {
+                let mut iceoryx_p50 = f64::NAN;
+                for transport in TRANSPORTS {
+                    let messages = self.messages(payload.size_bytes);
+                    let run = self.one(transport, (mode, wait), payload.size_bytes, messages)?;
+                    let mut us: Vec<f64> =
+                        run.latencies_ns.iter().map(|&n| n as f64 / 1e3).collect();
+                    us.sort_by(|a, b| a.total_cmp(b));
+                    let p50 = percentile(&us, 0.5);
+                    if transport == "iceoryx2" {
+                        iceoryx_p50 = p50;
+                    }
+                    results.push(TransportResult {
+                        transport: transport.to_string(),
+                        mode,
+                        wait,
+                        payload: payload.label.clone(),
+                        size_bytes: payload.size_bytes,
+                        messages: us.len(),
+                        p50_us: p50,
+                        p99_us: percentile(&us, 0.99),
+                        max_us: us.last().copied().unwrap_or(f64::NAN),
+                        mean_us: mean(&us),
+                        throughput_mb_s: (payload.size_bytes * messages) as f64
+                            / run.elapsed.as_secs_f64().max(1e-9)
+                            / 1e6,
+                        p50_ratio_to_iceoryx2: p50 / iceoryx_p50,
+                        sender_cpu_us: mean_us(&run.sender_cpu_ns),
+                        receiver_cpu_us: mean_us(&run.receiver_cpu_ns),
+                    });
                 }
-                results.push(TransportResult {
-                    transport: transport.to_string(),
-                    payload: payload.label.clone(),
-                    size_bytes: payload.size_bytes,
-                    messages: us.len(),
-                    p50_us: p50,
-                    p99_us: percentile(&us, 0.99),
-                    max_us: us.last().copied().unwrap_or(f64::NAN),
-                    mean_us: us.iter().sum::<f64>() / us.len().max(1) as f64,
-                    throughput_mb_s: (payload.size_bytes * messages) as f64
-                        / total.as_secs_f64().max(1e-9)
-                        / 1e6,
-                    p50_ratio_to_iceoryx2: p50 / iceoryx_p50,
-                });
             }
         }
         Ok(results)
     }
 
-    /// One transport at one size: the one-way latencies and the wall time of the timed part.
-    fn one(&self, transport: &str, size: usize, messages: usize) -> Result<(Vec<u64>, Duration)> {
+    /// One transport at one size, mode and wait.
+    fn one(
+        &self,
+        transport: &str,
+        (mode, wait): (Mode, Wait),
+        size: usize,
+        messages: usize,
+    ) -> Result<Timed> {
         let total = self.warmup + messages;
-        let tag = format!("svmbench{}x{size}{transport}", std::process::id());
+        let tag = format!(
+            "svmbench{}x{size}{transport}{}{}",
+            std::process::id(),
+            mode.name(),
+            wait.name()
+        );
         let mut peer = Command::new(&self.peer_binary);
         peer.args([
             "--transport",
             transport,
+            "--mode",
+            mode.name(),
+            "--wait",
+            wait.name(),
             "--size",
             &size.to_string(),
             "--messages",
@@ -208,18 +345,20 @@ impl TransportBench {
                 let mut child = peer.spawn().context("starting the transport peer")?;
                 sender.wait_for_peer(Duration::from_secs(10))?;
                 let mut timed_from = None;
+                let mut cpu_ns = Vec::with_capacity(total);
                 for i in 0..total {
                     if i == self.warmup {
                         timed_from = Some(std::time::Instant::now());
                     }
-                    sender.send(i, size)?;
+                    let cpu_from = sender.send(i, size)?;
                     sender.wait_ack(Duration::from_secs(5))?;
+                    cpu_ns.push(thread_cpu_ns().saturating_sub(cpu_from));
                 }
                 started_at = timed_from;
                 let report = read_report(&mut child)?;
                 drop(sender);
                 drop(domain);
-                finish(report, self.warmup, started_at)
+                finish(report, cpu_ns, self.warmup, started_at)
             }
             "uds" => {
                 let dir = std::env::temp_dir().join(&tag);
@@ -233,8 +372,8 @@ impl TransportBench {
                 let result = stream_sender(stream, size, total, self.warmup);
                 let report = read_report(&mut child);
                 let _ = std::fs::remove_dir_all(&dir);
-                let timed_from = result?;
-                finish(report?, self.warmup, timed_from)
+                let (timed_from, cpu_ns) = result?;
+                finish(report?, cpu_ns, self.warmup, timed_from)
             }
             "tcp" => {
                 let listener = std::net::TcpListener::bind("127.0.0.1:0")?;
@@ -243,31 +382,50 @@ impl TransportBench {
                 let mut child = peer.spawn().context("starting the transport peer")?;
                 let (stream, _) = listener.accept()?;
                 stream.set_nodelay(true)?;
-                let timed_from = stream_sender(stream, size, total, self.warmup)?;
+                let (timed_from, cpu_ns) = stream_sender(stream, size, total, self.warmup)?;
                 let report = read_report(&mut child)?;
-                finish(report, self.warmup, timed_from)
+                finish(report, cpu_ns, self.warmup, timed_from)
             }
             other => bail!("unknown transport `{other}`; available: iceoryx2, uds, tcp"),
         }
     }
 }
 
+/// The timed part of one measurement.
+struct Timed {
+    latencies_ns: Vec<u64>,
+    sender_cpu_ns: Vec<u64>,
+    receiver_cpu_ns: Vec<u64>,
+    /// Wall time of the timed messages, one after another.
+    elapsed: Duration,
+}
+
+fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len().max(1) as f64
+}
+
+fn mean_us(ns: &[u64]) -> f64 {
+    ns.iter().sum::<u64>() as f64 / ns.len().max(1) as f64 / 1e3
+}
+
 fn finish(
     report: PeerReport,
+    sender_cpu_ns: Vec<u64>,
     warmup: usize,
     timed_from: Option<std::time::Instant>,
-) -> Result<(Vec<u64>, Duration)> {
+) -> Result<Timed> {
     if report.checksum_errors > 0 {
         bail!(
             "the receiver saw {} corrupted messages",
             report.checksum_errors
         );
     }
-    let elapsed = timed_from.map(|t| t.elapsed()).unwrap_or_default();
-    Ok((
-        report.latencies_ns.into_iter().skip(warmup).collect(),
-        elapsed,
-    ))
+    Ok(Timed {
+        latencies_ns: report.latencies_ns.into_iter().skip(warmup).collect(),
+        sender_cpu_ns: sender_cpu_ns.into_iter().skip(warmup).collect(),
+        receiver_cpu_ns: report.cpu_ns.into_iter().skip(warmup).collect(),
+        elapsed: timed_from.map(|t| t.elapsed()).unwrap_or_default(),
+    })
 }
 
 fn read_report(child: &mut std::process::Child) -> Result<PeerReport> {
@@ -282,72 +440,122 @@ fn read_report(child: &mut std::process::Child) -> Result<PeerReport> {
 }
 
 /// Length-prefixed frames on a byte stream; an 8-byte acknowledgement back per message.
+/// Returns when the timed part began and the CPU time of each message's send and
+/// acknowledgement.
 fn stream_sender<S: Read + Write>(
     mut stream: S,
     size: usize,
     total: usize,
     warmup: usize,
-) -> Result<Option<std::time::Instant>> {
+) -> Result<(Option<std::time::Instant>, Vec<u64>)> {
     let mut buffer = vec![0u8; size];
     let mut ack = [0u8; 8];
     let mut timed_from = None;
+    let mut cpu_ns = Vec::with_capacity(total);
     for i in 0..total {
         if i == warmup {
             timed_from = Some(std::time::Instant::now());
         }
         fill(&mut buffer, i);
+        let cpu_from = thread_cpu_ns();
         buffer[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
         stream.write_all(&(size as u64).to_le_bytes())?;
         stream.write_all(&buffer)?;
         stream.read_exact(&mut ack)?;
+        cpu_ns.push(thread_cpu_ns().saturating_sub(cpu_from));
     }
-    Ok(timed_from)
+    Ok((timed_from, cpu_ns))
+}
+
+/// What the receiving side is told (the `svm-bench-transport-peer` binary's flags).
+#[derive(Clone, Debug)]
+pub struct PeerOptions {
+    /// `iceoryx2`, `uds` or `tcp`.
+    pub transport: String,
+    /// How much of each message it reads.
+    pub mode: Mode,
+    /// How it waits for each message.
+    pub wait: Wait,
+    /// Payload bytes per message.
+    pub size: usize,
+    /// Messages to receive.
+    pub messages: usize,
+    /// The measurement's tag (iceoryx2 domain and service names).
+    pub tag: String,
+    /// The socket's address (uds: a path; tcp: 127.0.0.1:PORT).
+    pub address: String,
 }
 
 /// The receiving side (the `svm-bench-transport-peer` binary): prints one JSON line with the
-/// one-way latencies it measured and its checksum errors.
-pub fn peer(transport: &str, size: usize, messages: usize, tag: &str, address: &str) -> Result<()> {
+/// one-way latencies it measured, its CPU time per message and its checksum errors.
+pub fn peer(options: &PeerOptions) -> Result<()> {
+    let PeerOptions {
+        transport,
+        mode,
+        wait,
+        size,
+        messages,
+        tag,
+        address,
+    } = options;
+    let (mode, wait, size, messages) = (*mode, *wait, *size, *messages);
     let mut latencies = Vec::with_capacity(messages);
+    let mut cpu_ns = Vec::with_capacity(messages);
     let mut errors = 0;
-    match transport {
+    match transport.as_str() {
         "iceoryx2" => {
             let domain = IceoryxDomain::open(tag)?;
             let receiver = IceoryxReceiver::new(&domain, tag)?;
             receiver.hello()?;
             for i in 0..messages {
-                let (latency, intact) = receiver.receive(i, Duration::from_secs(5))?;
-                latencies.push(latency);
-                errors += usize::from(!intact);
+                let waiting_from = thread_cpu_ns();
+                let received = receiver.receive(i, (mode, wait), Duration::from_secs(5))?;
+                latencies.push(received.latency_ns);
+                errors += usize::from(!received.intact);
                 receiver.ack()?;
+                let cpu_from = match wait {
+                    Wait::Event => waiting_from,
+                    Wait::Poll => received.arrived_cpu_ns,
+                };
+                cpu_ns.push(thread_cpu_ns().saturating_sub(cpu_from));
             }
         }
         "uds" | "tcp" => {
+            let poll = wait == Wait::Poll;
             let mut stream: Box<dyn ReadWrite> = if transport == "uds" {
-                Box::new(std::os::unix::net::UnixStream::connect(address)?)
+                let s = std::os::unix::net::UnixStream::connect(address)?;
+                s.set_nonblocking(poll)?;
+                Box::new(s)
             } else {
                 let s = std::net::TcpStream::connect(address)?;
                 s.set_nodelay(true)?;
+                s.set_nonblocking(poll)?;
                 Box::new(s)
             };
             let mut buffer = vec![0u8; size];
             for i in 0..messages {
+                let waiting_from = thread_cpu_ns();
                 let mut length = [0u8; 8];
-                stream.read_exact(&mut length)?;
+                let arrived_cpu_ns = read_all(&mut stream, &mut length)?;
                 let n = u64::from_le_bytes(length) as usize;
                 if n != size {
                     bail!("frame of {n} bytes, expected {size}");
                 }
-                stream.read_exact(&mut buffer)?;
-                let (stamp, intact) = consume(&buffer, i);
+                // A byte stream hands a message over by copying all of it: both modes copy.
+                read_all(&mut stream, &mut buffer)?;
+                let (stamp, intact) = consume(&buffer, i, mode);
                 latencies.push(monotonic_ns().saturating_sub(stamp));
                 errors += usize::from(!intact);
-                stream.write_all(&[0u8; 8])?;
+                write_all(&mut stream, &[0u8; 8])?;
+                let cpu_from = if poll { arrived_cpu_ns } else { waiting_from };
+                cpu_ns.push(thread_cpu_ns().saturating_sub(cpu_from));
             }
         }
         other => bail!("unknown transport `{other}`"),
     }
     let report = PeerReport {
         latencies_ns: latencies,
+        cpu_ns,
         checksum_errors: errors,
     };
     println!("{}", serde_json::to_string(&report)?);
@@ -356,6 +564,46 @@ pub fn peer(transport: &str, size: usize, messages: usize, tag: &str, address: &
 
 trait ReadWrite: Read + Write {}
 impl<T: Read + Write> ReadWrite for T {}
+
+/// Fills `buffer` from a blocking or non-blocking stream (polling: `WouldBlock` is retried at
+/// once); returns the thread's CPU time when the first bytes arrived.
+fn read_all(stream: &mut dyn ReadWrite, buffer: &mut [u8]) -> Result<u64> {
+    let mut filled = 0;
+    let mut arrived = None;
+    while filled < buffer.len() {
+        match stream.read(&mut buffer[filled..]) {
+            Ok(0) => bail!("the sender closed the stream"),
+            Ok(n) => {
+                arrived.get_or_insert_with(thread_cpu_ns);
+                filled += n;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(arrived.unwrap_or_else(thread_cpu_ns))
+}
+
+/// Writes all of `bytes` to a blocking or non-blocking stream.
+fn write_all(stream: &mut dyn ReadWrite, bytes: &[u8]) -> Result<()> {
+    let mut written = 0;
+    while written < bytes.len() {
+        match stream.write(&bytes[written..]) {
+            Ok(n) => written += n,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted
+                ) =>
+            {
+                std::hint::spin_loop()
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(())
+}
 
 /// A private iceoryx2 domain for one measurement, removed when dropped by its creator.
 struct IceoryxDomain {
@@ -484,19 +732,22 @@ impl IceoryxSender {
         self.wait_ack(timeout)
     }
 
-    fn send(&self, i: usize, size: usize) -> Result<()> {
+    /// Loans a sample, writes message `i` into it and sends it; returns the thread's CPU time
+    /// once the payload was written.
+    fn send(&self, i: usize, size: usize) -> Result<u64> {
         let sample = self
             .frames
             .loan_slice_uninit(size)
             .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?;
         // Written in place, as a camera writes its frame into the loaned sample.
         let mut sample = sample.write_from_fn(|j| (j as u8) ^ (i as u8));
+        let cpu_from = thread_cpu_ns();
         sample.payload_mut()[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
         sample.send().map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
         self.frame_event
             .notify()
             .map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
-        Ok(())
+        Ok(cpu_from)
     }
 
     fn wait_ack(&self, timeout: Duration) -> Result<()> {
@@ -520,6 +771,16 @@ impl IceoryxSender {
                 .map_err(|e| anyhow::anyhow!("ack wait: {e:?}"))?;
         }
     }
+}
+
+/// One message as the receiver got it.
+struct Received {
+    /// Its one-way latency.
+    latency_ns: u64,
+    /// Whether the pattern checked was intact.
+    intact: bool,
+    /// The thread's CPU time when the sample was in hand.
+    arrived_cpu_ns: u64,
 }
 
 struct IceoryxReceiver {
@@ -573,8 +834,8 @@ impl IceoryxReceiver {
         Ok(())
     }
 
-    /// Blocks for message `i`; its one-way latency and whether it arrived intact.
-    fn receive(&self, i: usize, timeout: Duration) -> Result<(u64, bool)> {
+    /// Waits for message `i` (blocked on the event, or polling).
+    fn receive(&self, i: usize, (mode, wait): (Mode, Wait), timeout: Duration) -> Result<Received> {
         let deadline = std::time::Instant::now() + timeout;
         loop {
             if let Some(sample) = self
@@ -582,16 +843,33 @@ impl IceoryxReceiver {
                 .receive()
                 .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
             {
-                let (stamp, intact) = consume(sample.payload(), i);
-                return Ok((monotonic_ns().saturating_sub(stamp), intact));
+                let arrived_cpu_ns = thread_cpu_ns();
+                let (stamp, intact) = consume(sample.payload(), i, mode);
+                let latency_ns = monotonic_ns().saturating_sub(stamp);
+                if wait == Wait::Poll {
+                    // The sender notified as always: drain it, so that it never piles up.
+                    self.frame_event
+                        .try_wait(|_| {})
+                        .map_err(|e| anyhow::anyhow!("frame event: {e:?}"))?;
+                }
+                return Ok(Received {
+                    latency_ns,
+                    intact,
+                    arrived_cpu_ns,
+                });
             }
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             if left.is_zero() {
                 bail!("no message {i} within {timeout:?}");
             }
-            self.frame_event
-                .timed_wait(|_| {}, left)
-                .map_err(|e| anyhow::anyhow!("frame wait: {e:?}"))?;
+            match wait {
+                Wait::Event => {
+                    self.frame_event
+                        .timed_wait(|_| {}, left)
+                        .map_err(|e| anyhow::anyhow!("frame wait: {e:?}"))?;
+                }
+                Wait::Poll => std::hint::spin_loop(),
+            }
         }
     }
 }
@@ -599,19 +877,23 @@ impl IceoryxReceiver {
 /// The Markdown table of the results.
 pub fn markdown(results: &[TransportResult]) -> String {
     let mut s = String::from(
-        "| payload | bytes | transport | p50 µs | p99 µs | max µs | MB/s | p50 / iceoryx2 |\n|---|---:|---|---:|---:|---:|---:|---:|\n",
+        "| payload | bytes | mode | wait | transport | p50 µs | p99 µs | max µs | MB/s | p50 / iceoryx2 | sender CPU µs | receiver CPU µs |\n|---|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in results {
         s.push_str(&format!(
-            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1}× |\n",
+            "| {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1}× | {:.1} | {:.1} |\n",
             r.payload,
             r.size_bytes,
+            r.mode.name(),
+            r.wait.name(),
             r.transport,
             r.p50_us,
             r.p99_us,
             r.max_us,
             r.throughput_mb_s,
-            r.p50_ratio_to_iceoryx2
+            r.p50_ratio_to_iceoryx2,
+            r.sender_cpu_us,
+            r.receiver_cpu_us,
         ));
     }
     s

@@ -46,7 +46,11 @@ fn bench_transport_quick_writes_well_formed_results() {
     assert!(text.contains("| RgbdFrame 640x480 |"), "{text}");
     let json = std::fs::read_to_string(dir.join("transport.json")).unwrap_or_default();
     let rows: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap_or_default();
-    assert_eq!(rows.len(), 5 * 3, "5 sizes × 3 transports: {json}");
+    assert_eq!(
+        rows.len(),
+        5 * 3 * 2 * 2,
+        "5 sizes × 3 transports × 2 modes × 2 waits: {json}"
+    );
     for row in &rows {
         let num = |k: &str| row[k].as_f64().unwrap_or(f64::NAN);
         assert!(
@@ -57,13 +61,42 @@ fn bench_transport_quick_writes_well_formed_results() {
             num("p50_us") > 0.0 && num("p50_us") <= num("p99_us") && num("p99_us") <= num("max_us"),
             "{row}"
         );
-    }
-    for transport in ["iceoryx2", "uds", "tcp"] {
+        // Each side measured its own CPU time.
         assert!(
-            rows.iter().any(|r| r["transport"] == transport),
-            "{transport}"
+            num("sender_cpu_us") > 0.0 && num("receiver_cpu_us") > 0.0,
+            "{row}"
         );
     }
+    for transport in ["iceoryx2", "uds", "tcp"] {
+        for mode in ["handoff", "read"] {
+            for wait in ["event", "poll"] {
+                assert!(
+                    rows.iter().any(|r| r["transport"] == transport
+                        && r["mode"] == mode
+                        && r["wait"] == wait),
+                    "{transport} {mode} {wait}"
+                );
+            }
+        }
+    }
+    // A socket copies the whole frame to hand it over; reading it on top costs the receiver
+    // more CPU, never less (the sum over 1.5 MB is real work).
+    let frame = |transport: &str, mode: &str, key: &str| {
+        rows.iter()
+            .find(|r| {
+                r["transport"] == transport
+                    && r["mode"] == mode
+                    && r["wait"] == "poll"
+                    && r["payload"] == "RgbdFrame 640x480"
+            })
+            .and_then(|r| r[key].as_f64())
+            .unwrap_or(f64::NAN)
+    };
+    assert!(
+        frame("iceoryx2", "read", "receiver_cpu_us")
+            > frame("iceoryx2", "handoff", "receiver_cpu_us"),
+        "{json}"
+    );
     assert!(
         std::fs::metadata(dir.join("transport.png")).is_ok_and(|m| m.len() > 1000),
         "transport.png"

@@ -1,5 +1,5 @@
 //! `svm-bench-transport-peer`: the receiving side of `svm bench transport`, started by it
-//! once per transport and size; prints one JSON line with the latencies it measured.
+//! once per transport, size and mode; prints one JSON line with the latencies it measured.
 
 use anyhow::Result;
 use clap::Parser;
@@ -13,6 +13,12 @@ struct Args {
     /// iceoryx2, uds or tcp.
     #[arg(long)]
     transport: String,
+    /// handoff (the header read) or read (every byte read).
+    #[arg(long)]
+    mode: svm_bench::transport::Mode,
+    /// event (blocked until woken) or poll (already awake).
+    #[arg(long)]
+    wait: svm_bench::transport::Wait,
     /// Payload bytes per message.
     #[arg(long)]
     size: usize,
@@ -29,5 +35,13 @@ struct Args {
 
 fn main() -> Result<()> {
     let a = Args::parse();
-    svm_bench::transport::peer(&a.transport, a.size, a.messages, &a.tag, &a.address)
+    svm_bench::transport::peer(&svm_bench::transport::PeerOptions {
+        transport: a.transport,
+        mode: a.mode,
+        wait: a.wait,
+        size: a.size,
+        messages: a.messages,
+        tag: a.tag,
+        address: a.address,
+    })
 }

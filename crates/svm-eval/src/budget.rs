@@ -65,6 +65,8 @@ pub struct BudgetOptions {
     pub out: PathBuf,
     /// Each episode's time limit (s).
     pub timeout_s: f64,
+    /// Pipelines run side by side for each row (`--jobs`).
+    pub jobs: usize,
 }
 
 /// One row of the budget.
@@ -155,6 +157,7 @@ pub fn run(opts: &BudgetOptions) -> Result<BudgetReport> {
             seed: opts.seed,
             out: row_dir.clone(),
             timeout_s: opts.timeout_s,
+            jobs: opts.jobs,
         })
         .with_context(|| format!("budget row `{name}`"))?;
         table::write(&report, &row_dir)?;

@@ -33,6 +33,8 @@ pub struct EvalOptions {
     pub out: PathBuf,
     /// Each episode's time limit (s).
     pub timeout_s: f64,
+    /// Pipelines run side by side, the episodes split between them (at least 1).
+    pub jobs: usize,
 }
 
 /// Why an episode failed, in the paper's two groups.
@@ -219,8 +221,18 @@ pub struct EvalReport {
     pub speed: f64,
     /// Mean wall-clock seconds per episode, its scene reset included.
     pub mean_episode_s: f64,
-    /// Pipelines started: one for the whole evaluation, plus one for each time a stage
-    /// failed for good (the supervisor gave up on it) and was replaced before the next episode.
+    /// Pipelines run side by side (`--jobs`, at most one per episode).
+    pub jobs: usize,
+    /// Episodes finished per wall-clock minute, all pipelines together.
+    pub episodes_per_minute: f64,
+    /// CPU seconds (user + system) of every stage process of every pipeline.
+    pub stage_cpu_s: f64,
+    /// CPU seconds of the evaluator itself (its observers and supervisors).
+    pub evaluator_cpu_s: f64,
+    /// Cores each pipeline's stages kept busy on average: `stage_cpu_s / wall_s / jobs`.
+    pub cores_per_pipeline: f64,
+    /// Pipelines started: one per job, plus one for each time a stage failed for good (the
+    /// supervisor gave up on it) and was replaced before the next episode.
     pub pipelines_started: u32,
     /// Wall-clock seconds of the first pipeline's start-up (before the first episode).
     pub startup_s: f64,
@@ -228,79 +240,233 @@ pub struct EvalReport {
     pub entries: Vec<EvalEntry>,
 }
 
-/// Runs every episode, printing a progress line per episode to stderr.
-pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
-    let pictures = opts.out.join("pictures");
-    std::fs::create_dir_all(&pictures)
-        .with_context(|| format!("cannot create {}", pictures.display()))?;
-    let total = opts.tasks.len() * opts.methods.len() * opts.episodes as usize;
-    let started = Instant::now();
-    let mut entries = Vec::with_capacity(total);
-    let (Some(&first_task), true) = (opts.tasks.first(), total > 0) else {
-        anyhow::bail!("nothing to evaluate: no task, no method or no episode");
-    };
-    // One pipeline for every episode: the simulator resets the scene in between.
-    let mut runner = EpisodeRunner::start(&RunnerOptions {
-        config: opts.config.clone(),
-        backends: opts.backends.clone(),
-        scenes: opts.scenes.clone(),
-        task: first_task,
-        seed: opts.seed,
-        log_stages: svm_supervisor::StageLogs::Quiet,
-        viewer: None,
-    })?;
-    let startup_s = started.elapsed().as_secs_f64();
-    eprintln!("pipeline running ({startup_s:.1} s to start); {total} episodes");
+/// One episode of the evaluation's grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PlannedEpisode {
+    /// The task family.
+    pub task: TaskFamily,
+    /// The method.
+    pub method: Method,
+    /// The scene's seed.
+    pub seed: u64,
+}
+
+/// Every episode of the grid, in the table's order: task by task, method by method, seed by
+/// seed. The same list whatever the number of jobs.
+pub fn plan(opts: &EvalOptions) -> Vec<PlannedEpisode> {
+    let mut planned = Vec::new();
     for &task in &opts.tasks {
         for &method in &opts.methods {
             for i in 0..opts.episodes {
-                let seed = opts.seed + i;
-                let episode_started = Instant::now();
-                let result = runner
-                    .run(&EpisodeOptions {
-                        config: opts.config.clone(),
-                        backends: opts.backends.clone(),
-                        scenes: opts.scenes.clone(),
-                        task,
-                        seed,
-                        method,
-                        out: pictures.clone(),
-                        timeout_s: opts.timeout_s,
-                        log_stages: svm_supervisor::StageLogs::Quiet,
-                        faults: Vec::new(),
-                        record: None,
-                        telemetry: false,
-                        viewer: None,
-                    })
-                    .with_context(|| format!("{task} {} seed {seed}", method.name()))?;
-                let entry =
-                    EvalEntry::from_result(&result, episode_started.elapsed().as_secs_f64());
-                if result.success {
-                    // Pictures are kept for failed episodes only.
-                    let _ = std::fs::remove_file(&result.picture);
-                }
-                entries.push(entry);
-                let done = entries.len();
-                let elapsed = started.elapsed().as_secs_f64();
-                let eta = elapsed / done as f64 * (total - done) as f64;
-                let last = &entries[done - 1];
-                eprintln!(
-                    "[{done}/{total}] {task} {} seed {seed}: {} ({:.1} mm) | {} elapsed, ETA {}",
-                    method.name(),
-                    match &last.failure_reason {
-                        None => "success".to_string(),
-                        Some(r) => format!("failed: {r}"),
-                    },
-                    1e3 * last.final_error_m,
-                    clock(elapsed),
-                    clock(eta)
-                );
+                planned.push(PlannedEpisode {
+                    task,
+                    method,
+                    seed: opts.seed + i,
+                });
             }
         }
+    }
+    planned
+}
+
+/// Which episodes (indices into the plan) each of `jobs` pipelines runs: round robin, so that
+/// every job gets a share of every task and method (and of the slow ones).
+pub fn split(planned: usize, jobs: usize) -> Vec<Vec<usize>> {
+    let jobs = jobs.clamp(1, planned.max(1));
+    (0..jobs)
+        .map(|job| (job..planned).step_by(jobs).collect())
+        .collect()
+}
+
+/// What a job tells the evaluation's thread.
+enum JobEvent {
+    /// Its pipeline runs (after this many seconds).
+    Started(f64),
+    /// Episode `index` of the plan ended.
+    Episode(usize, Box<EvalEntry>),
+    /// It stopped: its pipelines, and whether it ran everything.
+    Finished(u32, Result<()>),
+}
+
+/// CPU seconds (user + system) of this process and of its children that have been waited
+/// for, from `getrusage`.
+fn cpu_seconds_of(who: libc::c_int) -> f64 {
+    // SAFETY: an all-zero rusage is a valid value of the plain C struct.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: `usage` is valid and writable; RUSAGE_SELF and RUSAGE_CHILDREN exist on Linux.
+    if unsafe { libc::getrusage(who, &mut usage) } != 0 {
+        return f64::NAN;
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    s(usage.ru_utime) + s(usage.ru_stime)
+}
+
+/// Runs the episodes of `indices` on one pipeline of its own (private prefix and domain),
+/// until done or `abort` is set.
+fn run_job(
+    opts: &EvalOptions,
+    planned: &[PlannedEpisode],
+    indices: &[usize],
+    abort: &std::sync::atomic::AtomicBool,
+    events: &crossbeam_channel::Sender<JobEvent>,
+) -> (u32, Result<()>) {
+    use std::sync::atomic::Ordering;
+    let Some(first) = indices.first().map(|&i| planned[i]) else {
+        return (0, Ok(()));
+    };
+    let pictures = opts.out.join("pictures");
+    let started = Instant::now();
+    // The pipeline starts in the scene of its first episode.
+    let mut runner = match EpisodeRunner::start(&RunnerOptions {
+        config: opts.config.clone(),
+        backends: opts.backends.clone(),
+        scenes: opts.scenes.clone(),
+        task: first.task,
+        seed: first.seed,
+        log_stages: svm_supervisor::StageLogs::Quiet,
+        viewer: None,
+    }) {
+        Ok(runner) => runner,
+        Err(e) => return (0, Err(e)),
+    };
+    let _ = events.send(JobEvent::Started(started.elapsed().as_secs_f64()));
+    for &index in indices {
+        if abort.load(Ordering::Relaxed) {
+            break;
+        }
+        let PlannedEpisode { task, method, seed } = planned[index];
+        let episode_started = Instant::now();
+        let result = runner
+            .run(&EpisodeOptions {
+                config: opts.config.clone(),
+                backends: opts.backends.clone(),
+                scenes: opts.scenes.clone(),
+                task,
+                seed,
+                method,
+                out: pictures.clone(),
+                timeout_s: opts.timeout_s,
+                log_stages: svm_supervisor::StageLogs::Quiet,
+                faults: Vec::new(),
+                record: None,
+                telemetry: false,
+                viewer: None,
+            })
+            .with_context(|| format!("{task} {} seed {seed}", method.name()));
+        let result = match result {
+            Ok(result) => result,
+            Err(e) => return (runner.pipelines_started(), Err(e)),
+        };
+        let entry = EvalEntry::from_result(&result, episode_started.elapsed().as_secs_f64());
+        if result.success {
+            // Pictures are kept for failed episodes only.
+            let _ = std::fs::remove_file(&result.picture);
+        }
+        let _ = events.send(JobEvent::Episode(index, Box::new(entry)));
+    }
+    // The pipeline stops here, in this thread, so that its stages are waited for (their CPU
+    // time counted) before the job reports.
+    let pipelines = runner.pipelines_started();
+    drop(runner);
+    (pipelines, Ok(()))
+}
+
+/// Runs every episode on `opts.jobs` pipelines side by side (each in its own iceoryx2 domain
+/// and service prefix, the episodes split round robin), printing a progress line per episode
+/// to stderr. The entries come back in the plan's order whatever the number of jobs.
+pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let pictures = opts.out.join("pictures");
+    std::fs::create_dir_all(&pictures)
+        .with_context(|| format!("cannot create {}", pictures.display()))?;
+    let planned = plan(opts);
+    let total = planned.len();
+    if total == 0 {
+        anyhow::bail!("nothing to evaluate: no task, no method or no episode");
+    }
+    let shares = split(total, opts.jobs);
+    let jobs = shares.len();
+    let started = Instant::now();
+    let (self_cpu_before, children_cpu_before) = (
+        cpu_seconds_of(libc::RUSAGE_SELF),
+        cpu_seconds_of(libc::RUSAGE_CHILDREN),
+    );
+    let abort = AtomicBool::new(false);
+    let (sender, events) = crossbeam_channel::unbounded();
+    let mut entries: Vec<Option<EvalEntry>> = vec![None; total];
+    let mut startup_s = f64::NAN;
+    let mut pipelines_started = 0;
+    let mut first_error = None;
+    std::thread::scope(|scope| {
+        for share in &shares {
+            let sender = sender.clone();
+            let (planned, abort) = (&planned, &abort);
+            scope.spawn(move || {
+                let (pipelines, outcome) = run_job(opts, planned, share, abort, &sender);
+                let _ = sender.send(JobEvent::Finished(pipelines, outcome));
+            });
+        }
+        drop(sender);
+        let (mut done, mut finished) = (0, 0);
+        while finished < jobs {
+            let Ok(event) = events.recv() else { break };
+            match event {
+                JobEvent::Started(s) => {
+                    if startup_s.is_nan() {
+                        startup_s = s;
+                        eprintln!(
+                            "pipeline running ({s:.1} s to start); {total} episodes on {jobs} pipeline{}",
+                            if jobs == 1 { "" } else { "s" }
+                        );
+                    }
+                }
+                JobEvent::Episode(index, entry) => {
+                    done += 1;
+                    let elapsed = started.elapsed().as_secs_f64();
+                    let eta = elapsed / done as f64 * (total - done) as f64;
+                    eprintln!(
+                        "[{done}/{total}] {} {} seed {}: {} ({:.1} mm) | {} elapsed, ETA {}",
+                        entry.task,
+                        entry.method.name(),
+                        entry.seed,
+                        match &entry.failure_reason {
+                            None => "success".to_string(),
+                            Some(r) => format!("failed: {r}"),
+                        },
+                        1e3 * entry.final_error_m,
+                        clock(elapsed),
+                        clock(eta)
+                    );
+                    entries[index] = Some(*entry);
+                }
+                JobEvent::Finished(pipelines, outcome) => {
+                    finished += 1;
+                    pipelines_started += pipelines;
+                    if let Err(e) = outcome {
+                        // One failed job ends the evaluation: the others stop after their
+                        // current episode.
+                        abort.store(true, Ordering::Relaxed);
+                        first_error.get_or_insert(e);
+                    }
+                }
+            }
+        }
+    });
+    if let Some(e) = first_error {
+        return Err(e);
+    }
+    let entries: Vec<EvalEntry> = entries.into_iter().flatten().collect();
+    if entries.len() != total {
+        anyhow::bail!(
+            "{} of {total} episodes reported no result",
+            total - entries.len()
+        );
     }
     let wall_s = started.elapsed().as_secs_f64();
     let mean_episode_s =
         entries.iter().map(|e| e.wall_s).sum::<f64>() / entries.len().max(1) as f64;
+    let stage_cpu_s = cpu_seconds_of(libc::RUSAGE_CHILDREN) - children_cpu_before;
+    let evaluator_cpu_s = cpu_seconds_of(libc::RUSAGE_SELF) - self_cpu_before;
     Ok(EvalReport {
         tasks: opts.tasks.clone(),
         methods: opts.methods.clone(),
@@ -311,7 +477,12 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport> {
         wall_s,
         speed: 1.0,
         mean_episode_s,
-        pipelines_started: runner.pipelines_started(),
+        jobs,
+        episodes_per_minute: 60.0 * total as f64 / wall_s.max(1e-9),
+        stage_cpu_s,
+        evaluator_cpu_s,
+        cores_per_pipeline: stage_cpu_s / wall_s.max(1e-9) / jobs as f64,
+        pipelines_started,
         startup_s,
         entries,
     })
@@ -452,7 +623,7 @@ pub fn markdown(report: &EvalReport) -> String {
         )
     };
     s.push_str(&format!(
-        "\n{} episodes per cell ({seeds}), scenes {}; {:.0} s in all ({:.1} s per episode) on {}, the simulator at {:.0}× real time.\n",
+        "\n{} episodes per cell ({seeds}), scenes {}; {:.0} s in all ({:.1} s per episode, {:.1} episodes a minute) on {}, the simulator at {:.0}× real time; the stages used {:.2} cores per pipeline.\n",
         report.episodes_per_cell,
         report
             .scenes
@@ -460,11 +631,15 @@ pub fn markdown(report: &EvalReport) -> String {
             .map_or("default".to_string(), |p| p.display().to_string()),
         report.wall_s,
         report.mean_episode_s,
-        match report.pipelines_started {
-            1 => "one running pipeline (the scene reset between episodes)".to_string(),
-            n => format!("{n} pipelines (a stage failed for good and its pipeline was replaced)"),
+        report.episodes_per_minute,
+        match (report.jobs, report.pipelines_started) {
+            (1, 1) => "one running pipeline (the scene reset between episodes)".to_string(),
+            (1, n) => format!("{n} pipelines (a stage failed for good and its pipeline was replaced)"),
+            (jobs, n) if n as usize == jobs => format!("{jobs} pipelines side by side (`--jobs {jobs}`, the scene reset between episodes)"),
+            (jobs, n) => format!("{jobs} pipelines side by side, {n} started (a stage failed for good and its pipeline was replaced)"),
         },
-        report.speed
+        report.speed,
+        report.cores_per_pipeline
     ));
     s
 }
@@ -510,6 +685,56 @@ pub fn ambiguous_starts(entries: &[EvalEntry]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn grid(episodes: u64, jobs: usize) -> EvalOptions {
+        EvalOptions {
+            config: PathBuf::from("config/sim.toml"),
+            backends: Vec::new(),
+            scenes: None,
+            tasks: vec![TaskFamily::KnobCabinet, TaskFamily::LightButton],
+            methods: vec![Method::Svm, Method::OpenLoop],
+            episodes,
+            seed: 40,
+            out: PathBuf::from("out"),
+            timeout_s: 10.0,
+            jobs,
+        }
+    }
+
+    #[test]
+    fn the_plan_is_task_by_method_by_seed() {
+        let planned = plan(&grid(3, 1));
+        assert_eq!(planned.len(), 2 * 2 * 3);
+        assert_eq!(
+            planned[0],
+            PlannedEpisode {
+                task: TaskFamily::KnobCabinet,
+                method: Method::Svm,
+                seed: 40
+            }
+        );
+        assert_eq!(planned[2].seed, 42);
+        assert_eq!(planned[3].method, Method::OpenLoop);
+        assert_eq!(planned[6].task, TaskFamily::LightButton);
+        // The plan does not depend on the number of jobs.
+        assert_eq!(plan(&grid(3, 4)), planned);
+    }
+
+    #[test]
+    fn every_episode_goes_to_exactly_one_job_and_no_job_is_empty() {
+        for (total, jobs) in [(12, 1), (12, 2), (12, 5), (3, 8), (1, 2)] {
+            let shares = split(total, jobs);
+            assert_eq!(shares.len(), jobs.min(total), "{total} on {jobs}");
+            assert!(shares.iter().all(|s| !s.is_empty()));
+            let mut all: Vec<usize> = shares.concat();
+            all.sort_unstable();
+            assert_eq!(all, (0..total).collect::<Vec<_>>(), "{total} on {jobs}");
+            // Round robin: shares differ by at most one episode.
+            let sizes: Vec<usize> = shares.iter().map(Vec::len).collect();
+            assert!(sizes.iter().max().unwrap() - sizes.iter().min().unwrap() <= 1);
+        }
+        assert_eq!(split(5, 2), vec![vec![0, 2, 4], vec![1, 3]]);
+    }
 
     #[test]
     fn a_misdetection_from_a_start_where_a_neighbour_lay_nearer_the_centre_is_counted_ambiguous() {

@@ -255,6 +255,11 @@ pub struct BudgetArgs {
     /// Where budget.md, budget.json and rows/ go.
     #[arg(long, default_value = "out/budget")]
     pub out: PathBuf,
+    /// Pipelines run side by side, each in its own iceoryx2 domain and service prefix, the
+    /// episodes split between them (the same episodes whatever N is); each needs about one
+    /// core (see the report's cores per pipeline).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub jobs: u16,
 }
 
 /// What `svm eval` runs.
@@ -285,6 +290,11 @@ pub struct EvalArgs {
     /// Where table.md, results.json and pictures/ go.
     #[arg(long, default_value = "out/eval")]
     pub out: PathBuf,
+    /// Pipelines run side by side, each in its own iceoryx2 domain and service prefix, the
+    /// episodes split between them (the same episodes whatever N is); each needs about one
+    /// core (see the report's cores per pipeline).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub jobs: u16,
     /// Run a stage on another backend than the config says (repeatable):
     /// STAGE=BACKEND[,key=value…], e.g. inpainter=reproject+onnx.
     #[arg(long = "backend", value_name = "STAGE=BACKEND")]

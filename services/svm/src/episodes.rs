@@ -93,6 +93,7 @@ fn budget(args: BudgetArgs) -> Result<()> {
         only,
         out: args.out.clone(),
         timeout_s: args.timeout_s,
+        jobs: args.jobs.into(),
     };
     let report = svm_eval::budget::run(&opts)?;
     svm_eval::budget::write(&report, &args.out)?;
@@ -128,6 +129,7 @@ fn table(args: EvalArgs) -> Result<()> {
         seed: args.seed,
         out: args.out.clone(),
         timeout_s: args.timeout_s,
+        jobs: args.jobs.into(),
     };
     let report = svm_eval::table::run(&opts)?;
     svm_eval::table::write(&report, &args.out)?;

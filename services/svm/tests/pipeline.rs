@@ -116,6 +116,8 @@ fn a_knob_episode_finds_its_target_with_the_detector() {
     let _ = std::fs::remove_dir_all(&out_dir);
 }
 
+/// `svm eval --jobs 2` at CI size: two pipelines side by side run the same grid of episodes
+/// `--jobs 1` plans, each once, and the report comes back in the plan's order.
 #[test]
 fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     let out_dir = std::env::temp_dir().join(format!("svm-it-eval-{}", std::process::id()));
@@ -128,6 +130,8 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
             "all",
             "--episodes",
             "1",
+            "--jobs",
+            "2",
             "--out",
         ])
         .arg(&out_dir)
@@ -171,11 +175,44 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     )
     .expect("json");
     let entries = json["entries"].as_array().cloned().unwrap_or_default();
-    assert_eq!(entries.len(), 10);
-    // Every episode on one running pipeline: the robot confirmed 9 scene resets (the
-    // evaluator refuses to go on without the new episode's truth) and no stage failed.
-    assert_eq!(json["pipelines_started"], 1, "{table}");
-    assert!(table.contains("on one running pipeline"), "{table}");
+    // The grid `--jobs 1` runs, in its order: task by task, method by method.
+    let ran: Vec<(String, String, u64)> = entries
+        .iter()
+        .map(|e| {
+            (
+                e["task"].as_str().unwrap_or_default().to_string(),
+                e["method"].as_str().unwrap_or_default().to_string(),
+                e["seed"].as_u64().unwrap_or(u64::MAX),
+            )
+        })
+        .collect();
+    // Method::ALL's order, as results.json names them.
+    let methods = [
+        "open-loop",
+        "svm-no-inpaint",
+        "svm",
+        "svm-tool",
+        "svm-tool-click",
+    ];
+    let planned: Vec<(String, String, u64)> = ["knob-cabinet", "light-button"]
+        .iter()
+        .flat_map(|t| methods.iter().map(|m| (t.to_string(), m.to_string(), 100)))
+        .collect();
+    assert_eq!(ran, planned, "{table}");
+    // Two pipelines, each running its episodes one after another on resets (the evaluator
+    // refuses to go on without the new episode's truth); no stage failed.
+    assert_eq!(json["jobs"], 2, "{table}");
+    assert_eq!(json["pipelines_started"], 2, "{table}");
+    assert!(table.contains("2 pipelines side by side"), "{table}");
+    assert!(
+        json["episodes_per_minute"]
+            .as_f64()
+            .is_some_and(|v| v > 0.0)
+            && json["cores_per_pipeline"]
+                .as_f64()
+                .is_some_and(|v| v > 0.05),
+        "{table}"
+    );
     for e in &entries {
         for key in [
             "task",
