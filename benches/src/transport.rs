@@ -60,7 +60,7 @@ pub fn payloads() -> Vec<Payload> {
 }
 
 /// How much of a message the receiver reads before it counts as delivered.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// The receiver holds the message and has read its header (the send stamp and the first
@@ -74,7 +74,7 @@ impl Mode {
     /// Both modes, hand-off first.
     pub const ALL: [Mode; 2] = [Mode::Handoff, Mode::Read];
 
-    /// `handoff` or `read`, as in the JSON and the peer's `--mode`.
+    /// `handoff` or `read`, as in the JSON and the peer's `--mode` (clap's kebab-case name).
     pub fn name(self) -> &'static str {
         match self {
             Mode::Handoff => "handoff",
@@ -83,19 +83,8 @@ impl Mode {
     }
 }
 
-impl std::str::FromStr for Mode {
-    type Err = anyhow::Error;
-
-    fn from_str(s: &str) -> Result<Self> {
-        Mode::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .with_context(|| format!("unknown mode `{s}`; available: handoff, read"))
-    }
-}
-
 /// How the receiver waits for a message.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Wait {
     /// Blocked until woken, as every stage waits: on the iceoryx2 event, in the socket's
@@ -111,23 +100,12 @@ impl Wait {
     /// Both, blocking first.
     pub const ALL: [Wait; 2] = [Wait::Event, Wait::Poll];
 
-    /// `event` or `poll`, as in the JSON and the peer's `--wait`.
+    /// `event` or `poll`, as in the JSON and the peer's `--wait` (clap's kebab-case name).
     pub fn name(self) -> &'static str {
         match self {
             Wait::Event => "event",
             Wait::Poll => "poll",
         }
-    }
-}
-
-impl std::str::FromStr for Wait {
-    type Err = anyhow::Error;
-
-    fn from_str(s: &str) -> Result<Self> {
-        Wait::ALL
-            .into_iter()
-            .find(|w| w.name() == s)
-            .with_context(|| format!("unknown wait `{s}`; available: event, poll"))
     }
 }
 
@@ -906,4 +884,21 @@ pub fn write_json(dir: &Path, results: &[TransportResult]) -> Result<PathBuf> {
     std::fs::write(&path, serde_json::to_string_pretty(results)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn the_peer_parses_every_mode_and_wait_by_the_name_the_sender_passes() {
+        for mode in Mode::ALL {
+            assert_eq!(Mode::from_str(mode.name(), false), Ok(mode));
+        }
+        for wait in Wait::ALL {
+            assert_eq!(Wait::from_str(wait.name(), false), Ok(wait));
+        }
+        assert!(Mode::from_str("all", false).is_err());
+    }
 }

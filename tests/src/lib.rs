@@ -80,6 +80,51 @@ pub fn venv_binary(name: &str) -> PathBuf {
     path
 }
 
+/// The venv's `rerun` CLI with its analytics config in `dir` (never the user's) and `CI=1`, so
+/// that it never waits on a prompt.
+pub fn rerun(dir: &Path) -> std::process::Command {
+    let mut command = std::process::Command::new(venv_binary("rerun"));
+    command
+        .env("XDG_CONFIG_HOME", dir.join("config"))
+        .env("CI", "1");
+    command
+}
+
+/// Runs `rerun rrd verify` on `rrd` (panics with its output unless it passes), then returns
+/// what `rerun rrd print` lists: one line per chunk, `… - ENTITY - … COMPONENT …`.
+pub fn verified_rrd_listing(dir: &Path, rrd: &Path) -> String {
+    let run = |command: &str| {
+        rerun(dir)
+            .args(["rrd", command])
+            .arg(rrd)
+            .output()
+            .unwrap_or_else(|e| panic!("rerun rrd {command}: {e}"))
+    };
+    let verify = run("verify");
+    assert!(
+        verify.status.success(),
+        "rerun rrd verify {}: {}{}",
+        rrd.display(),
+        String::from_utf8_lossy(&verify.stdout),
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let print = run("print");
+    assert!(print.status.success(), "rerun rrd print {}", rrd.display());
+    String::from_utf8_lossy(&print.stdout).into_owned()
+}
+
+/// Panics unless `listing` (from [`verified_rrd_listing`]) has each `(entity, component)`.
+pub fn assert_logged(listing: &str, expected: &[(&str, &str)]) {
+    for (entity, component) in expected {
+        assert!(
+            listing
+                .lines()
+                .any(|l| l.contains(&format!(" - {entity} - ")) && l.contains(component)),
+            "no {component} at {entity} in the recording"
+        );
+    }
+}
+
 /// Whether a process with this PID exists (a PID this test's pipeline started).
 pub fn process_exists(pid: u64) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()

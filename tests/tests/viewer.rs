@@ -6,26 +6,18 @@
 // A test file: its helpers may panic on a broken fixture, as its tests do.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
-use svm_integration_tests::{repo, target_binary, venv_binary};
+use svm_integration_tests::{
+    assert_logged, repo, rerun, target_binary, venv_binary, verified_rrd_listing,
+};
 
 fn scratch(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("svmview{tag}{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-/// The `rerun` CLI with its analytics off and its config in `dir` (never the user's), and
-/// `CI=1` so that it never waits on a prompt.
-fn rerun(dir: &Path) -> Command {
-    let mut command = Command::new(venv_binary("rerun"));
-    command
-        .env("XDG_CONFIG_HOME", dir.join("config"))
-        .env("CI", "1");
-    command
 }
 
 #[test]
@@ -111,47 +103,26 @@ fn svm_run_with_rerun_writes_a_verified_recording_with_every_entity() {
     let mut disable = rerun(&dir);
     disable.args(["analytics", "disable"]);
     assert!(disable.output().unwrap().status.success());
-    let verify = rerun(&dir)
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "rerun rrd verify: {}{}",
-        String::from_utf8_lossy(&verify.stdout),
-        String::from_utf8_lossy(&verify.stderr)
+    let listing = verified_rrd_listing(&dir, &rrd);
+    assert_logged(
+        &listing,
+        &[
+            ("/world/camera", "Transform3D"),
+            ("/world/camera/image", "Pinhole"),
+            ("/world/camera/image/raw", "EncodedImage"),
+            ("/world/camera/image/inpainted", "EncodedImage"),
+            ("/world/camera/image/depth", "DepthImage"),
+            ("/world/camera/image/mask", "SegmentationImage"),
+            ("/world/camera/image/target", "Points2D"),
+            ("/world/target", "Points3D"),
+            ("/world/camera/target", "Points3D"),
+            ("/world/tool", "Points3D"),
+            ("/world/camera/tool", "Points3D"),
+            ("/task/phase", "TextLog"),
+            ("/task/goal", "TextLog"),
+            ("/metrics/remaining_error_m", "Scalars"),
+            ("/metrics/capture_to_command_ms", "Scalars"),
+        ],
     );
-    let print = rerun(&dir)
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(print.status.success());
-    let listing = String::from_utf8_lossy(&print.stdout);
-    for (entity, component) in [
-        ("/world/camera", "Transform3D"),
-        ("/world/camera/image", "Pinhole"),
-        ("/world/camera/image/raw", "EncodedImage"),
-        ("/world/camera/image/inpainted", "EncodedImage"),
-        ("/world/camera/image/depth", "DepthImage"),
-        ("/world/camera/image/mask", "SegmentationImage"),
-        ("/world/camera/image/target", "Points2D"),
-        ("/world/target", "Points3D"),
-        ("/world/camera/target", "Points3D"),
-        ("/world/tool", "Points3D"),
-        ("/world/camera/tool", "Points3D"),
-        ("/task/phase", "TextLog"),
-        ("/task/goal", "TextLog"),
-        ("/metrics/remaining_error_m", "Scalars"),
-        ("/metrics/capture_to_command_ms", "Scalars"),
-    ] {
-        assert!(
-            listing
-                .lines()
-                .any(|l| l.contains(&format!(" - {entity} - ")) && l.contains(component)),
-            "no {component} at {entity} in the recording"
-        );
-    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -7,7 +7,9 @@
 // A test file: its helpers may panic on a broken fixture, as its tests do.
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use svm_integration_tests::{process_exists, shm_files, venv_binary};
+use svm_integration_tests::{
+    assert_logged, process_exists, rerun, shm_files, verified_rrd_listing,
+};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -36,13 +38,14 @@ fn stage<'a>(rows: &'a [serde_json::Value], name: &str) -> Option<&'a serde_json
     rows.iter().find(|r| r["name"] == name)
 }
 
-/// Kills the `svm up` child if the test fails before `svm down`.
-struct UpGuard(Child);
+/// SIGTERM to a process this test started (`svm up`, `rerun`) if the test ends before it
+/// stopped it.
+struct ChildGuard(Child);
 
-impl Drop for UpGuard {
+impl Drop for ChildGuard {
     fn drop(&mut self) {
         if let Ok(None) = self.0.try_wait() {
-            // SAFETY: SIGTERM to the `svm up` process this test started.
+            // SAFETY: SIGTERM to a process this test started and has not reaped.
             unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
             let _ = self.0.wait();
         }
@@ -51,12 +54,12 @@ impl Drop for UpGuard {
 
 /// `svm up --config CONFIG --task TASK --seed SEED` in the background, its stderr in
 /// `dir/up.log`.
-fn spawn_up(dir: &Path, config: &str, task: &str, seed: &str) -> UpGuard {
+fn spawn_up(dir: &Path, config: &str, task: &str, seed: &str) -> ChildGuard {
     spawn_up_with(dir, config, &["--task", task, "--seed", seed])
 }
 
 /// `svm up --config CONFIG ARGS…` in the background, its stderr in `dir/up.log`.
-fn spawn_up_with(dir: &Path, config: &str, args: &[&str]) -> UpGuard {
+fn spawn_up_with(dir: &Path, config: &str, args: &[&str]) -> ChildGuard {
     let log = std::fs::File::create(dir.join("up.log")).expect("log");
     let child = Command::new(env!("CARGO_BIN_EXE_svm"))
         .args(["up", "--config", config])
@@ -66,7 +69,7 @@ fn spawn_up_with(dir: &Path, config: &str, args: &[&str]) -> UpGuard {
         .stderr(log)
         .spawn()
         .expect("svm up");
-    UpGuard(child)
+    ChildGuard(child)
 }
 
 /// `svm status` until six stages heartbeat and the supervisor says they run (60 s at most).
@@ -87,6 +90,16 @@ fn wait_until_stages_up(config: &str, stages: usize) -> Vec<serde_json::Value> {
         std::thread::sleep(Duration::from_millis(300));
     }
     rows
+}
+
+/// The private domain of `private_config(_, tag)`: its resources are removed when it drops.
+fn private_domain(tag: &str) -> svm_supervisor::PrivateDomain {
+    svm_supervisor::PrivateDomain(svm_supervisor::Endpoint {
+        prefix: tag.to_string(),
+        domain: format!("{tag}_"),
+        iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
+        start: svm_stage::StartMode::Active,
+    })
 }
 
 fn private_config(dir: &Path, tag: &str) -> PathBuf {
@@ -124,13 +137,7 @@ fn up_status_swap_restart_and_down_through_the_cli() {
     let config = config.to_string_lossy().into_owned();
     // Removes the domain's last segment when the test ends, after `svm up` (declared below,
     // so dropped first) is gone — on a failed assertion too.
-    let endpoint = svm_supervisor::Endpoint {
-        prefix: tag.clone(),
-        domain: format!("{tag}_"),
-        iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
-        start: svm_stage::StartMode::Active,
-    };
-    let domain = svm_supervisor::PrivateDomain(endpoint);
+    let domain = private_domain(&tag);
     let mut up = spawn_up(&dir, &config, "light-button", "1");
     let log_text = || std::fs::read_to_string(dir.join("up.log")).unwrap_or_default();
 
@@ -322,29 +329,6 @@ fn up_and_down_on_the_config_files_domain_leave_nothing_behind() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The Rerun viewer this test started (`rerun --save`), stopped when the test ends.
-struct ViewerGuard(Child);
-
-impl Drop for ViewerGuard {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            // SAFETY: SIGTERM to the `rerun` process this test started.
-            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-            let _ = self.0.wait();
-        }
-    }
-}
-
-/// The `rerun` CLI with its analytics off and its config in `dir` (never the user's), and
-/// `CI=1` so that it never waits on a prompt.
-fn rerun(dir: &Path) -> Command {
-    let mut command = Command::new(venv_binary("rerun"));
-    command
-        .env("XDG_CONFIG_HOME", dir.join("config"))
-        .env("CI", "1");
-    command
-}
-
 #[test]
 fn svm_up_with_rerun_streams_every_stage_to_a_running_viewer() {
     let tag = format!("svmrr{}", std::process::id());
@@ -353,13 +337,7 @@ fn svm_up_with_rerun_streams_every_stage_to_a_running_viewer() {
     std::fs::create_dir_all(&dir).expect("dir");
     let config = private_config(&dir, &tag);
     let config = config.to_string_lossy().into_owned();
-    let endpoint = svm_supervisor::Endpoint {
-        prefix: tag.clone(),
-        domain: format!("{tag}_"),
-        iceoryx2_config: Some(repo().join("config/iceoryx2.toml")),
-        start: svm_stage::StartMode::Active,
-    };
-    let _domain = svm_supervisor::PrivateDomain(endpoint);
+    let _domain = private_domain(&tag);
 
     // A viewer without a window: it takes the gRPC stream on a free loopback port and saves
     // what arrives.
@@ -375,7 +353,7 @@ fn svm_up_with_rerun_streams_every_stage_to_a_running_viewer() {
         .port();
     let saved = dir.join("live.rrd");
     let viewer_log = std::fs::File::create(dir.join("rerun.log")).expect("log");
-    let mut viewer = ViewerGuard(
+    let mut viewer = ChildGuard(
         rerun(&dir)
             .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
             .arg(&saved)
@@ -432,34 +410,14 @@ fn svm_up_with_rerun_streams_every_stage_to_a_running_viewer() {
         "rerun rrd migrate: {}",
         String::from_utf8_lossy(&migrate.stderr)
     );
-    let verify = rerun(&dir)
-        .args(["rrd", "verify"])
-        .arg(&saved)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "rerun rrd verify: {}{}",
-        String::from_utf8_lossy(&verify.stdout),
-        String::from_utf8_lossy(&verify.stderr)
+    let listing = verified_rrd_listing(&dir, &saved);
+    assert_logged(
+        &listing,
+        &[
+            ("/world/camera", "Transform3D"),
+            ("/world/camera/image/raw", "EncodedImage"),
+            ("/world/camera/image/depth", "DepthImage"),
+        ],
     );
-    let print = rerun(&dir)
-        .args(["rrd", "print"])
-        .arg(&saved)
-        .output()
-        .unwrap();
-    let listing = String::from_utf8_lossy(&print.stdout);
-    for (entity, component) in [
-        ("/world/camera", "Transform3D"),
-        ("/world/camera/image/raw", "EncodedImage"),
-        ("/world/camera/image/depth", "DepthImage"),
-    ] {
-        assert!(
-            listing
-                .lines()
-                .any(|l| l.contains(&format!(" - {entity} - ")) && l.contains(component)),
-            "no {component} at {entity} in the stream"
-        );
-    }
     let _ = std::fs::remove_dir_all(&dir);
 }
