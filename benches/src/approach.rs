@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use svm_inpainter::mask::{GripperMask, MaskConfig};
-use svm_inpainter::reproject::{KeptFrame, Reprojector};
+use svm_inpainter::reproject::{FrameView, Reprojector};
 use svm_kinematics::StretchKinematics;
 use svm_sim::{Frame, GripperModel, SceneSpec, TaskFamily, World};
 
@@ -109,11 +109,11 @@ impl Approaches {
                 .filter(|uv| world.intrinsics.contains(*uv));
             // The inpainter sees what the pipeline's would: the reported camera pose.
             let mask = self.masks.for_gripper(reported.gripper);
-            let kept = KeptFrame {
+            let kept = FrameView {
                 sequence: view as u64,
-                rgb: raw.rgb.clone(),
-                depth: raw.depth.clone(),
-                mask: mask.to_vec(),
+                rgb: &raw.rgb,
+                depth: &raw.depth,
+                mask,
                 depth_scale_m: raw.depth_scale_m,
                 camera: world.intrinsics,
                 odom_from_camera: k.odom_from_link(&reported, k.links.camera),

@@ -62,6 +62,10 @@ enum Bench {
         /// Run the Rerun viewer stage too, recording into this .rrd (its cost to the pipeline).
         #[arg(long, value_name = "FILE.rrd")]
         rerun: Option<PathBuf>,
+        /// Run a stage on another backend or settings than the config says (repeatable), as
+        /// `svm run --backend`: e.g. `camera=sim,fps=30,render-threads=1`.
+        #[arg(long = "backend", value_name = "STAGE=BACKEND")]
+        backends: Vec<svm_supervisor::BackendChoice>,
     },
     /// Perception on another host: the same episodes on one host and split over the two
     /// bridge stages (Zenoh on loopback), at each camera rate: capture→command latency and
@@ -189,6 +193,7 @@ fn run(bench: Bench) -> Result<()> {
             config,
             out,
             rerun,
+            backends,
         } => {
             let family: TaskFamily = task.parse()?;
             if !seconds.is_finite() || seconds <= 0.0 {
@@ -201,7 +206,7 @@ fn run(bench: Bench) -> Result<()> {
                     seed,
                     seconds,
                     viewer: rerun.map(svm_eval::viewer::ViewerSink::File),
-                    backends: Vec::new(),
+                    backends,
                 },
                 out.as_deref(),
             )?;

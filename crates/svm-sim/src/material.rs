@@ -39,6 +39,7 @@ impl Material {
     /// Albedo (linear RGB) at `p` in the solid frame, and the specular strength and exponent.
     /// Only wood's large-scale pattern uses interpolated noise; fine grain is one hash per
     /// cell, which keeps shading within the frame budget.
+    #[inline]
     pub fn albedo(&self, p: [f32; 3]) -> ([f32; 3], f32, i32) {
         match self.kind {
             MaterialKind::Wood => {

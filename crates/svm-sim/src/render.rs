@@ -5,7 +5,7 @@
 //! Rasterizing beats ray casting here: a frame has some 20 000 triangles (most of them the
 //! gripper meshes) and 307 200 pixels, and two cores render it in a few milliseconds.
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 
 use svm_camera_model::{Pinhole, PinholeF32};
@@ -147,6 +147,7 @@ struct CamTriangle {
 pub struct Renderer {
     fragments: Vec<Fragment>,
     triangles: Vec<CamTriangle>,
+    surfaces: Vec<Surface>,
 }
 
 const NEAR: f32 = 0.01;
@@ -218,22 +219,71 @@ impl Renderer {
 
         // 3. Shade and apply the sensor model, row by row.
         let light_cam = (camera_from_odom.rotation * req.lighting.direction).cast::<f32>();
-        let intensity = req.lighting.intensity as f32;
-        let ambient = req.lighting.ambient as f32;
+        let shading = Shading {
+            light: light_cam,
+            intensity: req.lighting.intensity as f32,
+            ambient: req.lighting.ambient as f32,
+        };
         let fragments = &self.fragments;
         let cam = req.camera;
         let seed = hash32((req.noise_seed as u32) ^ hash32((req.noise_seed >> 32) as u32));
-        let solid_from_camera: Vec<Isometry3<f32>> = req
-            .solid_from_odom
-            .iter()
-            .map(|s| (s * req.odom_from_camera).cast::<f32>())
-            .collect();
-        let gamma = gamma_table();
-        let normal = normal_table();
+        // What each owner needs per pixel, looked up once per frame rather than per pixel:
+        // its material, where its texture lives, and its dropout.
         let depth_model = req.depth;
         let base_dropout = cam.depth_dropout as f32;
-        let metal_dropout = depth_model.metal_dropout as f32;
+        self.surfaces.clear();
+        let surface = |material: &Material, texture_from_camera: Option<Isometry3<f64>>| {
+            let (rotation, translation) = match texture_from_camera {
+                Some(t) => (
+                    t.rotation.to_rotation_matrix().matrix().cast::<f32>(),
+                    t.translation.vector.cast::<f32>(),
+                ),
+                None => (Matrix3::identity(), Vector3::zeros()),
+            };
+            let dropout = if material.kind == MaterialKind::Metal {
+                base_dropout.max(depth_model.metal_dropout as f32)
+            } else {
+                base_dropout
+            };
+            Surface {
+                material: *material,
+                rotation,
+                translation,
+                dropout,
+            }
+        };
+        for (solid_from_odom, material) in req.solid_from_odom.iter().zip(req.solid_material) {
+            self.surfaces.push(surface(
+                material,
+                Some(solid_from_odom * req.odom_from_camera),
+            ));
+        }
+        let robot_surfaces = self.surfaces.len();
+        for (_, mesh) in req.robot {
+            self.surfaces.push(surface(&mesh.material, None));
+        }
+        let surfaces = &self.surfaces;
+        let surface_of = |owner: u32| -> Option<&Surface> {
+            if owner >= ROBOT_OWNER_BASE {
+                surfaces.get(robot_surfaces + (owner - ROBOT_OWNER_BASE) as usize)
+            } else {
+                surfaces.get(owner as usize)
+            }
+        };
+        let gamma = gamma_table();
+        let normal = normal_table();
         let dark_dropout = depth_model.dark_dropout as f32;
+        let rgb_sigma = cam.rgb_noise as f32;
+        let units_per_m = 1.0 / cam.depth_scale_m;
+        let edge_dropout = cam.edge_dropout as f32;
+        let (depth_min, depth_max) = (cam.depth_min_m as f32, cam.depth_max_m as f32);
+        // Vignetting is separable into a column and a row term.
+        let vignette_x: Vec<f32> = (0..w)
+            .map(|x| {
+                let du = (x as f32 - k32.cx) / k32.cx;
+                1.0 - 0.18 * du * du
+            })
+            .collect();
         out.rgb
             .par_chunks_mut(3 * w)
             .zip(out.depth.par_chunks_mut(w))
@@ -242,73 +292,42 @@ impl Renderer {
             .zip(out.true_depth.par_chunks_mut(w))
             .enumerate()
             .for_each(|(y, ((((rgb, depth), mask), owner), true_depth))| {
-                for x in 0..w {
-                    let frag = fragments[y * w + x];
+                let dv = (y as f32 - k32.cy) / k32.cy;
+                let vignette_y = 0.18 * dv * dv;
+                let row = &fragments[y * w..(y + 1) * w];
+                for (x, frag) in row.iter().enumerate() {
                     let pixel = (y * w + x) as u32;
-                    let (color, z, dropout_p) = if frag.tri == u32::MAX {
-                        owner[x] = NO_OWNER;
-                        ([0.02f32, 0.02, 0.02], 0.0f32, base_dropout)
-                    } else {
-                        let tri = &triangles[frag.tri as usize];
-                        owner[x] = tri.owner;
-                        let b0 = 1.0 - frag.b1 - frag.b2;
-                        let p = tri.p[0] * b0 + tri.p[1] * frag.b1 + tri.p[2] * frag.b2;
-                        let mut n = tri.n[0] * b0 + tri.n[1] * frag.b1 + tri.n[2] * frag.b2;
-                        let len = n.norm();
-                        if len > 1e-12 {
-                            n /= len;
+                    let hit = triangles
+                        .get(frag.tri as usize)
+                        .and_then(|tri| Some((tri, surface_of(tri.owner)?)));
+                    let (color, z, dropout_p) = match hit {
+                        None => {
+                            owner[x] = NO_OWNER;
+                            mask[x] = 0;
+                            ([0.02f32, 0.02, 0.02], 0.0f32, base_dropout)
                         }
-                        let view = -p / p.norm().max(1e-9);
-                        if n.dot(&view) < 0.0 {
-                            n = -n;
+                        Some((tri, surface)) => {
+                            owner[x] = tri.owner;
+                            mask[x] = if tri.owner >= ROBOT_OWNER_BASE {
+                                255
+                            } else {
+                                0
+                            };
+                            let (color, dark) = shading.shade(tri, frag, surface);
+                            // Stereo loses more on metal (specular) and dark (textureless)
+                            // surfaces.
+                            let dropout = if dark {
+                                surface.dropout.max(dark_dropout)
+                            } else {
+                                surface.dropout
+                            };
+                            (color, frag.z, dropout)
                         }
-                        let material = if tri.owner >= ROBOT_OWNER_BASE {
-                            &req.robot[(tri.owner - ROBOT_OWNER_BASE) as usize]
-                                .1
-                                .material
-                        } else {
-                            &req.solid_material[tri.owner as usize]
-                        };
-                        let texture_point = if tri.owner >= ROBOT_OWNER_BASE {
-                            p
-                        } else {
-                            (solid_from_camera[tri.owner as usize] * Point3::from(p)).coords
-                        };
-                        let (albedo, ks, exponent) =
-                            material.albedo([texture_point.x, texture_point.y, texture_point.z]);
-                        let diffuse = n.dot(&light_cam).max(0.0);
-                        let half = (light_cam + view).normalize();
-                        let specular = ks * n.dot(&half).max(0.0).powi(exponent) * intensity;
-                        let shade = ambient + intensity * diffuse;
-                        // Stereo loses more on metal (specular) and dark (textureless) surfaces.
-                        let mut dropout_p = base_dropout;
-                        if material.kind == MaterialKind::Metal {
-                            dropout_p = dropout_p.max(metal_dropout);
-                        }
-                        if (albedo[0] + albedo[1] + albedo[2]) / 3.0 < DARK_ALBEDO {
-                            dropout_p = dropout_p.max(dark_dropout);
-                        }
-                        (
-                            [
-                                albedo[0] * shade + specular,
-                                albedo[1] * shade + specular,
-                                albedo[2] * shade + specular,
-                            ],
-                            frag.z,
-                            dropout_p,
-                        )
-                    };
-                    mask[x] = if owner[x] != NO_OWNER && owner[x] >= ROBOT_OWNER_BASE {
-                        255
-                    } else {
-                        0
                     };
                     true_depth[x] = z;
 
                     // Vignetting, then sRGB encoding, then sensor noise.
-                    let du = (x as f32 - k32.cx) / k32.cx;
-                    let dv = (y as f32 - k32.cy) / k32.cy;
-                    let vignette = 1.0 - 0.18 * (du * du + dv * dv);
+                    let vignette = vignette_x[x] - vignette_y;
                     // Three hashes per pixel feed all sensor noise: 12-bit indices into a
                     // Gaussian table for RGB and depth, 16-bit uniforms for dropout.
                     let ha = hash32(pixel ^ seed);
@@ -319,28 +338,28 @@ impl Renderer {
                         normal[((ha >> 12) & 0xfff) as usize],
                         normal[(hb & 0xfff) as usize],
                     ];
-                    let rgb_sigma = cam.rgb_noise as f32;
+                    let out_rgb = &mut rgb[3 * x..3 * x + 3];
                     for c in 0..3 {
                         let linear = (color[c] * vignette).clamp(0.0, 1.0);
-                        let encoded = gamma[(linear * 4095.0) as usize];
-                        rgb[3 * x + c] =
-                            (encoded + noise[c] * rgb_sigma + 0.5).clamp(0.0, 255.0) as u8;
+                        let encoded = gamma[(linear * 4095.0) as usize & 0xfff];
+                        // `as u8` saturates: no clamp needed.
+                        out_rgb[c] = (encoded + noise[c] * rgb_sigma + 0.5) as u8;
                     }
 
                     // Depth: valid range, noise growing with distance, dropout.
                     depth[x] = 0;
-                    let zf = z as f64;
-                    if zf >= cam.depth_min_m && zf <= cam.depth_max_m {
+                    if z >= depth_min && z <= depth_max {
                         let dropout = (hc & 0xffff) as f32 / 65536.0 < dropout_p;
                         let edge = !dropout
-                            && ((hc >> 16) as f32 / 65536.0) < cam.edge_dropout as f32
+                            && ((hc >> 16) as f32 / 65536.0) < edge_dropout
                             && is_depth_edge(fragments, x, y, w, h, z);
                         if !dropout && !edge {
+                            let zf = z as f64;
                             let sigma =
                                 depth_model.noise_base_m + depth_model.noise_quadratic * zf * zf;
                             let noisy = zf * depth_model.scale
                                 + sigma * normal[((hb >> 12) & 0xfff) as usize] as f64;
-                            let units = (noisy / cam.depth_scale_m + 0.5).floor();
+                            let units = (noisy * units_per_m + 0.5).floor();
                             if units >= 1.0 && units <= u16::MAX as f64 {
                                 depth[x] = units as u16;
                             }
@@ -348,6 +367,86 @@ impl Renderer {
                     }
                 }
             });
+    }
+}
+
+/// An owner's shading inputs, resolved once per frame.
+#[derive(Clone, Copy)]
+struct Surface {
+    material: Material,
+    /// `texture_from_camera`: the solid's frame for solids (the texture moves with the
+    /// object), the optical frame for robot parts.
+    rotation: Matrix3<f32>,
+    translation: Vector3<f32>,
+    /// Depth dropout probability before the dark-surface term.
+    dropout: f32,
+}
+
+/// The light of one frame, in the optical frame.
+struct Shading {
+    light: Vector3<f32>,
+    intensity: f32,
+    ambient: f32,
+}
+
+impl Shading {
+    /// Linear colour of a fragment (Blinn–Phong over the procedural albedo), and whether
+    /// its albedo is dark.
+    #[inline]
+    fn shade(&self, tri: &CamTriangle, frag: &Fragment, surface: &Surface) -> ([f32; 3], bool) {
+        let b0 = 1.0 - frag.b1 - frag.b2;
+        let p = tri.p[0] * b0 + tri.p[1] * frag.b1 + tri.p[2] * frag.b2;
+        let mut n = tri.n[0] * b0 + tri.n[1] * frag.b1 + tri.n[2] * frag.b2;
+        // Reciprocal square roots and products: divisions are the slow part of this loop.
+        let len2 = n.norm_squared();
+        if len2 > 1e-24 {
+            n *= len2.sqrt().recip();
+        }
+        let view = p * -p.norm().max(1e-9).recip();
+        if n.dot(&view) < 0.0 {
+            n = -n;
+        }
+        let texture_point = surface.rotation * p + surface.translation;
+        let (albedo, ks, exponent) =
+            surface
+                .material
+                .albedo([texture_point.x, texture_point.y, texture_point.z]);
+        let diffuse = n.dot(&self.light).max(0.0);
+        let half = self.light + view;
+        let half = half * half.norm().recip();
+        let specular = ks * specular_power(n.dot(&half).max(0.0), exponent) * self.intensity;
+        let shade = self.ambient + self.intensity * diffuse;
+        (
+            [
+                albedo[0] * shade + specular,
+                albedo[1] * shade + specular,
+                albedo[2] * shade + specular,
+            ],
+            (albedo[0] + albedo[1] + albedo[2]) / 3.0 < DARK_ALBEDO,
+        )
+    }
+}
+
+/// `x^exponent` with the exponents materials use unrolled into products (a variable `powi`
+/// is a call and a loop per pixel).
+#[inline]
+fn specular_power(x: f32, exponent: i32) -> f32 {
+    let x2 = x * x;
+    let x4 = x2 * x2;
+    let x8 = x4 * x4;
+    match exponent {
+        12 => x8 * x4,
+        16 => x8 * x8,
+        20 => x8 * x8 * x4,
+        30 => {
+            let x16 = x8 * x8;
+            x16 * x8 * x4 * x2
+        }
+        40 => {
+            let x32 = x8 * x8 * x8 * x8;
+            x32 * x8
+        }
+        e => x.powi(e),
     }
 }
 

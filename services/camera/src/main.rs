@@ -31,6 +31,10 @@ struct Args {
     /// Scene-distribution spec (TOML); default: the shipped one.
     #[arg(long)]
     scenes: Option<PathBuf>,
+    /// `sim`: threads that render a frame (0: one per core). On a machine the stages share,
+    /// one thread leaves the other cores to the pipeline; more render a frame sooner.
+    #[arg(long, default_value_t = 0)]
+    render_threads: usize,
 }
 
 fn main() {
@@ -46,6 +50,10 @@ fn run(args: Args) -> Result<()> {
             if !(fps > 0.0 && fps <= 60.0) {
                 bail!("--fps {fps} must lie in (0, 60]");
             }
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(args.render_threads)
+                .build_global()
+                .context("--render-threads: the render thread pool")?;
             let (kinematics, gripper) = svm_sim::shipped_robot()?;
             let camera = SimCamera::new(spec, kinematics, gripper);
             let mut stage = Stage::start(config).context("camera stage")?;

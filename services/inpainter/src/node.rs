@@ -14,7 +14,7 @@ use svm_state::StateHistory;
 use crate::fingers::FingerObserver;
 use crate::learned::OnnxInpainter;
 use crate::mask::{GripperMask, MaskConfig};
-use crate::reproject::{fill_holes, KeptFrame, Reprojector};
+use crate::reproject::{fill_holes, FrameView, Reprojector};
 use crate::GoalWatch;
 
 /// How the masked pixels are filled (the stage's `--backend`).
@@ -187,11 +187,11 @@ impl InpainterNode {
                 .history
                 .odom_from_camera_at(&self.kinematics, h.capture_ns)
             {
-                Some(odom_from_camera) => Some(KeptFrame {
+                Some(odom_from_camera) => Some(FrameView {
                     sequence: h.sequence,
-                    rgb: frame.rgb[..3 * n].to_vec(),
-                    depth: frame.depth[..n].to_vec(),
-                    mask: mask[..n].to_vec(),
+                    rgb: &frame.rgb[..3 * n],
+                    depth: &frame.depth[..n],
+                    mask: &mask[..n],
                     depth_scale_m: h.depth_scale_m,
                     camera: Pinhole::from_header(&h),
                     odom_from_camera,

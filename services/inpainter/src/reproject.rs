@@ -9,10 +9,41 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 use svm_camera_model::Pinhole;
 
-/// A kept frame.
+/// A frame to paint: borrowed from the received sample, copied only when it is kept.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameView<'a> {
+    /// The camera's frame number.
+    pub sequence: u64,
+    /// RGB8, `camera.width` per row.
+    pub rgb: &'a [u8],
+    /// Depth in units of `depth_scale_m` (0 = none).
+    pub depth: &'a [u16],
+    /// The gripper mask used for it (non-zero = masked).
+    pub mask: &'a [u8],
+    /// Metres per depth unit.
+    pub depth_scale_m: f64,
+    /// The frame's camera.
+    pub camera: Pinhole,
+    /// The camera pose at capture.
+    pub odom_from_camera: Isometry3<f64>,
+}
+
+impl FrameView<'_> {
+    /// Pixels per row.
+    pub fn width(&self) -> usize {
+        self.camera.width as usize
+    }
+
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.camera.height as usize
+    }
+}
+
+/// A kept frame: a [`FrameView`]'s pixels, owned.
 #[derive(Clone, Debug)]
 pub struct KeptFrame {
     /// The camera's frame number.
@@ -41,6 +72,34 @@ impl KeptFrame {
     pub fn height(&self) -> usize {
         self.camera.height as usize
     }
+
+    /// Borrows the frame.
+    pub fn view(&self) -> FrameView<'_> {
+        FrameView {
+            sequence: self.sequence,
+            rgb: &self.rgb,
+            depth: &self.depth,
+            mask: &self.mask,
+            depth_scale_m: self.depth_scale_m,
+            camera: self.camera,
+            odom_from_camera: self.odom_from_camera,
+        }
+    }
+
+    /// Becomes a copy of `frame`, reusing this frame's buffers.
+    fn copy_from(&mut self, frame: &FrameView<'_>) {
+        let n = frame.width() * frame.height();
+        self.sequence = frame.sequence;
+        self.rgb.clear();
+        self.rgb.extend_from_slice(&frame.rgb[..3 * n]);
+        self.depth.clear();
+        self.depth.extend_from_slice(&frame.depth[..n]);
+        self.mask.clear();
+        self.mask.extend_from_slice(&frame.mask[..n]);
+        self.depth_scale_m = frame.depth_scale_m;
+        self.camera = frame.camera;
+        self.odom_from_camera = frame.odom_from_camera;
+    }
 }
 
 /// What an inpainting did.
@@ -56,12 +115,94 @@ pub struct InpaintReport {
     pub sources_used: u32,
 }
 
-/// The frame history and the warping.
+/// A pixel rectangle, `x0..x1` × `y0..y1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelBox {
+    /// First column.
+    pub x0: usize,
+    /// First row.
+    pub y0: usize,
+    /// One past the last column.
+    pub x1: usize,
+    /// One past the last row.
+    pub y1: usize,
+}
+
+impl PixelBox {
+    /// The bounding box of the non-zero pixels of a `w`-wide mask; `None` if there are none.
+    pub fn of_mask(mask: &[u8], w: usize) -> Option<Self> {
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for (y, row) in mask.chunks_exact(w.max(1)).enumerate() {
+            let Some(first) = row.iter().position(|&m| m > 0) else {
+                continue;
+            };
+            let last = row.iter().rposition(|&m| m > 0).unwrap_or(first);
+            x0 = x0.min(first);
+            x1 = x1.max(last + 1);
+            y0 = y0.min(y);
+            y1 = y + 1;
+        }
+        (x1 > x0 && y1 > y0).then_some(Self { x0, y0, x1, y1 })
+    }
+
+    /// The boxes of the groups of masked columns of a `w`-wide `mask` inside `self` (its
+    /// box), split where at least `gap` columns in a row hold no masked pixel: the open
+    /// gripper's two fingers are two boxes, not one spanning the unmasked middle.
+    fn split_at_column_gaps(self, mask: &[u8], w: usize, gap: usize) -> Vec<Self> {
+        self.parts(w, gap, |i| mask[i] > 0)
+    }
+
+    /// [`PixelBox::split_at_column_gaps`] for the pixels of `self` where `set` holds.
+    fn parts(self, w: usize, gap: usize, set: impl Fn(usize) -> bool) -> Vec<Self> {
+        let mut occupied = vec![false; self.x1 - self.x0];
+        for r in self.rows(w) {
+            for (o, i) in occupied.iter_mut().zip(r) {
+                *o = *o || set(i);
+            }
+        }
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for (i, &o) in occupied.iter().enumerate() {
+            if !o {
+                continue;
+            }
+            let x = self.x0 + i;
+            match runs.last_mut() {
+                Some((_, end)) if x < *end + gap => *end = x + 1,
+                _ => runs.push((x, x + 1)),
+            }
+        }
+        runs.into_iter()
+            .filter_map(|(x0, x1)| {
+                let (mut y0, mut y1) = (usize::MAX, 0);
+                for y in self.y0..self.y1 {
+                    if (y * w + x0..y * w + x1).any(&set) {
+                        y0 = y0.min(y);
+                        y1 = y + 1;
+                    }
+                }
+                (y1 > y0).then_some(Self { x0, y0, x1, y1 })
+            })
+            .collect()
+    }
+
+    /// The pixel indices of each row in a `w`-wide image.
+    fn rows(self, w: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+        (self.y0..self.y1).map(move |y| y * w + self.x0..y * w + self.x1)
+    }
+}
+
+/// The frame history and the warping, with buffers reused from frame to frame.
 pub struct Reprojector {
     history: VecDeque<KeptFrame>,
     capacity: usize,
     zbuffer: Vec<f32>,
+    filled: Vec<bool>,
     unseen: Vec<u8>,
+    fill: HoleFill,
+    /// Normalized image coordinates of each column and row of the current camera.
+    columns: Vec<f32>,
+    rows: Vec<f32>,
+    rays_of: Option<Pinhole>,
 }
 
 impl Reprojector {
@@ -71,7 +212,12 @@ impl Reprojector {
             history: VecDeque::with_capacity(capacity),
             capacity: capacity.max(1),
             zbuffer: Vec::new(),
+            filled: Vec::new(),
             unseen: Vec::new(),
+            fill: HoleFill::default(),
+            columns: Vec::new(),
+            rows: Vec::new(),
+            rays_of: None,
         }
     }
 
@@ -92,27 +238,102 @@ impl Reprojector {
     }
 
     /// Paints the masked pixels of `current` (rgb and depth, in place) from the kept frames,
-    /// then keeps `current` (as received, before painting) for the frames after it.
+    /// then keeps a copy of `current` (as received, before painting) for the frames after it.
+    ///
+    /// The work is bounded by the mask: only the source pixels that can land in the mask's
+    /// box are warped, and only the box is frozen, scanned and filled.
     pub fn inpaint(
         &mut self,
-        current: &KeptFrame,
+        current: &FrameView<'_>,
         rgb: &mut [u8],
         depth: &mut [u16],
     ) -> InpaintReport {
         let (w, h) = (current.width(), current.height());
         let n = w * h;
+        let mask = &current.mask[..n];
+        let mask_box = PixelBox::of_mask(mask, w);
         let mut report = InpaintReport {
-            masked: current.mask[..n].iter().filter(|&&m| m > 0).count() as u32,
+            masked: mask_box.map_or(0, |b| {
+                b.rows(w)
+                    .map(|r| mask[r].iter().filter(|&&m| m > 0).count() as u32)
+                    .sum()
+            }),
             ..InpaintReport::default()
         };
+        // Only the mask's box is ever written; the rest stays at its reset value.
         self.zbuffer.clear();
         self.zbuffer.resize(n, f32::INFINITY);
-        let mut filled = vec![false; n];
+        self.filled.clear();
+        self.filled.resize(n, false);
+        if self.rays_of != Some(current.camera) {
+            let k = current.camera;
+            self.columns = (0..w).map(|x| ((x as f64 - k.cx) / k.fx) as f32).collect();
+            self.rows = (0..h).map(|y| ((y as f64 - k.cy) / k.fy) as f32).collect();
+            self.rays_of = Some(k);
+        }
         let mut filled_count = 0u32;
+        if let Some(mask_box) = mask_box {
+            filled_count = self.warp_sources(current, mask_box, rgb, depth, &mut report);
+        }
+        report.from_sources = filled_count;
+        // What no kept frame saw: the edge-inwards fill paints it, and it is kept as
+        // `unseen` for a model to paint over (`reproject+onnx`).
+        self.unseen.clear();
+        self.unseen.resize(n, 0);
+        if let Some(b) = mask_box {
+            for r in b.rows(w) {
+                for ((u, &m), &f) in self.unseen[r.clone()]
+                    .iter_mut()
+                    .zip(&mask[r.clone()])
+                    .zip(&self.filled[r])
+                {
+                    *u = if m > 0 && !f { 255 } else { 0 };
+                }
+            }
+        }
+        report.by_fallback = self
+            .fill
+            .fill(mask, w, mask_box, &mut self.filled, rgb, depth);
+
+        // The oldest frame's buffers become the newest's: no allocation once the history
+        // is full.
+        let recycled = if self.history.len() >= self.capacity {
+            self.history.pop_front()
+        } else {
+            None
+        };
+        let mut kept = recycled.unwrap_or_else(|| KeptFrame {
+            sequence: 0,
+            rgb: Vec::new(),
+            depth: Vec::new(),
+            mask: Vec::new(),
+            depth_scale_m: current.depth_scale_m,
+            camera: current.camera,
+            odom_from_camera: current.odom_from_camera,
+        });
+        kept.copy_from(current);
+        self.history.push_back(kept);
+        report
+    }
+
+    /// Warps the kept frames into the mask of `current`, newest first; returns how many masked
+    /// pixels they filled.
+    fn warp_sources(
+        &mut self,
+        current: &FrameView<'_>,
+        mask_box: PixelBox,
+        rgb: &mut [u8],
+        depth: &mut [u16],
+        report: &mut InpaintReport,
+    ) -> u32 {
+        let (w, h) = (current.width(), current.height());
+        let mask = current.mask;
         let camera_from_odom = current.odom_from_camera.inverse();
         let k = current.camera.to_f32();
-        let mask_box = mask_bounds(current);
         let depth_range = depth_range(current);
+        let units_per_m = 1.0 / current.depth_scale_m as f32;
+        let mut parts = mask_box.split_at_column_gaps(mask, w, 16);
+        let mut filled_count = 0u32;
         for source in self.history.iter().rev() {
             if source.width() != w || source.height() != h {
                 continue;
@@ -120,53 +341,90 @@ impl Reprojector {
             if filled_count >= report.masked {
                 break;
             }
-            let current_from_source = (camera_from_odom * source.odom_from_camera).cast::<f32>();
-            let ks = source.camera;
-            let mut used = false;
-            // Only the source pixels that can land in the mask: the mask's bounding box seen
+            let source = source.view();
+            // Only the source pixels that can land in the mask: each part's bounding box seen
             // from the source at the nearest and farthest depth of the scene, plus a margin.
-            let Some((x0, y0, x1, y1)) = mask_box
-                .and_then(|b| source_window(b, depth_range, current, source, &camera_from_odom))
-            else {
+            // Windows that overlap warp the overlap twice; the second splat of a pixel never
+            // passes the z-test, so that costs time only.
+            let windows: Vec<PixelBox> = parts
+                .iter()
+                .filter_map(|&part| {
+                    source_window(part, depth_range, current, &source, &camera_from_odom)
+                })
+                .collect();
+            if windows.is_empty() {
                 continue;
+            }
+            let current_from_source = (camera_from_odom * source.odom_from_camera).cast::<f32>();
+            let rotation = current_from_source.rotation.to_rotation_matrix();
+            let r = rotation.matrix();
+            let t = current_from_source.translation.vector;
+            // A source pixel's point is z · (x_n, y_n, 1): its image is z · ray + t with
+            // ray = R (x_n, y_n, 1), a row term plus a column term.
+            let (r0, r1, r2) = (r.column(0), r.column(1), r.column(2));
+            let scale = source.depth_scale_m as f32;
+            // The columns/rows tables are the current camera's; a source with other
+            // intrinsics gets its own.
+            let own_rays;
+            let (columns, rows): (&[f32], &[f32]) = if source.camera == current.camera {
+                (&self.columns, &self.rows)
+            } else {
+                let ks = source.camera;
+                own_rays = (
+                    (0..w)
+                        .map(|x| ((x as f64 - ks.cx) / ks.fx) as f32)
+                        .collect::<Vec<_>>(),
+                    (0..h)
+                        .map(|y| ((y as f64 - ks.cy) / ks.fy) as f32)
+                        .collect::<Vec<_>>(),
+                );
+                (&own_rays.0, &own_rays.1)
             };
+            let mut used = false;
             // Pixels of this frame that land in the mask are z-buffered among themselves;
             // pixels already filled by a newer frame (z frozen at -inf) are kept.
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    let i = y * w + x;
-                    if source.mask[i] > 0 || source.depth[i] == 0 {
-                        continue;
-                    }
-                    let z = (source.depth[i] as f64 * source.depth_scale_m) as f32;
-                    let [nx, ny] = ks.normalized([x as f64, y as f64]);
-                    let p = Point3::new(nx as f32 * z, ny as f32 * z, z);
-                    let q = current_from_source * p;
-                    if q.z <= 0.01 {
-                        continue;
-                    }
-                    // A 2×2 splat: the view moves closer during an approach, and single-pixel
-                    // splats would leave cracks when the surface is magnified.
-                    let [u, v] = k.project(&q.coords);
-                    let (u0, v0) = (u.floor(), v.floor());
-                    for (du, dv) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
-                        let (uu, vv) = (u0 + du, v0 + dv);
-                        if uu < 0.0 || vv < 0.0 || uu >= w as f32 || vv >= h as f32 {
+            for window in windows {
+                let window_rows = (window.y0..window.y1).zip(&rows[window.y0..window.y1]);
+                for (y, &row_n) in window_rows {
+                    let row_ray = r1 * row_n + r2;
+                    let base = y * w;
+                    let window_columns = (window.x0..window.x1).zip(&columns[window.x0..window.x1]);
+                    for (x, &column_n) in window_columns {
+                        let i = base + x;
+                        let d = source.depth[i];
+                        if d == 0 || source.mask[i] > 0 {
                             continue;
                         }
-                        let j = vv as usize * w + uu as usize;
-                        if current.mask[j] == 0 || self.zbuffer[j] == f32::NEG_INFINITY {
+                        let z = d as f32 * scale;
+                        let ray = r0 * column_n + row_ray;
+                        let q = ray * z + t;
+                        if q.z <= 0.01 {
                             continue;
                         }
-                        if q.z < self.zbuffer[j] {
+                        // A 2×2 splat: the view moves closer during an approach, and single-pixel
+                        // splats would leave cracks when the surface is magnified.
+                        let inv_z = 1.0 / q.z;
+                        let u = (k.fx * q.x * inv_z + k.cx).floor();
+                        let v = (k.fy * q.y * inv_z + k.cy).floor();
+                        if u < -1.0 || v < -1.0 || u >= w as f32 || v >= h as f32 {
+                            continue;
+                        }
+                        let (u0, v0) = (u as isize, v as isize);
+                        for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                            let (uu, vv) = (u0 + du, v0 + dv);
+                            if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
+                                continue;
+                            }
+                            let j = vv as usize * w + uu as usize;
+                            if mask[j] == 0 || q.z >= self.zbuffer[j] {
+                                continue;
+                            }
                             self.zbuffer[j] = q.z;
                             rgb[3 * j..3 * j + 3].copy_from_slice(&source.rgb[3 * i..3 * i + 3]);
-                            depth[j] = (q.z as f64 / current.depth_scale_m)
-                                .round()
-                                .clamp(1.0, u16::MAX as f64)
-                                as u16;
-                            if !filled[j] {
-                                filled[j] = true;
+                            depth[j] =
+                                (q.z * units_per_m).round().clamp(1.0, u16::MAX as f32) as u16;
+                            if !self.filled[j] {
+                                self.filled[j] = true;
                                 filled_count += 1;
                             }
                             used = true;
@@ -175,82 +433,63 @@ impl Reprojector {
                 }
             }
             // Freeze what this frame filled: older frames only fill what is still empty.
-            for (z, &f) in self.zbuffer.iter_mut().zip(&filled) {
-                if f {
-                    *z = f32::NEG_INFINITY;
+            // Frozen pixels are -inf, so no depth is ever nearer.
+            for r in mask_box.rows(w) {
+                for (z, &f) in self.zbuffer[r.clone()].iter_mut().zip(&self.filled[r]) {
+                    if f {
+                        *z = f32::NEG_INFINITY;
+                    }
                 }
             }
             if used {
                 report.sources_used += 1;
+                // The older frames only need to reach what is still empty: their windows
+                // shrink with it.
+                let filled = &self.filled;
+                parts = mask_box.parts(w, 16, |i| mask[i] > 0 && !filled[i]);
             }
         }
-        report.from_sources = filled_count;
-        // What no kept frame saw: the edge-inwards fill paints it, and it is kept as
-        // `unseen` for a model to paint over (`reproject+onnx`).
-        self.unseen.clear();
-        self.unseen
-            .extend(
-                current.mask[..n]
-                    .iter()
-                    .zip(&filled)
-                    .map(|(&m, &f)| if m > 0 && !f { 255u8 } else { 0 }),
-            );
-        report.by_fallback = fill_holes(&current.mask[..n], w, &mut filled, rgb, depth);
-
-        if self.history.len() == self.capacity {
-            self.history.pop_front();
-        }
-        self.history.push_back(current.clone());
-        report
+        filled_count
     }
-}
-
-/// The bounding box (x0, y0, x1, y1, exclusive) of the masked pixels.
-fn mask_bounds(frame: &KeptFrame) -> Option<(usize, usize, usize, usize)> {
-    let (w, h) = (frame.width(), frame.height());
-    let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
-    for y in 0..h {
-        for x in 0..w {
-            if frame.mask[y * w + x] > 0 {
-                x0 = x0.min(x);
-                y0 = y0.min(y);
-                x1 = x1.max(x + 1);
-                y1 = y1.max(y + 1);
-            }
-        }
-    }
-    (x1 > x0 && y1 > y0).then_some((x0, y0, x1, y1))
 }
 
 /// The nearest and farthest valid depth (m) of a frame's unmasked pixels.
-fn depth_range(frame: &KeptFrame) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-    for (d, m) in frame.depth.iter().zip(&frame.mask) {
-        if *d > 0 && *m == 0 {
-            let z = *d as f64 * frame.depth_scale_m;
-            lo = lo.min(z);
-            hi = hi.max(z);
+fn depth_range(frame: &FrameView<'_>) -> (f64, f64) {
+    // In depth units: integer min/max over the frame, one conversion at the end.
+    let (mut lo, mut hi) = (u16::MAX, 0u16);
+    for (&d, &m) in frame.depth.iter().zip(frame.mask) {
+        if d > 0 && m == 0 {
+            lo = lo.min(d);
+            hi = hi.max(d);
         }
     }
-    if hi <= 0.0 {
+    if hi == 0 {
         (0.07, 1.0)
     } else {
-        (lo, hi)
+        (
+            lo as f64 * frame.depth_scale_m,
+            hi as f64 * frame.depth_scale_m,
+        )
     }
 }
 
 /// The window of `source` whose pixels can warp into the `mask_box` of `current`: the box's
 /// corners back-projected at both ends of the depth range, seen from the source, plus 8 px.
 fn source_window(
-    mask_box: (usize, usize, usize, usize),
+    mask_box: PixelBox,
     (near, far): (f64, f64),
-    current: &KeptFrame,
-    source: &KeptFrame,
+    current: &FrameView<'_>,
+    source: &FrameView<'_>,
     camera_from_odom: &Isometry3<f64>,
-) -> Option<(usize, usize, usize, usize)> {
+) -> Option<PixelBox> {
     let source_from_current = source.odom_from_camera.inverse() * camera_from_odom.inverse();
     let (k, ks) = (current.camera, source.camera);
-    let (bx0, by0, bx1, by1) = mask_box;
+    let PixelBox {
+        x0: bx0,
+        y0: by0,
+        x1: bx1,
+        y1: by1,
+    } = mask_box;
     let (mut u0, mut v0, mut u1, mut v1) = (
         f64::INFINITY,
         f64::INFINITY,
@@ -263,7 +502,12 @@ fn source_window(
             let projected = ks.project(&q).filter(|_| q.z > 0.01);
             let Some([u, v]) = projected else {
                 // Behind the source camera: no bound from this corner, use the whole frame.
-                return Some((0, 0, source.width(), source.height()));
+                return Some(PixelBox {
+                    x0: 0,
+                    y0: 0,
+                    x1: source.width(),
+                    y1: source.height(),
+                });
             };
             u0 = u0.min(u);
             v0 = v0.min(v);
@@ -280,7 +524,7 @@ fn source_window(
         clamp(u1 + 9.0, source.width()),
         clamp(v1 + 9.0, source.height()),
     );
-    (x1 > x0 && y1 > y0).then_some((x0, y0, x1, y1))
+    (x1 > x0 && y1 > y0).then_some(PixelBox { x0, y0, x1, y1 })
 }
 
 /// Fills the pixels of `mask` (non-zero) not yet `filled` in a `w`-wide image, rgb and
@@ -292,105 +536,157 @@ pub fn fill_holes(
     rgb: &mut [u8],
     depth: &mut [u16],
 ) -> u32 {
-    let h = filled.len() / w.max(1);
-    let known = |i: usize, filled: &[bool]| mask[i] == 0 || filled[i];
-    let mut frontier: Vec<usize> = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            if known(i, filled) {
-                continue;
+    let mask_box = PixelBox::of_mask(mask, w);
+    HoleFill::default().fill(mask, w, mask_box, filled, rgb, depth)
+}
+
+/// The 5×5 neighbourhood of the edge-inwards fill, row by row, with inverse squared
+/// distance weights.
+const FILL_TAPS: [(isize, isize, f32); 24] = {
+    let mut taps = [(0isize, 0isize, 0.0f32); 24];
+    let mut k = 0;
+    let mut dy = -2isize;
+    while dy <= 2 {
+        let mut dx = -2isize;
+        while dx <= 2 {
+            if dx != 0 || dy != 0 {
+                taps[k] = (dx, dy, 1.0 / (dx * dx + dy * dy) as f32);
+                k += 1;
             }
-            let touches = [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)]
-                .iter()
-                .any(|(dx, dy)| {
-                    let (nx, ny) = (x as isize + dx, y as isize + dy);
-                    nx >= 0
-                        && ny >= 0
-                        && nx < w as isize
-                        && ny < h as isize
-                        && known(ny as usize * w + nx as usize, filled)
-                });
-            if touches {
-                frontier.push(i);
+            dx += 1;
+        }
+        dy += 1;
+    }
+    taps
+};
+
+/// The edge-inwards fill with its buffers, kept across frames.
+#[derive(Default)]
+struct HoleFill {
+    known: Vec<bool>,
+    frontier: Vec<usize>,
+    next: Vec<usize>,
+    queued: Vec<bool>,
+    updates: Vec<(usize, [u8; 3], u16)>,
+}
+
+impl HoleFill {
+    /// [`fill_holes`] over the pixels of `mask_box` (every masked pixel lies in it).
+    fn fill(
+        &mut self,
+        mask: &[u8],
+        w: usize,
+        mask_box: Option<PixelBox>,
+        filled: &mut [bool],
+        rgb: &mut [u8],
+        depth: &mut [u16],
+    ) -> u32 {
+        let Some(mask_box) = mask_box else {
+            return 0;
+        };
+        let h = filled.len() / w.max(1);
+        // One flag per pixel, kept up to date as pixels fill: a single load per tap.
+        let mut known = std::mem::take(&mut self.known);
+        known.clear();
+        known.resize(w * h, true);
+        for r in mask_box.rows(w) {
+            for i in r {
+                known[i] = mask[i] == 0 || filled[i];
             }
         }
-    }
-    let mut count = 0;
-    let mut queued = vec![false; w * h];
-    for &i in &frontier {
-        queued[i] = true;
-    }
-    while !frontier.is_empty() {
-        let mut next = Vec::new();
-        let mut updates: Vec<(usize, [u8; 3], u16)> = Vec::with_capacity(frontier.len());
-        for &i in &frontier {
+        let neighbours = |i: usize| {
             let (x, y) = ((i % w) as isize, (i / w) as isize);
-            let (mut sum, mut wsum) = ([0.0f32; 3], 0.0f32);
-            let (mut dsum, mut dw) = (0.0f32, 0.0f32);
-            for dy in -2isize..=2 {
-                for dx in -2isize..=2 {
+            [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)]
+                .into_iter()
+                .filter_map(move |(dx, dy)| {
                     let (nx, ny) = (x + dx, y + dy);
-                    if (dx == 0 && dy == 0)
-                        || nx < 0
-                        || ny < 0
-                        || nx >= w as isize
-                        || ny >= h as isize
-                    {
-                        continue;
+                    (nx >= 0 && ny >= 0 && nx < w as isize && ny < h as isize)
+                        .then(|| ny as usize * w + nx as usize)
+                })
+        };
+        self.frontier.clear();
+        self.queued.clear();
+        self.queued.resize(w * h, false);
+        for r in mask_box.rows(w) {
+            for i in r {
+                if !known[i] && neighbours(i).any(|j| known[j]) {
+                    self.frontier.push(i);
+                    self.queued[i] = true;
+                }
+            }
+        }
+        let mut count = 0;
+        while !self.frontier.is_empty() {
+            self.next.clear();
+            self.updates.clear();
+            for &i in &self.frontier {
+                let (x, y) = (i % w, i / w);
+                let interior = x >= 2 && y >= 2 && x + 2 < w && y + 2 < h;
+                let (mut sum, mut wsum) = ([0.0f32; 3], 0.0f32);
+                let (mut dsum, mut dw) = (0.0f32, 0.0f32);
+                let mut add = |j: usize, weight: f32| {
+                    if !known[j] {
+                        return;
                     }
-                    let j = ny as usize * w + nx as usize;
-                    if !known(j, filled) {
-                        continue;
-                    }
-                    let weight = 1.0 / ((dx * dx + dy * dy) as f32);
-                    for c in 0..3 {
-                        sum[c] += weight * rgb[3 * j + c] as f32;
-                    }
+                    let c = &rgb[3 * j..3 * j + 3];
+                    sum[0] += weight * c[0] as f32;
+                    sum[1] += weight * c[1] as f32;
+                    sum[2] += weight * c[2] as f32;
                     wsum += weight;
                     if depth[j] > 0 {
                         dsum += weight * depth[j] as f32;
                         dw += weight;
                     }
+                };
+                if interior {
+                    // Away from the border every neighbour exists: precomputed offsets.
+                    for &(dx, dy, weight) in &FILL_TAPS {
+                        add((i as isize + dy * w as isize + dx) as usize, weight);
+                    }
+                } else {
+                    for &(dx, dy, weight) in &FILL_TAPS {
+                        let (nx, ny) = (x as isize + dx, y as isize + dy);
+                        if nx >= 0 && ny >= 0 && nx < w as isize && ny < h as isize {
+                            add(ny as usize * w + nx as usize, weight);
+                        }
+                    }
+                }
+                if wsum > 0.0 {
+                    let color = [
+                        (sum[0] / wsum) as u8,
+                        (sum[1] / wsum) as u8,
+                        (sum[2] / wsum) as u8,
+                    ];
+                    let d = if dw > 0.0 { (dsum / dw) as u16 } else { 0 };
+                    self.updates.push((i, color, d));
                 }
             }
-            if wsum > 0.0 {
-                let color = [
-                    (sum[0] / wsum) as u8,
-                    (sum[1] / wsum) as u8,
-                    (sum[2] / wsum) as u8,
-                ];
-                let d = if dw > 0.0 { (dsum / dw) as u16 } else { 0 };
-                updates.push((i, color, d));
+            for &(i, color, d) in &self.updates {
+                rgb[3 * i..3 * i + 3].copy_from_slice(&color);
+                depth[i] = d;
+                filled[i] = true;
+                known[i] = true;
+                count += 1;
             }
+            for &(i, _, _) in &self.updates {
+                for j in neighbours(i) {
+                    if !known[j] && !self.queued[j] {
+                        self.queued[j] = true;
+                        self.next.push(j);
+                    }
+                }
+            }
+            std::mem::swap(&mut self.frontier, &mut self.next);
         }
-        for (i, color, d) in updates {
-            rgb[3 * i..3 * i + 3].copy_from_slice(&color);
-            depth[i] = d;
-            filled[i] = true;
-            count += 1;
-            let (x, y) = ((i % w) as isize, (i / w) as isize);
-            for (dx, dy) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= w as isize || ny >= h as isize {
-                    continue;
-                }
-                let j = ny as usize * w + nx as usize;
-                if !known(j, filled) && !queued[j] {
-                    queued[j] = true;
-                    next.push(j);
-                }
-            }
-        }
-        frontier = next;
+        self.known = known;
+        count
     }
-    count
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 
     const W: usize = 160;
     const H: usize = 120;
@@ -451,7 +747,7 @@ mod tests {
             UnitQuaternion::from_euler_angles(0.02, -0.03, 0.01),
         );
         r.inpaint(
-            &frame(1, a, no_mask.clone()),
+            &frame(1, a, no_mask.clone()).view(),
             &mut vec![0; 3 * W * H],
             &mut vec![0; W * H],
         );
@@ -472,7 +768,7 @@ mod tests {
                 depth[i] = 0;
             }
         }
-        let report = r.inpaint(&current, &mut rgb, &mut depth);
+        let report = r.inpaint(&current.view(), &mut rgb, &mut depth);
         assert_eq!(report.masked, 60 * 50);
         assert!(
             report.from_sources as f64 > 0.9 * report.masked as f64,
@@ -509,11 +805,30 @@ mod tests {
         let current = frame(1, Isometry3::identity(), mask.clone());
         let mut rgb = current.rgb.clone();
         let mut depth = current.depth.clone();
-        let report = r.inpaint(&current, &mut rgb, &mut depth);
+        let report = r.inpaint(&current.view(), &mut rgb, &mut depth);
         assert_eq!(report.from_sources, 0);
         assert_eq!(report.by_fallback, report.masked);
         // Depth of a flat wall is filled close to the truth.
         let i = 60 * W + 80;
         assert!((depth[i] as f64 * 1e-4 - 0.5).abs() < 0.01, "{}", depth[i]);
+    }
+
+    #[test]
+    fn the_open_grippers_fingers_are_two_boxes_and_the_closed_one_is_one() {
+        let masks = crate::mask::GripperMask::new(&crate::mask::MaskConfig::default(), 640, 480);
+        for (gripper, parts) in [(0.5, 2), (0.0, 1)] {
+            let mask = masks.for_gripper(gripper);
+            let whole = PixelBox::of_mask(mask, 640).expect("a mask");
+            let boxes = whole.split_at_column_gaps(mask, 640, 16);
+            assert_eq!(boxes.len(), parts, "gripper {gripper}: {boxes:?}");
+            // Every masked pixel lies in one of the boxes.
+            for (i, &m) in mask.iter().enumerate() {
+                let (x, y) = (i % 640, i / 640);
+                let inside = boxes
+                    .iter()
+                    .any(|b| (b.x0..b.x1).contains(&x) && (b.y0..b.y1).contains(&y));
+                assert!(m == 0 || inside, "({x}, {y}) outside every box");
+            }
+        }
     }
 }

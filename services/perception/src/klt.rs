@@ -47,22 +47,26 @@ impl Gray {
     /// Half-resolution image after a [1 2 1]/4 blur in each direction.
     pub fn downsample(&self) -> Self {
         let (w, h) = ((self.width / 2).max(1), (self.height / 2).max(1));
+        let (sw, sh) = (self.width, self.height);
+        // Separable: each output row blurs three source rows vertically, then horizontally
+        // at the even columns; the borders clamp, as a sample outside the image would.
+        let mut column = vec![0.0f32; sw];
         let mut data = Vec::with_capacity(w * h);
-        let px = |x: isize, y: isize| {
-            let x = x.clamp(0, self.width as isize - 1) as usize;
-            let y = y.clamp(0, self.height as isize - 1) as usize;
-            self.at(x, y)
-        };
-        for y in 0..h as isize {
-            for x in 0..w as isize {
-                let (cx, cy) = (2 * x, 2 * y);
-                let mut acc = 0.0;
-                for (dy, wy) in [(-1, 1.0), (0, 2.0), (1, 1.0)] {
-                    for (dx, wx) in [(-1, 1.0), (0, 2.0), (1, 1.0)] {
-                        acc += wx * wy * px(cx + dx, cy + dy);
-                    }
-                }
-                data.push(acc / 16.0);
+        for y in 0..h {
+            let cy = 2 * y;
+            let (up, down) = (cy.saturating_sub(1), (cy + 1).min(sh - 1));
+            let (r0, r1, r2) = (
+                &self.data[up * sw..(up + 1) * sw],
+                &self.data[cy * sw..(cy + 1) * sw],
+                &self.data[down * sw..(down + 1) * sw],
+            );
+            for (((c, &a), &b), &d) in column.iter_mut().zip(r0).zip(r1).zip(r2) {
+                *c = a + 2.0 * b + d;
+            }
+            for x in 0..w {
+                let cx = 2 * x;
+                let (left, right) = (cx.saturating_sub(1), (cx + 1).min(sw - 1));
+                data.push((column[left] + 2.0 * column[cx] + column[right]) / 16.0);
             }
         }
         Self {
@@ -81,6 +85,9 @@ pub struct Pyramid {
     pub levels: Vec<Gray>,
     /// Per level, `true` where the pixel is masked; empty when no mask was given.
     masks: Vec<Vec<bool>>,
+    /// Per level, the summed-area table of its mask ((width + 1) × (height + 1)): whether a
+    /// window holds any masked pixel in four lookups.
+    mask_sums: Vec<Vec<u32>>,
 }
 
 impl Pyramid {
@@ -105,22 +112,59 @@ impl Pyramid {
             };
             if let Some(fine) = masks.last() {
                 let (fw, fh) = (out[out.len() - 1].width, out[out.len() - 1].height);
+                // Any masked pixel in the 3×3 under the kernel: a horizontal then a vertical OR.
+                let mut rows = vec![false; next.width * fh];
+                for y in 0..fh {
+                    let fine_row = &fine[y * fw..(y + 1) * fw];
+                    for x in 0..next.width {
+                        let cx = 2 * x;
+                        rows[y * next.width + x] = fine_row[cx.saturating_sub(1)]
+                            || fine_row[cx]
+                            || fine_row[(cx + 1).min(fw - 1)];
+                    }
+                }
                 let mut coarse = vec![false; next.width * next.height];
                 for y in 0..next.height {
+                    let cy = 2 * y;
+                    let (up, down) = (cy.saturating_sub(1), (cy + 1).min(fh - 1));
                     for x in 0..next.width {
-                        let (cx, cy) = (2 * x, 2 * y);
-                        coarse[y * next.width + x] = (cy.saturating_sub(1)..=(cy + 1).min(fh - 1))
-                            .any(|yy| {
-                                (cx.saturating_sub(1)..=(cx + 1).min(fw - 1))
-                                    .any(|xx| fine[yy * fw + xx])
-                            });
+                        coarse[y * next.width + x] = rows[up * next.width + x]
+                            || rows[cy * next.width + x]
+                            || rows[down * next.width + x];
                     }
                 }
                 masks.push(coarse);
             }
             out.push(next);
         }
-        Self { levels: out, masks }
+        let mask_sums = masks
+            .iter()
+            .zip(&out)
+            .map(|(m, img)| summed_area(m, img.width, img.height))
+            .collect();
+        Self {
+            levels: out,
+            masks,
+            mask_sums,
+        }
+    }
+
+    /// Whether any pixel of `level` in columns `x0..=x1` and rows `y0..=y1` (clamped to the
+    /// image) is masked.
+    fn any_masked(&self, level: usize, (x0, y0): (isize, isize), (x1, y1): (isize, isize)) -> bool {
+        let Some(sums) = self.mask_sums.get(level) else {
+            return false;
+        };
+        let img = &self.levels[level];
+        let (w, h) = (img.width as isize, img.height as isize);
+        let (x0, y0) = (x0.clamp(0, w - 1) as usize, y0.clamp(0, h - 1) as usize);
+        let (x1, y1) = (
+            x1.clamp(0, w - 1) as usize + 1,
+            y1.clamp(0, h - 1) as usize + 1,
+        );
+        let stride = img.width + 1;
+        let at = |x: usize, y: usize| sums[y * stride + x] as i64;
+        at(x1, y1) - at(x0, y1) - at(x1, y0) + at(x0, y0) > 0
     }
 
     /// Whether the pixel nearest (x, y) of `level` is masked.
@@ -133,6 +177,20 @@ impl Pyramid {
         let yi = (y.round().max(0.0) as usize).min(img.height - 1);
         m[yi * img.width + xi]
     }
+}
+
+/// The summed-area table of a `w × h` mask, with a zero first row and column.
+fn summed_area(mask: &[bool], w: usize, h: usize) -> Vec<u32> {
+    let stride = w + 1;
+    let mut sums = vec![0u32; stride * (h + 1)];
+    for y in 0..h {
+        let mut row = 0u32;
+        for x in 0..w {
+            row += mask[y * w + x] as u32;
+            sums[(y + 1) * stride + x + 1] = sums[y * stride + x + 1] + row;
+        }
+    }
+    sums
 }
 
 /// Tracking parameters.
@@ -170,6 +228,64 @@ impl Default for LkParams {
     }
 }
 
+/// A window's pixels at one sub-pixel offset: every pixel of a (2·half + 1)² window around
+/// (x, y) shares the bilinear weights of (x, y), so sampling the window is a weighted sum of
+/// four integer-indexed rows, with no per-pixel clamping or rounding.
+#[derive(Clone, Copy)]
+struct GridSample {
+    /// The integer pixel at the window's top-left tap.
+    x0: usize,
+    y0: usize,
+    /// The shared fractional offset.
+    fx: f32,
+    fy: f32,
+}
+
+impl GridSample {
+    /// The grid whose tap (0, 0) is at (x, y), when taps up to `span` pixels right and down
+    /// (and their right/lower neighbours) lie inside `img`; `None` near the border.
+    fn new(img: &Gray, x: f32, y: f32, span: usize) -> Option<Self> {
+        if !(x >= 0.0 && y >= 0.0) {
+            return None;
+        }
+        let (xf, yf) = (x.floor(), y.floor());
+        let (x0, y0) = (xf as usize, yf as usize);
+        if x0 + span + 1 >= img.width || y0 + span + 1 >= img.height {
+            return None;
+        }
+        Some(Self {
+            x0,
+            y0,
+            fx: x - xf,
+            fy: y - yf,
+        })
+    }
+
+    /// The sample at tap (i, j), computed as [`Gray::sample`] does.
+    #[inline]
+    fn at(&self, img: &Gray, i: usize, j: usize) -> f32 {
+        let k = (self.y0 + j) * img.width + self.x0 + i;
+        let (a, b) = (img.data[k], img.data[k + 1]);
+        let (c, d) = (img.data[k + img.width], img.data[k + img.width + 1]);
+        let top = a * (1.0 - self.fx) + b * self.fx;
+        let bottom = c * (1.0 - self.fx) + d * self.fx;
+        top * (1.0 - self.fy) + bottom * self.fy
+    }
+}
+
+/// A window template at one level: per unmasked pixel its offset, intensity and gradient.
+#[derive(Default)]
+struct Template {
+    taps: Vec<(f32, f32, f32, f32, f32)>,
+    /// The same taps' offsets as integers (for the grid path).
+    offsets: Vec<(usize, usize)>,
+    patch: Vec<f32>,
+}
+
+thread_local! {
+    static TEMPLATE: std::cell::RefCell<Template> = std::cell::RefCell::new(Template::default());
+}
+
 /// Tracks `p` (full-resolution pixels) from `from` to `to`; `None` if it fails.
 pub fn track_point(
     from: &Pyramid,
@@ -177,10 +293,24 @@ pub fn track_point(
     p: [f32; 2],
     params: &LkParams,
 ) -> Option<[f32; 2]> {
+    TEMPLATE.with(|t| match t.try_borrow_mut() {
+        Ok(mut template) => track_point_with(from, to, p, params, &mut template),
+        Err(_) => track_point_with(from, to, p, params, &mut Template::default()),
+    })
+}
+
+fn track_point_with(
+    from: &Pyramid,
+    to: &Pyramid,
+    p: [f32; 2],
+    params: &LkParams,
+    scratch: &mut Template,
+) -> Option<[f32; 2]> {
     let levels = from.levels.len().min(to.levels.len());
     let mut guess = [0.0f32; 2];
     let hw = params.half_window as isize;
-    let n = ((2 * hw + 1) * (2 * hw + 1)) as f32;
+    let side = 2 * params.half_window + 1;
+    let n = (side * side) as f32;
     for level in (0..levels).rev() {
         let scale = (1 << level) as f32;
         let i0 = &from.levels[level];
@@ -195,21 +325,55 @@ pub fn track_point(
         let mut gxx = 0.0;
         let mut gxy = 0.0;
         let mut gyy = 0.0;
-        let mut template = Vec::with_capacity(n as usize);
+        scratch.taps.clear();
+        scratch.offsets.clear();
+        // The window and a one-pixel border (for the central differences), interpolated once.
+        let corner = (px - hw as f32 - 1.0, py - hw as f32 - 1.0);
+        let patch = GridSample::new(i0, corner.0, corner.1, side + 1);
+        if let Some(g) = patch {
+            let pw = side + 2;
+            scratch.patch.clear();
+            for j in 0..pw {
+                for i in 0..pw {
+                    scratch.patch.push(g.at(i0, i, j));
+                }
+            }
+        }
+        let (cx, cy) = (px.round() as isize, py.round() as isize);
+        let window_masked = from.any_masked(level, (cx - hw, cy - hw), (cx + hw, cy + hw));
         for dy in -hw..=hw {
             for dx in -hw..=hw {
                 let (x, y) = (px + dx as f32, py + dy as f32);
-                if from.masked(level, x, y) {
+                if window_masked && from.masked(level, x, y) {
                     continue;
                 }
-                let ix = 0.5 * (i0.sample(x + 1.0, y) - i0.sample(x - 1.0, y));
-                let iy = 0.5 * (i0.sample(x, y + 1.0) - i0.sample(x, y - 1.0));
+                let (t, ix, iy) = match patch {
+                    Some(_) => {
+                        let pw = side + 2;
+                        let (i, j) = ((dx + hw + 1) as usize, (dy + hw + 1) as usize);
+                        let at = |i: usize, j: usize| scratch.patch[j * pw + i];
+                        (
+                            at(i, j),
+                            0.5 * (at(i + 1, j) - at(i - 1, j)),
+                            0.5 * (at(i, j + 1) - at(i, j - 1)),
+                        )
+                    }
+                    None => (
+                        i0.sample(x, y),
+                        0.5 * (i0.sample(x + 1.0, y) - i0.sample(x - 1.0, y)),
+                        0.5 * (i0.sample(x, y + 1.0) - i0.sample(x, y - 1.0)),
+                    ),
+                };
                 gxx += ix * ix;
                 gxy += ix * iy;
                 gyy += iy * iy;
-                template.push((dx as f32, dy as f32, i0.sample(x, y), ix, iy));
+                scratch.taps.push((dx as f32, dy as f32, t, ix, iy));
+                scratch
+                    .offsets
+                    .push(((dx + hw) as usize, (dy + hw) as usize));
             }
         }
+        let template = &scratch.taps;
         // At least half the window must be unmasked.
         if (template.len() as f32) < 0.5 * n {
             return None;
@@ -229,15 +393,79 @@ pub fn track_point(
         for _ in 0..params.iterations {
             let mut bx = 0.0;
             let mut by = 0.0;
-            for &(dx, dy, t, ix, iy) in &template {
-                let x = px + dx + guess[0] + v[0];
-                let y = py + dy + guess[1] + v[1];
-                if to.masked(level, x, y) {
-                    continue;
+            let (sx, sy) = (px + guess[0] + v[0], py + guess[1] + v[1]);
+            let grid = GridSample::new(i1, sx - hw as f32, sy - hw as f32, side - 1);
+            match grid {
+                // Inside the image: shared weights, and the mask looked up at the rounded
+                // window origin plus the tap's offset.
+                Some(g) => {
+                    let (rx, ry) = ((sx.round() as isize) - hw, (sy.round() as isize) - hw);
+                    let last = side as isize - 1;
+                    let masks = to
+                        .masks
+                        .get(level)
+                        .filter(|_| to.any_masked(level, (rx, ry), (rx + last, ry + last)));
+                    match masks {
+                        // No masked pixel under the window (the common case): two
+                        // independent sums, so consecutive taps overlap.
+                        None => {
+                            let (mut bx1, mut by1) = (0.0f32, 0.0f32);
+                            let mut pairs = template
+                                .chunks_exact(2)
+                                .zip(scratch.offsets.chunks_exact(2));
+                            for (taps, offsets) in &mut pairs {
+                                let (a, b) = (taps[0], taps[1]);
+                                let da = a.2 - g.at(i1, offsets[0].0, offsets[0].1);
+                                let db = b.2 - g.at(i1, offsets[1].0, offsets[1].1);
+                                bx += da * a.3;
+                                by += da * a.4;
+                                bx1 += db * b.3;
+                                by1 += db * b.4;
+                            }
+                            if let (Some(t), Some(&(i, j))) = (
+                                template.chunks_exact(2).remainder().first(),
+                                scratch.offsets.chunks_exact(2).remainder().first(),
+                            ) {
+                                let d = t.2 - g.at(i1, i, j);
+                                bx += d * t.3;
+                                by += d * t.4;
+                            }
+                            bx += bx1;
+                            by += by1;
+                        }
+                        // Shared weights, and the mask looked up at the rounded window
+                        // origin plus the tap's offset.
+                        Some(m) => {
+                            for (&(_, _, t, ix, iy), &(i, j)) in
+                                template.iter().zip(&scratch.offsets)
+                            {
+                                let (mx, my) = (rx + i as isize, ry + j as isize);
+                                let (mx, my) = (
+                                    mx.clamp(0, i1.width as isize - 1) as usize,
+                                    my.clamp(0, i1.height as isize - 1) as usize,
+                                );
+                                if m[my * i1.width + mx] {
+                                    continue;
+                                }
+                                let diff = t - g.at(i1, i, j);
+                                bx += diff * ix;
+                                by += diff * iy;
+                            }
+                        }
+                    }
                 }
-                let diff = t - i1.sample(x, y);
-                bx += diff * ix;
-                by += diff * iy;
+                None => {
+                    for &(dx, dy, t, ix, iy) in template {
+                        let x = px + dx + guess[0] + v[0];
+                        let y = py + dy + guess[1] + v[1];
+                        if to.masked(level, x, y) {
+                            continue;
+                        }
+                        let diff = t - i1.sample(x, y);
+                        bx += diff * ix;
+                        by += diff * iy;
+                    }
+                }
             }
             let ux = (gyy * bx - gxy * by) / det;
             let uy = (gxx * by - gxy * bx) / det;
@@ -282,17 +510,168 @@ pub fn track_point_checked(
 /// per window pixel. Points with more texture track better.
 pub fn corner_score(img: &Gray, p: [f32; 2], half_window: usize) -> f32 {
     let hw = half_window as isize;
+    let side = 2 * half_window + 1;
     let (mut gxx, mut gxy, mut gyy) = (0.0f32, 0.0f32, 0.0f32);
-    for dy in -hw..=hw {
-        for dx in -hw..=hw {
-            let (x, y) = (p[0] + dx as f32, p[1] + dy as f32);
-            let ix = 0.5 * (img.sample(x + 1.0, y) - img.sample(x - 1.0, y));
-            let iy = 0.5 * (img.sample(x, y + 1.0) - img.sample(x, y - 1.0));
-            gxx += ix * ix;
-            gxy += ix * iy;
-            gyy += iy * iy;
+    let mut add = |ix: f32, iy: f32| {
+        gxx += ix * ix;
+        gxy += ix * iy;
+        gyy += iy * iy;
+    };
+    let corner = (p[0] - hw as f32 - 1.0, p[1] - hw as f32 - 1.0);
+    match GridSample::new(img, corner.0, corner.1, side + 1) {
+        // Inside the image: the window and its border interpolated once, shared weights.
+        Some(g) => {
+            let pw = side + 2;
+            let patch: Vec<f32> = (0..pw * pw).map(|k| g.at(img, k % pw, k / pw)).collect();
+            for j in 1..=side {
+                for i in 1..=side {
+                    let at = |i: usize, j: usize| patch[j * pw + i];
+                    add(
+                        0.5 * (at(i + 1, j) - at(i - 1, j)),
+                        0.5 * (at(i, j + 1) - at(i, j - 1)),
+                    );
+                }
+            }
+        }
+        None => {
+            for dy in -hw..=hw {
+                for dx in -hw..=hw {
+                    let (x, y) = (p[0] + dx as f32, p[1] + dy as f32);
+                    add(
+                        0.5 * (img.sample(x + 1.0, y) - img.sample(x - 1.0, y)),
+                        0.5 * (img.sample(x, y + 1.0) - img.sample(x, y - 1.0)),
+                    );
+                }
+            }
         }
     }
     let n = ((2 * hw + 1) * (2 * hw + 1)) as f32;
     0.5 * (gxx + gyy - ((gxx - gyy).powi(2) + 4.0 * gxy * gxy).sqrt()) / n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn texture(w: usize, h: usize) -> Gray {
+        let data = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                128.0 + 60.0 * (0.31 * x).sin() * (0.17 * y + 0.4 * (0.05 * x).cos()).cos()
+            })
+            .collect();
+        Gray {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+
+    #[test]
+    fn the_shared_weight_grid_samples_what_bilinear_sampling_does() {
+        let img = texture(64, 48);
+        for (x, y) in [(3.25f32, 4.5f32), (10.0, 10.0), (20.9, 30.01), (40.5, 2.75)] {
+            let g = GridSample::new(&img, x, y, 15).expect("inside the image");
+            for j in 0..15 {
+                for i in 0..15 {
+                    let (a, b) = (g.at(&img, i, j), img.sample(x + i as f32, y + j as f32));
+                    assert!((a - b).abs() < 1e-3, "({x}, {y}) + ({i}, {j}): {a} vs {b}");
+                }
+            }
+        }
+        assert!(
+            GridSample::new(&img, 50.0, 10.0, 15).is_none(),
+            "runs off the right edge"
+        );
+        assert!(
+            GridSample::new(&img, -0.5, 10.0, 15).is_none(),
+            "starts left of the image"
+        );
+    }
+
+    #[test]
+    fn the_corner_score_is_the_same_inside_and_at_the_border() {
+        // The grid path (inside) and the clamped path (at the border) agree where both apply.
+        let img = texture(64, 48);
+        let hw = 7;
+        for p in [[20.3f32, 20.7f32], [30.0, 25.5]] {
+            let fast = corner_score(&img, p, hw);
+            let (mut gxx, mut gxy, mut gyy) = (0.0f32, 0.0f32, 0.0f32);
+            for dy in -7..=7 {
+                for dx in -7..=7 {
+                    let (x, y) = (p[0] + dx as f32, p[1] + dy as f32);
+                    let ix = 0.5 * (img.sample(x + 1.0, y) - img.sample(x - 1.0, y));
+                    let iy = 0.5 * (img.sample(x, y + 1.0) - img.sample(x, y - 1.0));
+                    gxx += ix * ix;
+                    gxy += ix * iy;
+                    gyy += iy * iy;
+                }
+            }
+            let slow = 0.5 * (gxx + gyy - ((gxx - gyy).powi(2) + 4.0 * gxy * gxy).sqrt()) / 225.0;
+            assert!(
+                (fast - slow).abs() <= 1e-3 * slow.abs().max(1.0),
+                "{fast} vs {slow}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_separable_downsample_is_the_3x3_binomial_blur() {
+        let img = texture(40, 30);
+        let half = img.downsample();
+        assert_eq!((half.width, half.height), (20, 15));
+        for (x, y) in [(0usize, 0usize), (5, 7), (19, 14), (10, 0)] {
+            let mut acc = 0.0;
+            for (dy, wy) in [(-1isize, 1.0f32), (0, 2.0), (1, 1.0)] {
+                for (dx, wx) in [(-1isize, 1.0f32), (0, 2.0), (1, 1.0)] {
+                    let xx = (2 * x as isize + dx).clamp(0, 39) as usize;
+                    let yy = (2 * y as isize + dy).clamp(0, 29) as usize;
+                    acc += wx * wy * img.at(xx, yy);
+                }
+            }
+            let expected = acc / 16.0;
+            assert!((half.at(x, y) - expected).abs() < 1e-3, "({x}, {y})");
+        }
+    }
+
+    #[test]
+    fn the_summed_area_table_finds_exactly_the_windows_with_a_masked_pixel() {
+        let (w, h) = (64usize, 48usize);
+        let mask: Vec<u8> = (0..w * h)
+            .map(|i| {
+                if (i * 2_654_435_761usize).is_multiple_of(97) {
+                    255
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let pyramid = Pyramid::with_mask(texture(w, h), Some(&mask), 3);
+        for level in 0..pyramid.levels.len() {
+            let img = &pyramid.levels[level];
+            let m = &pyramid.masks[level];
+            for (x0, y0, x1, y1) in [
+                (-3isize, -2isize, 4isize, 5isize),
+                (10, 10, 24, 24),
+                (20, 5, 20, 5),
+                (30, 20, 80, 60),
+            ] {
+                // Taps outside the image count as the border pixel they clamp to, as
+                // `Pyramid::masked` reads them.
+                let mut brute = false;
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        let xx = x.clamp(0, img.width as isize - 1) as usize;
+                        let yy = y.clamp(0, img.height as isize - 1) as usize;
+                        brute |= m[yy * img.width + xx];
+                    }
+                }
+                assert_eq!(
+                    pyramid.any_masked(level, (x0, y0), (x1, y1)),
+                    brute,
+                    "level {level} ({x0}, {y0})–({x1}, {y1})"
+                );
+            }
+        }
+    }
 }

@@ -317,7 +317,7 @@ pub fn track_dataset(opts: &TrackDatasetOptions<'_>, out: &Path) -> Result<()> {
     use std::io::Write;
 
     use rand::{Rng, SeedableRng};
-    use svm_inpainter::reproject::{KeptFrame, Reprojector};
+    use svm_inpainter::reproject::{FrameView, Reprojector};
     use svm_sim::dataset::{lerp_joints, pregrasp, sample_view};
 
     let parsed: Vec<usize> = opts
@@ -402,11 +402,11 @@ pub fn track_dataset(opts: &TrackDatasetOptions<'_>, out: &Path) -> Result<()> {
             world.render(&mut raw);
             world.render_without_robot(&mut clean);
             let mask = masks.for_gripper(reported.gripper);
-            let kept = KeptFrame {
+            let kept = FrameView {
                 sequence: view as u64,
-                rgb: raw.rgb.clone(),
-                depth: raw.depth.clone(),
-                mask: mask.to_vec(),
+                rgb: &raw.rgb,
+                depth: &raw.depth,
+                mask,
                 depth_scale_m: raw.depth_scale_m,
                 camera: world.intrinsics,
                 odom_from_camera: kinematics.odom_from_link(&reported, kinematics.links.camera),
