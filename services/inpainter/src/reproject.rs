@@ -199,10 +199,31 @@ pub struct Reprojector {
     filled: Vec<bool>,
     unseen: Vec<u8>,
     fill: HoleFill,
-    /// Normalized image coordinates of each column and row of the current camera.
+    /// The current camera's rays, rebuilt when its intrinsics change.
+    rays: Option<RayTables>,
+}
+
+/// Normalized image coordinates of each column and row of a camera: a pixel's ray is
+/// (columns[x], rows[y], 1).
+struct RayTables {
+    camera: Pinhole,
     columns: Vec<f32>,
     rows: Vec<f32>,
-    rays_of: Option<Pinhole>,
+}
+
+impl RayTables {
+    fn of(camera: Pinhole) -> Self {
+        let normalized = |x: usize, y: usize| camera.normalized([x as f64, y as f64]);
+        Self {
+            camera,
+            columns: (0..camera.width as usize)
+                .map(|x| normalized(x, 0)[0] as f32)
+                .collect(),
+            rows: (0..camera.height as usize)
+                .map(|y| normalized(0, y)[1] as f32)
+                .collect(),
+        }
+    }
 }
 
 impl Reprojector {
@@ -215,9 +236,7 @@ impl Reprojector {
             filled: Vec::new(),
             unseen: Vec::new(),
             fill: HoleFill::default(),
-            columns: Vec::new(),
-            rows: Vec::new(),
-            rays_of: None,
+            rays: None,
         }
     }
 
@@ -265,11 +284,12 @@ impl Reprojector {
         self.zbuffer.resize(n, f32::INFINITY);
         self.filled.clear();
         self.filled.resize(n, false);
-        if self.rays_of != Some(current.camera) {
-            let k = current.camera;
-            self.columns = (0..w).map(|x| ((x as f64 - k.cx) / k.fx) as f32).collect();
-            self.rows = (0..h).map(|y| ((y as f64 - k.cy) / k.fy) as f32).collect();
-            self.rays_of = Some(k);
+        if self
+            .rays
+            .as_ref()
+            .is_none_or(|r| r.camera != current.camera)
+        {
+            self.rays = Some(RayTables::of(current.camera));
         }
         let mut filled_count = 0u32;
         if let Some(mask_box) = mask_box {
@@ -363,23 +383,16 @@ impl Reprojector {
             // ray = R (x_n, y_n, 1), a row term plus a column term.
             let (r0, r1, r2) = (r.column(0), r.column(1), r.column(2));
             let scale = source.depth_scale_m as f32;
-            // The columns/rows tables are the current camera's; a source with other
-            // intrinsics gets its own.
+            // The tables are the current camera's; a source with other intrinsics gets its own.
             let own_rays;
-            let (columns, rows): (&[f32], &[f32]) = if source.camera == current.camera {
-                (&self.columns, &self.rows)
-            } else {
-                let ks = source.camera;
-                own_rays = (
-                    (0..w)
-                        .map(|x| ((x as f64 - ks.cx) / ks.fx) as f32)
-                        .collect::<Vec<_>>(),
-                    (0..h)
-                        .map(|y| ((y as f64 - ks.cy) / ks.fy) as f32)
-                        .collect::<Vec<_>>(),
-                );
-                (&own_rays.0, &own_rays.1)
+            let rays = match self.rays.as_ref().filter(|r| r.camera == source.camera) {
+                Some(rays) => rays,
+                None => {
+                    own_rays = RayTables::of(source.camera);
+                    &own_rays
+                }
             };
+            let (columns, rows) = (&rays.columns, &rays.rows);
             let mut used = false;
             // Pixels of this frame that land in the mask are z-buffered among themselves;
             // pixels already filled by a newer frame (z frozen at -inf) are kept.
