@@ -148,6 +148,10 @@ enum Bench {
         /// Views per approach for the trackers (0: no tracker table).
         #[arg(long, default_value_t = 60)]
         track_views: usize,
+        /// KLT tracks at most this many frames from one keyframe (1: frame to frame), as the
+        /// perception stage's `--keyframe-frames`.
+        #[arg(long, default_value_t = svm_perception::tracker::KeyframeParams::default().frames)]
+        keyframe_frames: usize,
     },
     /// What a hot swap and a restart cost the running pipeline: per event (none, inpainter
     /// and perception swaps, inpainter and perception restarts), the longest gap in
@@ -267,7 +271,11 @@ fn run(bench: Bench) -> Result<()> {
             out,
             tracker,
             track_views,
+            keyframe_frames,
         } => {
+            if keyframe_frames == 0 {
+                bail!("--keyframe-frames must be at least 1");
+            }
             let inpainter =
                 inpainter.unwrap_or_else(|| svm_paths::shipped("config/inpainters/sim.toml"));
             let detector_file =
@@ -282,6 +290,7 @@ fn run(bench: Bench) -> Result<()> {
                 pictures: out.as_deref(),
                 tracker: tracker.as_deref(),
                 track_views,
+                keyframe_frames,
             })?;
             print!("{}", models::markdown(&result));
             write_result(out.as_deref(), "models.json", &result)

@@ -50,6 +50,8 @@ pub struct ModelsBenchOptions<'a> {
     /// Views per approach for the trackers (0: no tracker table). Trackers need the small
     /// frame-to-frame motion of a servo's frames, so more views than the inpainters.
     pub track_views: usize,
+    /// KLT's most frames from one keyframe (1: frame to frame).
+    pub keyframe_frames: usize,
 }
 
 /// The backends, in table order.
@@ -263,6 +265,7 @@ pub fn run(opts: &ModelsBenchOptions<'_>) -> Result<ModelsBench> {
             &opts.tasks,
             opts.seeds.clone(),
             opts.track_views,
+            opts.keyframe_frames,
         )?
     } else {
         Vec::new()

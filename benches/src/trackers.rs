@@ -72,8 +72,10 @@ pub(crate) fn run(
     tasks: &[TaskFamily],
     seeds: std::ops::Range<u64>,
     views: usize,
+    keyframe_frames: usize,
 ) -> Result<Vec<TrackerRow>> {
-    let params = TrackerParams::default();
+    let mut params = TrackerParams::default();
+    params.keyframe.frames = keyframe_frames;
     let mut learned = tracker_file
         .map(|p| OnnxPointTracker::load(p, params))
         .transpose()?;

@@ -286,16 +286,18 @@ thread_local! {
     static TEMPLATE: std::cell::RefCell<Template> = std::cell::RefCell::new(Template::default());
 }
 
-/// Tracks `p` (full-resolution pixels) from `from` to `to`; `None` if it fails.
+/// Tracks `p` (full-resolution pixels) from `from` to `to`, starting the search at `guess`
+/// (where `p` is expected in `to`; `p` itself without a prior); `None` if it fails.
 pub fn track_point(
     from: &Pyramid,
     to: &Pyramid,
     p: [f32; 2],
+    guess: [f32; 2],
     params: &LkParams,
 ) -> Option<[f32; 2]> {
     TEMPLATE.with(|t| match t.try_borrow_mut() {
-        Ok(mut template) => track_point_with(from, to, p, params, &mut template),
-        Err(_) => track_point_with(from, to, p, params, &mut Template::default()),
+        Ok(mut template) => track_point_with(from, to, p, guess, params, &mut template),
+        Err(_) => track_point_with(from, to, p, guess, params, &mut Template::default()),
     })
 }
 
@@ -303,11 +305,14 @@ fn track_point_with(
     from: &Pyramid,
     to: &Pyramid,
     p: [f32; 2],
+    initial: [f32; 2],
     params: &LkParams,
     scratch: &mut Template,
 ) -> Option<[f32; 2]> {
     let levels = from.levels.len().min(to.levels.len());
-    let mut guess = [0.0f32; 2];
+    // The displacement so far, in the current level's pixels.
+    let top = (1usize << levels.saturating_sub(1)) as f32;
+    let mut guess = [(initial[0] - p[0]) / top, (initial[1] - p[1]) / top];
     let hw = params.half_window as isize;
     let side = 2 * params.half_window + 1;
     let n = (side * side) as f32;
@@ -493,15 +498,17 @@ fn track_point_with(
     Some(q)
 }
 
-/// Tracks forward and back again; keeps the point if it returns within `max_fb_error`.
+/// Tracks forward from `guess` and back again; keeps the point if it returns within
+/// `max_fb_error`.
 pub fn track_point_checked(
     from: &Pyramid,
     to: &Pyramid,
     p: [f32; 2],
+    guess: [f32; 2],
     params: &LkParams,
 ) -> Option<[f32; 2]> {
-    let q = track_point(from, to, p, params)?;
-    let back = track_point(to, from, q, params)?;
+    let q = track_point(from, to, p, guess, params)?;
+    let back = track_point(to, from, q, p, params)?;
     let err = ((back[0] - p[0]).powi(2) + (back[1] - p[1]).powi(2)).sqrt();
     (err <= params.max_fb_error).then_some(q)
 }

@@ -12,7 +12,7 @@ use svm_kinematics::StretchKinematics;
 use svm_perception::detector::Detector;
 use svm_perception::node::{PerceptionNode, PerceptionStage};
 use svm_perception::onnx_tracker::OnnxPointTracker;
-use svm_perception::tracker::TrackerParams;
+use svm_perception::tracker::{KeyframeParams, TrackerParams};
 use svm_stage::{Stage, StageArgs};
 
 #[derive(Parser)]
@@ -42,6 +42,16 @@ struct Args {
     /// around it fail (0: the points around the click only, as in the paper).
     #[arg(long, default_value_t = 60)]
     scene_points: usize,
+    /// KLT tracks from a keyframe, replaced once the target has moved this far from it
+    /// (pixels)…
+    #[arg(long, default_value_t = KeyframeParams::default().moved_px)]
+    keyframe_moved_px: f32,
+    /// …or the view has scaled by this fraction…
+    #[arg(long, default_value_t = KeyframeParams::default().scaled)]
+    keyframe_scaled: f32,
+    /// …or after this many frames (1: every frame is the next one's keyframe, frame to frame).
+    #[arg(long, default_value_t = KeyframeParams::default().frames)]
+    keyframe_frames: usize,
 }
 
 fn main() {
@@ -61,10 +71,19 @@ fn run(args: Args) -> Result<()> {
     if args.points == 0 || args.radius_px <= 0.0 {
         bail!("--points and --radius-px must be positive");
     }
+    if args.keyframe_frames == 0 || !(args.keyframe_moved_px >= 0.0 && args.keyframe_scaled >= 0.0)
+    {
+        bail!("--keyframe-frames must be positive, --keyframe-moved-px and --keyframe-scaled at least 0");
+    }
     let params = TrackerParams {
         points: args.points,
         radius_px: args.radius_px,
         scene_points: args.scene_points,
+        keyframe: KeyframeParams {
+            moved_px: args.keyframe_moved_px,
+            scaled: args.keyframe_scaled,
+            frames: args.keyframe_frames,
+        },
         ..TrackerParams::default()
     };
     let detector = match (detect, &args.detector) {

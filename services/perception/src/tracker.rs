@@ -79,10 +79,35 @@ pub struct TrackerParams {
     /// The points around the target are trusted over the scene motion when they agree with
     /// it within this (pixels).
     pub agree_px: f32,
+    /// When the frame tracked into becomes the keyframe.
+    pub keyframe: KeyframeParams,
     /// Lucas–Kanade parameters.
     pub lk: LkParams,
     /// Camera-motion fit parameters.
     pub ego: EgoParams,
+}
+
+/// When a tracked frame replaces the keyframe: the points are tracked from the keyframe
+/// until the view has moved or scaled this much, or this many frames have passed (the
+/// lighting and the gripper change the keyframe's look too).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeyframeParams {
+    /// The target moved this far from its keyframe pixel (pixels).
+    pub moved_px: f32,
+    /// The view scaled by this fraction about the target.
+    pub scaled: f32,
+    /// Frames tracked from one keyframe at most.
+    pub frames: usize,
+}
+
+impl Default for KeyframeParams {
+    fn default() -> Self {
+        Self {
+            moved_px: 8.0,
+            scaled: 0.05,
+            frames: 4,
+        }
+    }
 }
 
 impl TrackerParams {
@@ -102,6 +127,7 @@ impl Default for TrackerParams {
             outlier_px: 2.0,
             scene_points: 60,
             agree_px: 3.0,
+            keyframe: KeyframeParams::default(),
             lk: LkParams::default(),
             ego: EgoParams::default(),
         }
@@ -140,11 +166,13 @@ pub fn near_mask(mask: &[u8], width: usize, height: usize, p: [f32; 2]) -> bool 
 pub struct MedianFlow {
     /// The target's new pixel (the old one when no point was tracked).
     pub target: [f32; 2],
-    /// Where the points that agree with it went.
-    pub inliers: Vec<[f32; 2]>,
+    /// The view's scale change about the target (1: none).
+    pub scale: f32,
+    /// The indices of the tracked points that agree with it.
+    pub inliers: Vec<usize>,
 }
 
-/// Median Flow over points tracked from one frame to the next, `(before, after)` each: the
+/// Median Flow over points tracked from one frame to another, `(before, after)` each: the
 /// points move with the target under a translation and a scale change, so each point votes
 /// for where the target went and the median vote wins. During an approach the view expands,
 /// and when the gripper hides one side of the target the points all sit on the other, where
@@ -158,6 +186,7 @@ pub fn median_flow(
     if tracked.is_empty() {
         return MedianFlow {
             target,
+            scale: 1.0,
             inliers: Vec::new(),
         };
     }
@@ -194,11 +223,13 @@ pub fn median_flow(
         .max(0.1 * (scale - 1.0).abs() * params.radius_px);
     let inliers = tracked
         .iter()
-        .filter(|(p, q)| distance(vote(p, q), moved) <= tolerance)
-        .map(|(_, q)| *q)
+        .enumerate()
+        .filter(|(_, (p, q))| distance(vote(p, q), moved) <= tolerance)
+        .map(|(i, _)| i)
         .collect();
     MedianFlow {
         target: moved,
+        scale,
         inliers,
     }
 }
@@ -220,19 +251,49 @@ pub struct TrackUpdate {
     pub from_scene_motion: bool,
 }
 
+/// A point tracked from the keyframe: its pixel there and its latest pixel (the next
+/// search's starting guess).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Track {
+    key: [f32; 2],
+    now: [f32; 2],
+}
+
+impl Track {
+    /// A point found in the keyframe itself.
+    fn at(p: [f32; 2]) -> Self {
+        Self { key: p, now: p }
+    }
+}
+
+/// The frame the points are tracked from, with the target's pixel and depth in it.
+///
+/// Tracking each frame from the one before adds every step's sub-pixel error to the last, so
+/// the target drifts by more the more frames a second brings; tracked from a keyframe, the
+/// error stays that of one step until the keyframe is replaced.
+struct Keyframe {
+    pyramid: Pyramid,
+    depth: Option<(Vec<u16>, f64)>,
+    target: [f32; 2],
+    target_z: Option<f64>,
+    /// Frames tracked from it so far.
+    age: usize,
+}
+
 /// Tracks one clicked target across frames.
 pub struct PointTracker {
     params: TrackerParams,
-    previous: Pyramid,
+    key: Keyframe,
+    /// The latest frame when it is not the keyframe: a refined click makes it the keyframe.
+    latest: Option<Pyramid>,
     target: [f32; 2],
-    points: Vec<[f32; 2]>,
+    /// The target's depth in the latest frame (m).
+    target_z: Option<f64>,
+    points: Vec<Track>,
+    /// Points over the whole image, for the camera's motion.
+    scene: Vec<Track>,
     rng: ChaCha8Rng,
     lost: bool,
-    /// Points over the whole image, for the camera's motion.
-    scene: Vec<[f32; 2]>,
-    previous_depth: Option<(Vec<u16>, f64)>,
-    /// The target's depth in the previous frame (m).
-    target_z: Option<f64>,
 }
 
 impl PointTracker {
@@ -246,36 +307,41 @@ impl PointTracker {
         mask: Option<&[u8]>,
         depth: Option<Depth<'_>>,
     ) -> Self {
-        let previous = Pyramid::with_mask(frame, mask, params.lk.levels);
+        let pyramid = Pyramid::with_mask(frame, mask, params.lk.levels);
+        let target_z = depth.and_then(|d| d.median_around(click, pyramid.levels[0].width, mask));
         let mut tracker = Self {
             params,
-            previous,
+            key: Keyframe {
+                pyramid,
+                depth: depth.map(|d| (d.depth.to_vec(), d.scale_m)),
+                target: click,
+                target_z,
+                age: 0,
+            },
+            latest: None,
             target: click,
+            target_z,
             points: Vec::new(),
+            scene: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(seed),
             lost: false,
-            scene: Vec::new(),
-            previous_depth: depth.map(|d| (d.depth.to_vec(), d.scale_m)),
-            target_z: None,
         };
         if !tracker.in_mask(mask, click) {
-            tracker.points.push(click);
+            tracker.points.push(Track::at(click));
         }
-        tracker.target_z =
-            depth.and_then(|d| d.median_around(click, tracker.previous.levels[0].width, mask));
         tracker.refill(mask, depth);
         tracker.refill_scene(mask, depth);
         tracker
     }
 
     /// Tops the scene points up: the best-textured unmasked pixel with depth of each cell of
-    /// a coarse grid, so that they spread over the whole view.
+    /// a coarse grid, so that they spread over the whole view. Only on a fresh keyframe.
     fn refill_scene(&mut self, mask: Option<&[u8]>, depth: Option<Depth<'_>>) {
         let Some(depth) = depth else { return };
-        if self.params.scene_points == 0 || self.scene.len() >= self.params.scene_points * 3 / 4 {
+        if self.params.scene_points == 0 || !self.scene_wanted() {
             return;
         }
-        let level = &self.previous.levels[0];
+        let level = &self.key.pyramid.levels[0];
         let (w, h) = (level.width, level.height);
         let cell = 40usize;
         let mut candidates: Vec<(f32, [f32; 2])> = Vec::new();
@@ -303,62 +369,87 @@ impl PointTracker {
         }
         candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
         let wanted = self.params.scene_points.saturating_sub(self.scene.len());
-        self.scene
-            .extend(candidates.into_iter().take(wanted).map(|(_, p)| p));
+        self.scene.extend(
+            candidates
+                .into_iter()
+                .take(wanted)
+                .map(|(_, p)| Track::at(p)),
+        );
     }
 
-    /// Tracks the scene points into `next` and fits the camera's motion to them.
+    /// Fewer scene points than a refill tops up from.
+    fn scene_wanted(&self) -> bool {
+        self.params.scene_points > 0 && self.scene.len() < self.params.scene_points * 3 / 4
+    }
+
+    /// Fewer target points than a refill tops up from.
+    fn points_wanted(&self) -> bool {
+        self.points.len() < (self.params.points + 1) * 3 / 4
+    }
+
+    /// Tracks the scene points from the keyframe into `next` and fits the camera's motion
+    /// since the keyframe to them.
     fn scene_motion(
         &mut self,
         next: &Pyramid,
         mask: Option<&[u8]>,
         depth: Option<Depth<'_>>,
     ) -> Option<EgoMotion> {
-        let (Some((previous_depth, scale)), Some(depth)) = (self.previous_depth.as_ref(), depth)
-        else {
+        let (Some((key_depth, scale)), Some(depth)) = (self.key.depth.as_ref(), depth) else {
             self.scene.clear();
             return None;
         };
-        let width = self.previous.levels[0].width;
-        let previous = Depth {
-            depth: previous_depth,
+        let width = self.key.pyramid.levels[0].width;
+        let key_depth = Depth {
+            depth: key_depth,
             scale_m: *scale,
             camera: depth.camera,
         };
         let mut from = Vec::new();
-        let mut to = Vec::new();
-        for &p in &self.scene {
-            let Some(z) = previous.at(p, width) else {
+        let mut tracked = Vec::new();
+        for t in &self.scene {
+            let Some(z) = key_depth.at(t.key, width) else {
                 continue;
             };
-            let Some(q) = track_point_checked(&self.previous, next, p, &self.params.lk) else {
+            let Some(q) =
+                track_point_checked(&self.key.pyramid, next, t.key, t.now, &self.params.lk)
+            else {
                 continue;
             };
             if self.in_mask(mask, q) {
                 continue;
             }
-            from.push(depth.camera.backproject([p[0] as f64, p[1] as f64], z));
-            to.push(q);
+            from.push(
+                depth
+                    .camera
+                    .backproject([t.key[0] as f64, t.key[1] as f64], z),
+            );
+            tracked.push(Track { key: t.key, now: q });
         }
-        let observed: Vec<[f64; 2]> = to.iter().map(|q| [q[0] as f64, q[1] as f64]).collect();
+        let observed: Vec<[f64; 2]> = tracked
+            .iter()
+            .map(|t| [t.now[0] as f64, t.now[1] as f64])
+            .collect();
+        // `current_from_previous` is the current camera from the keyframe's.
         let motion = ego::estimate(&from, &observed, &depth.camera, &self.params.ego);
         // Keep the points that agree with the motion (all of them when there is none).
         self.scene = match motion {
             Some(m) => from
                 .iter()
-                .zip(&to)
-                .filter(|(p, q)| {
+                .zip(&tracked)
+                .filter(|(p, t)| {
                     depth
                         .camera
                         .project(&(m.current_from_previous * **p))
                         .is_some_and(|uv| {
-                            ((uv[0] - q[0] as f64).powi(2) + (uv[1] - q[1] as f64).powi(2)).sqrt()
+                            ((uv[0] - t.now[0] as f64).powi(2) + (uv[1] - t.now[1] as f64).powi(2))
+                                .sqrt()
                                 <= self.params.ego.inlier_px
                         })
                 })
-                .map(|(_, q)| *q)
+                .map(|(_, t)| *t)
                 .collect(),
-            None => to,
+            None => tracked,
         };
         motion
     }
@@ -366,8 +457,9 @@ impl PointTracker {
     /// Tops the points up to the configured count: random candidates in a disc around the
     /// target (widening while the gripper covers part of it), off the mask, best-textured
     /// first (Shi–Tomasi score), since flat paint and plastic give LK nothing to hold on to.
+    /// Only on a fresh keyframe.
     fn refill(&mut self, mask: Option<&[u8]>, depth: Option<Depth<'_>>) {
-        let level = &self.previous.levels[0];
+        let level = &self.key.pyramid.levels[0];
         let (w, h) = (level.width as f32, level.height as f32);
         let width = level.width;
         // Points on the target's surface only: on a book spine or a switch plate, points on
@@ -403,28 +495,63 @@ impl PointTracker {
             candidates.push((score, p));
         }
         candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
-        self.points
-            .extend(candidates.into_iter().take(wanted).map(|(_, p)| p));
+        self.points.extend(
+            candidates
+                .into_iter()
+                .take(wanted)
+                .map(|(_, p)| Track::at(p)),
+        );
+    }
+
+    /// Makes `frame` (with its `depth`) the keyframe: every point is tracked from where it is
+    /// now.
+    fn rekey(&mut self, frame: Pyramid, depth: Option<Depth<'_>>) {
+        let depth = depth.map(|d| {
+            // The old keyframe's buffer is reused: a depth image per keyframe, not per frame.
+            let mut buffer = self.key.depth.take().map(|(b, _)| b).unwrap_or_default();
+            buffer.clear();
+            buffer.extend_from_slice(d.depth);
+            (buffer, d.scale_m)
+        });
+        self.key = Keyframe {
+            pyramid: frame,
+            depth,
+            target: self.target,
+            target_z: self.target_z,
+            age: 0,
+        };
+        self.latest = None;
+        for t in self.points.iter_mut().chain(self.scene.iter_mut()) {
+            t.key = t.now;
+        }
     }
 
     /// See [`near_mask`].
     fn near_mask(&self, mask: Option<&[u8]>, p: [f32; 2]) -> bool {
-        let l = &self.previous.levels[0];
+        let l = &self.key.pyramid.levels[0];
         mask.is_some_and(|m| near_mask(m, l.width, l.height, p))
     }
 
     fn in_mask(&self, mask: Option<&[u8]>, p: [f32; 2]) -> bool {
-        let l = &self.previous.levels[0];
+        let l = &self.key.pyramid.levels[0];
         mask.is_some_and(|m| pixel_in_mask(m, l.width, l.height, p))
     }
 
-    /// Moves the target to `to` (a refined click): the points keep tracking, and vote for
-    /// where `to` goes from now on.
+    /// Moves the target to `to` (a refined click) in the latest frame, whose `depth` this
+    /// is: the points keep tracking, and vote for where `to` goes from now on.
     pub fn move_target(&mut self, to: [f32; 2], depth: Option<Depth<'_>>) {
         self.target = to;
-        let width = self.previous.levels[0].width;
+        let width = self.key.pyramid.levels[0].width;
         if let Some(z) = depth.and_then(|d| d.median_around(to, width, None)) {
             self.target_z = Some(z);
+        }
+        match self.latest.take() {
+            Some(latest) => self.rekey(latest, depth),
+            // The latest frame is the keyframe.
+            None => {
+                self.key.target = to;
+                self.key.target_z = self.target_z;
+            }
         }
     }
 
@@ -438,14 +565,16 @@ impl PointTracker {
         self.target
     }
 
-    /// The tracked points around it.
-    pub fn points(&self) -> &[[f32; 2]] {
-        &self.points
+    /// The tracked points around it, where they are in the latest frame.
+    pub fn points(&self) -> Vec<[f32; 2]> {
+        self.points.iter().map(|t| t.now).collect()
     }
 
-    /// Tracks into `frame`. Points that land in the gripper `mask` are dropped (they would
-    /// follow the gripper, which moves with the camera); the target then moves with the
-    /// points around it, as the scene is rigid.
+    /// Tracks into `frame`, from the keyframe. Points that land in the gripper `mask` are
+    /// dropped (they would follow the gripper, which moves with the camera); the target then
+    /// moves with the points around it, as the scene is rigid. The frame becomes the
+    /// keyframe once the view has moved or scaled enough since the last one, too many
+    /// points were dropped, or the scene's motion had to place the target.
     pub fn update(
         &mut self,
         frame: Gray,
@@ -454,7 +583,6 @@ impl PointTracker {
     ) -> TrackUpdate {
         let next = Pyramid::with_mask(frame, mask, self.params.lk.levels);
         if self.lost {
-            self.previous = next;
             return TrackUpdate {
                 target: self.target,
                 inliers: 0,
@@ -464,13 +592,14 @@ impl PointTracker {
                 from_scene_motion: false,
             };
         }
+        self.key.age += 1;
         let motion = self.scene_motion(&next, mask, depth);
-        // Where the camera's motion puts the target, from its depth in the previous frame.
-        let predicted = match (motion, self.target_z, depth) {
+        // Where the camera's motion puts the target, from its depth in the keyframe.
+        let predicted = match (motion, self.key.target_z, depth) {
             (Some(m), Some(z), Some(d)) => {
                 let p = d
                     .camera
-                    .backproject([self.target[0] as f64, self.target[1] as f64], z);
+                    .backproject([self.key.target[0] as f64, self.key.target[1] as f64], z);
                 let q = m.current_from_previous * p;
                 d.camera
                     .project(&q)
@@ -479,26 +608,27 @@ impl PointTracker {
             _ => None,
         };
         let scene_inliers = motion.map_or(0, |m| m.inliers);
-        let visible: Vec<[f32; 2]> = self
+        let visible = self
             .points
             .iter()
-            .copied()
-            .filter(|&p| !self.in_mask(mask, p))
-            .collect();
-        let tracked: Vec<([f32; 2], [f32; 2])> = visible
+            .filter(|t| !self.in_mask(mask, t.now))
+            .count();
+        let tracked: Vec<Track> = self
+            .points
             .iter()
-            .filter_map(|&p| {
-                track_point_checked(&self.previous, &next, p, &self.params.lk).map(|q| (p, q))
+            .filter(|t| !self.in_mask(mask, t.now))
+            .filter_map(|t| {
+                track_point_checked(&self.key.pyramid, &next, t.key, t.now, &self.params.lk)
+                    .map(|q| Track { key: t.key, now: q })
             })
-            .filter(|(_, q)| !self.in_mask(mask, *q))
+            .filter(|t| !self.in_mask(mask, t.now))
             .collect();
-        let flow = median_flow(&tracked, self.target, &self.params);
-        let inliers = flow.inliers;
+        let pairs: Vec<([f32; 2], [f32; 2])> = tracked.iter().map(|t| (t.key, t.now)).collect();
+        let flow = median_flow(&pairs, self.key.target, &self.params);
+        let inliers = flow.inliers.len();
         // Lost when too few of the points still off the gripper were tracked.
-        let needed = self.params.needed_inliers(visible.len());
-        self.previous = next;
-        self.previous_depth = depth.map(|d| (d.depth.to_vec(), d.scale_m));
-        let local = (inliers.len() >= needed).then_some(flow.target);
+        let needed = self.params.needed_inliers(visible);
+        let local = (inliers >= needed).then_some(flow.target);
         // The points around the target are precise where the target has texture; where they
         // disagree with the whole scene's motion, or are too few, the scene wins.
         let chosen = match (local, predicted) {
@@ -507,40 +637,10 @@ impl PointTracker {
             (Some(l), None) => Some((l, false)),
             (None, None) => None,
         };
-        if let Some((target, from_scene_motion)) = chosen {
-            self.target = target;
-            let width = self.previous.levels[0].width;
-            let measured = depth
-                .filter(|_| !self.in_mask(mask, target))
-                .and_then(|d| d.median_around(target, width, mask));
-            self.target_z = match (measured, predicted) {
-                (Some(m), Some((_, z))) if (m - z).abs() > 0.02 => Some(z),
-                (Some(m), _) => Some(m),
-                (None, Some((_, z))) => Some(z),
-                (None, None) => self.target_z,
-            };
-            let count = inliers.len();
-            // Points that did not follow the target are dropped and sampled anew around it.
-            self.points = if from_scene_motion {
-                Vec::new()
-            } else {
-                inliers
-            };
-            if self.points.len() < (self.params.points + 1) * 3 / 4 {
-                self.refill(mask, depth);
-            }
+        let Some((target, from_scene_motion)) = chosen else {
+            // No estimate: the points keep their last pixels, tracked from this frame on.
+            self.rekey(next, depth);
             self.refill_scene(mask, depth);
-            return TrackUpdate {
-                target,
-                inliers: count,
-                lost: false,
-                occluded: self.in_mask(mask, target),
-                scene_inliers,
-                from_scene_motion,
-            };
-        }
-        self.refill_scene(mask, depth);
-        {
             if self.near_mask(mask, self.target) {
                 // The target went behind the gripper and the scene around it is covered or
                 // untextured: its position is unknown but it is not lost.
@@ -554,14 +654,51 @@ impl PointTracker {
                 };
             }
             self.lost = true;
-            TrackUpdate {
+            return TrackUpdate {
                 target: self.target,
-                inliers: inliers.len(),
+                inliers,
                 lost: true,
                 occluded: false,
                 scene_inliers,
                 from_scene_motion: false,
+            };
+        };
+        self.target = target;
+        let width = self.key.pyramid.levels[0].width;
+        let measured = depth
+            .filter(|_| !self.in_mask(mask, target))
+            .and_then(|d| d.median_around(target, width, mask));
+        self.target_z = match (measured, predicted) {
+            (Some(m), Some((_, z))) if (m - z).abs() > 0.02 => Some(z),
+            (Some(m), _) => Some(m),
+            (None, Some((_, z))) => Some(z),
+            (None, None) => self.target_z,
+        };
+        // Points that did not follow the target are dropped and sampled anew around it.
+        self.points = if from_scene_motion {
+            Vec::new()
+        } else {
+            flow.inliers.iter().map(|&i| tracked[i]).collect()
+        };
+        let moved = distance(target, self.key.target) > self.params.keyframe.moved_px
+            || (flow.scale - 1.0).abs() > self.params.keyframe.scaled
+            || self.key.age >= self.params.keyframe.frames;
+        if from_scene_motion || moved || self.points_wanted() || self.scene_wanted() {
+            self.rekey(next, depth);
+            if self.points_wanted() {
+                self.refill(mask, depth);
             }
+            self.refill_scene(mask, depth);
+        } else {
+            self.latest = Some(next);
+        }
+        TrackUpdate {
+            target,
+            inliers,
+            lost: false,
+            occluded: self.in_mask(mask, target),
+            scene_inliers,
+            from_scene_motion,
         }
     }
 }
@@ -660,7 +797,7 @@ mod tests {
                 [220.0, 150.0],
                 [140.0, 80.0],
             ] {
-                if let Some(q) = track_point_checked(&a, &b, p, &params) {
+                if let Some(q) = track_point_checked(&a, &b, p, p, &params) {
                     errors.push(((q[0] - p[0] - dx).powi(2) + (q[1] - p[1] - dy).powi(2)).sqrt());
                 }
             }
@@ -670,6 +807,70 @@ mod tests {
                 "({dx}, {dy}): errors {errors:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_guess_reaches_a_displacement_beyond_the_pyramid() {
+        let params = LkParams::default();
+        let a = Pyramid::new(texture(320, 240, 0.0, 0.0, 1), params.levels);
+        let b = Pyramid::new(texture(320, 240, 110.0, 0.0, 1), params.levels);
+        let p = [100.0f32, 120.0];
+        let without = track_point_checked(&a, &b, p, p, &params);
+        assert!(
+            without.is_none_or(|q| (q[0] - 210.0).abs() > 1.0),
+            "110 px is out of the pyramid's reach: {without:?}"
+        );
+        let q = track_point_checked(&a, &b, p, [205.0, 122.0], &params).expect("tracked");
+        assert!(
+            (q[0] - 210.0).abs() < 0.1 && (q[1] - 120.0).abs() < 0.1,
+            "{q:?}"
+        );
+    }
+
+    #[test]
+    fn tracking_from_a_keyframe_does_not_add_up_each_frames_error() {
+        // The view wobbles by sub-pixel steps through three noisy frames and comes back to the
+        // first one exactly: tracked frame to frame, each step's error adds to the last; from
+        // the keyframe (the first frame, as the view moved under 8 px) the target comes back
+        // to the click.
+        let click = [160.0f32, 120.0];
+        let mut noise = ChaCha8Rng::seed_from_u64(3);
+        let first = texture(320, 240, 0.0, 0.0, 9);
+        let mut frames: Vec<Gray> = [[0.3f32, -0.2], [0.7, 0.1], [0.4, 0.3]]
+            .iter()
+            .map(|d| {
+                let mut frame = texture(320, 240, d[0], d[1], 9);
+                for v in &mut frame.data {
+                    *v += 12.0 * (noise.random::<f32>() - 0.5);
+                }
+                frame
+            })
+            .collect();
+        frames.push(first.clone());
+        let run = |keyframe: KeyframeParams| {
+            let params = TrackerParams {
+                scene_points: 0,
+                keyframe,
+                ..TrackerParams::default()
+            };
+            let mut tracker = PointTracker::new(first.clone(), click, params, 2, None, None);
+            for (k, frame) in frames.iter().enumerate() {
+                let u = tracker.update(frame.clone(), None, None);
+                assert!(!u.lost, "frame {k}: {u:?}");
+            }
+            let t = tracker.target();
+            (t[0] - click[0]).hypot(t[1] - click[1])
+        };
+        let keyed = run(KeyframeParams::default());
+        let every_frame = run(KeyframeParams {
+            moved_px: 0.0,
+            scaled: 0.0,
+            frames: 1,
+        });
+        assert!(
+            keyed < 1e-4 && every_frame > 1e-3,
+            "from the keyframe {keyed} px, frame to frame {every_frame} px"
+        );
     }
 
     #[test]
@@ -691,12 +892,15 @@ mod tests {
             Pyramid::new(edge(0.0), params.levels),
             Pyramid::new(edge(2.0), params.levels),
         );
-        assert_eq!(track_point_checked(&a, &b, [80.0, 80.0], &params), None);
+        assert_eq!(
+            track_point_checked(&a, &b, [80.0, 80.0], [80.0, 80.0], &params),
+            None
+        );
         let permissive = LkParams {
             min_eigen_ratio: 0.0,
             ..params
         };
-        assert!(track_point_checked(&a, &b, [80.0, 80.0], &permissive).is_some());
+        assert!(track_point_checked(&a, &b, [80.0, 80.0], [80.0, 80.0], &permissive).is_some());
     }
 
     #[test]
@@ -723,7 +927,7 @@ mod tests {
             [130.0, 135.0],
             [160.0, 110.0],
         ] {
-            if let Some(q) = track_point_checked(&a, &b, p, &params) {
+            if let Some(q) = track_point_checked(&a, &b, p, p, &params) {
                 errors.push(((q[0] - p[0] - dx).powi(2) + (q[1] - p[1] - dy).powi(2)).sqrt());
             }
         }
