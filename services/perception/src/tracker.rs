@@ -338,7 +338,7 @@ impl PointTracker {
     /// a coarse grid, so that they spread over the whole view. Only on a fresh keyframe.
     fn refill_scene(&mut self, mask: Option<&[u8]>, depth: Option<Depth<'_>>) {
         let Some(depth) = depth else { return };
-        if self.params.scene_points == 0 || !self.scene_wanted() {
+        if !self.scene_wanted() {
             return;
         }
         let level = &self.key.pyramid.levels[0];
@@ -608,15 +608,14 @@ impl PointTracker {
             _ => None,
         };
         let scene_inliers = motion.map_or(0, |m| m.inliers);
-        let visible = self
+        let visible: Vec<Track> = self
             .points
             .iter()
+            .copied()
             .filter(|t| !self.in_mask(mask, t.now))
-            .count();
-        let tracked: Vec<Track> = self
-            .points
+            .collect();
+        let tracked: Vec<Track> = visible
             .iter()
-            .filter(|t| !self.in_mask(mask, t.now))
             .filter_map(|t| {
                 track_point_checked(&self.key.pyramid, &next, t.key, t.now, &self.params.lk)
                     .map(|q| Track { key: t.key, now: q })
@@ -627,7 +626,7 @@ impl PointTracker {
         let flow = median_flow(&pairs, self.key.target, &self.params);
         let inliers = flow.inliers.len();
         // Lost when too few of the points still off the gripper were tracked.
-        let needed = self.params.needed_inliers(visible);
+        let needed = self.params.needed_inliers(visible.len());
         let local = (inliers >= needed).then_some(flow.target);
         // The points around the target are precise where the target has texture; where they
         // disagree with the whole scene's motion, or are too few, the scene wins.
