@@ -117,7 +117,9 @@ fn a_knob_episode_finds_its_target_with_the_detector() {
 }
 
 /// `svm eval --jobs 2` at CI size: two pipelines side by side run the same grid of episodes
-/// `--jobs 1` plans, each once, and the report comes back in the plan's order.
+/// `--jobs 1` plans, each once, and the report comes back in the plan's order. Two families
+/// and two methods (a labelled target and a clicked one) keep it to four real-time episodes;
+/// the table's layout for every method is the unit tests' (svm-eval's `report`).
 #[test]
 fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     let out_dir = std::env::temp_dir().join(format!("svm-it-eval-{}", std::process::id()));
@@ -127,7 +129,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
             "--tasks",
             "knob-cabinet,light-button",
             "--methods",
-            "all",
+            "svm,svm+tool+click",
             "--episodes",
             "1",
             "--jobs",
@@ -140,7 +142,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "svm eval failed: {stderr}");
     assert!(
-        stderr.contains("[10/10]") && stderr.contains("ETA"),
+        stderr.contains("[4/4]") && stderr.contains("ETA"),
         "{stderr}"
     );
     let table = std::fs::read_to_string(out_dir.join("table.md")).expect("table.md");
@@ -151,13 +153,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
         assert!(header.contains(task), "{table}");
     }
     assert!(!header.contains("book-push"), "{table}");
-    for method in [
-        "| Open loop |",
-        "| SVM without inpainting |",
-        "| SVM |",
-        "| SVM + observed tool |",
-        "| SVM + observed tool + refined click |",
-    ] {
+    for method in ["| SVM |", "| SVM + observed tool + refined click |"] {
         let row = table
             .lines()
             .find(|l| l.starts_with(method))
@@ -187,13 +183,7 @@ fn a_short_eval_writes_the_table_and_one_entry_per_episode() {
         })
         .collect();
     // Method::ALL's order, as results.json names them.
-    let methods = [
-        "open-loop",
-        "svm-no-inpaint",
-        "svm",
-        "svm-tool",
-        "svm-tool-click",
-    ];
+    let methods = ["svm", "svm-tool-click"];
     let planned: Vec<(String, String, u64)> = ["knob-cabinet", "light-button"]
         .iter()
         .flat_map(|t| methods.iter().map(|m| (t.to_string(), m.to_string(), 100)))
