@@ -244,11 +244,17 @@ impl FaultPlan {
         }
     }
 
-    /// Injects the faults whose time has come and collects swap answers.
+    /// Injects the faults whose time has come and collects swap answers. A swap whose time
+    /// has come while an earlier swap of the same stage is unanswered waits for that answer:
+    /// the supervisor runs one swap of a stage at a time (a second is refused while the first
+    /// warms up, which for a model can take seconds), and a plan of "there and back" means
+    /// one after the other. Its record's `at_ns` is when it was requested.
     pub(crate) fn inject(&mut self, pipeline: &Pipeline) {
         let Some(since) = self.servo_since else {
             return;
         };
+        // Stages with a swap requested and not yet answered, in plan order.
+        let mut swapping: Vec<String> = Vec::new();
         for p in self.pending.iter_mut() {
             if let (Some(answer), Some(record)) = (&p.swap_answer, p.record.as_mut()) {
                 if let Ok(result) = answer.try_recv() {
@@ -259,7 +265,15 @@ impl FaultPlan {
                     p.swap_answer = None;
                 }
             }
+            if p.swap_answer.is_some() {
+                swapping.push(p.fault.stage.clone());
+            }
             if p.record.is_some() || since.elapsed().as_secs_f64() < p.fault.after_servo_s {
+                continue;
+            }
+            if matches!(p.fault.action, FaultAction::Swap { .. })
+                && swapping.contains(&p.fault.stage)
+            {
                 continue;
             }
             let at_ns = monotonic_ns();
@@ -290,6 +304,7 @@ impl FaultPlan {
                 FaultAction::Swap { backend, settings } => {
                     p.swap_answer = Some(pipeline.swap_async(&p.fault.stage, backend, settings));
                     record.outcome = "swap requested".into();
+                    swapping.push(p.fault.stage.clone());
                 }
                 FaultAction::Mark => record.outcome = "reference window, nothing injected".into(),
             }
@@ -307,7 +322,13 @@ impl FaultPlan {
             .map(|p| {
                 let mut record = p.record.unwrap_or_else(|| FaultRecord {
                     fault: p.fault.to_string(),
-                    outcome: "not injected: the servo phase did not last long enough".into(),
+                    outcome: if matches!(p.fault.action, FaultAction::Swap { .. }) {
+                        "not injected: the episode ended first (before its time, or while an \
+                         earlier swap of the stage was unanswered)"
+                            .into()
+                    } else {
+                        "not injected: the servo phase did not last long enough".into()
+                    },
                     ..FaultRecord::default()
                 });
                 if record.at_ns > 0 {

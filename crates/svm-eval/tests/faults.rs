@@ -144,7 +144,9 @@ fn a_hot_swap_mid_servo_hands_over_with_one_publisher_and_the_episode_finishes()
 
 #[test]
 fn the_inpainter_swaps_to_the_learned_model_and_back_mid_servo() {
-    // The shipped config's inpainter file (models/sim-inpainter, the learned model).
+    // The shipped config's inpainter file (models/sim-inpainter, the learned model). The
+    // swap back is due 2 s after the first; should the model take longer to warm up (a
+    // loaded CI machine), it is requested once the first swap is answered.
     let result = episode_with_faults(&[
         "swap:inpainter=reproject+onnx@0.5",
         "swap:inpainter=reproject@2.5",
