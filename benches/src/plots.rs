@@ -21,20 +21,22 @@ fn register_font() {
 
 type Root<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
-/// Draws a `size` picture with `draw` into memory and writes it to `path` as a PNG (with the
-/// workspace's `image`, so plotters needs no encoder of its own).
+/// Draws a `size` picture on white with `draw` into memory and writes it to `path` as a PNG
+/// (with the workspace's `image`, so plotters needs no encoder of its own).
 fn draw_png(
     path: &Path,
     size: (u32, u32),
     draw: impl FnOnce(&Root<'_>) -> Result<()>,
 ) -> Result<PathBuf> {
+    register_font();
+    let err = draw_error(path);
     let (width, height) = size;
     let mut pixels = vec![0u8; 3 * width as usize * height as usize];
     {
         let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
+        root.fill(&WHITE).map_err(&err)?;
         draw(&root)?;
-        root.present()
-            .map_err(|e| anyhow!("cannot draw {}: {e:?}", path.display()))?;
+        root.present().map_err(&err)?;
     }
     image::save_buffer(path, &pixels, width, height, image::ExtendedColorType::Rgb8)
         .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
@@ -60,11 +62,9 @@ fn draw_error<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> anyhow::Error {
 /// `transport.png`: one panel per wait (the receiver woken by its event; already awake and
 /// polling), p50 lines and p99 dots per transport, thin for hand-off and thick for read.
 pub fn transport(dir: &Path, results: &[TransportResult]) -> Result<PathBuf> {
-    register_font();
     let path = dir.join("transport.png");
     let err = draw_error(&path);
     draw_png(&path, (1400, 560), |root| {
-        root.fill(&WHITE).map_err(&err)?;
         let x_max = results.iter().map(|r| r.size_bytes).max().unwrap_or(1) as f64 * 2.0;
         let y_min = results
             .iter()
@@ -144,11 +144,9 @@ pub fn cdf(
     x_desc: &str,
     series: &[(String, Vec<f64>)],
 ) -> Result<PathBuf> {
-    register_font();
     let path = dir.join(file);
     let err = draw_error(&path);
     draw_png(&path, (900, 560), |root| {
-        root.fill(&WHITE).map_err(&err)?;
         let x_max = series
             .iter()
             .flat_map(|(_, v)| v.iter().copied())

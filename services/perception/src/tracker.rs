@@ -581,8 +581,8 @@ impl PointTracker {
         mask: Option<&[u8]>,
         depth: Option<Depth<'_>>,
     ) -> TrackUpdate {
-        let next = Pyramid::with_mask(frame, mask, self.params.lk.levels);
         if self.lost {
+            // Nothing is tracked from a lost track, so the frame is not even pyramided.
             return TrackUpdate {
                 target: self.target,
                 inliers: 0,
@@ -592,6 +592,7 @@ impl PointTracker {
                 from_scene_motion: false,
             };
         }
+        let next = Pyramid::with_mask(frame, mask, self.params.lk.levels);
         self.key.age += 1;
         let motion = self.scene_motion(&next, mask, depth);
         // Where the camera's motion puts the target, from its depth in the keyframe.
