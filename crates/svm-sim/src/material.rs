@@ -94,12 +94,15 @@ fn scale(a: [f32; 3], s: f32) -> [f32; 3] {
     [a[0] * s, a[1] * s, a[2] * s]
 }
 
+#[inline]
 fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
-    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    // A product by the reciprocal: with constant edges it folds, where a division would not.
+    let t = ((x - e0) * (e1 - e0).recip()).clamp(0.0, 1.0);
     t * t * (3.0 - 2.0 * t)
 }
 
 /// A 32-bit integer hash (lowbias32 by Chris Wellons).
+#[inline]
 pub fn hash32(mut x: u32) -> u32 {
     x ^= x >> 16;
     x = x.wrapping_mul(0x7feb_352d);
@@ -109,6 +112,7 @@ pub fn hash32(mut x: u32) -> u32 {
     x
 }
 
+#[inline]
 fn lattice(ix: i32, iy: i32, iz: i32, seed: u32) -> f32 {
     let h = hash32(
         (ix as u32).wrapping_mul(0x8da6_b343)
@@ -121,6 +125,7 @@ fn lattice(ix: i32, iy: i32, iz: i32, seed: u32) -> f32 {
 
 /// Bilinear value noise in [0, 1) from a 256×256 table that wraps: a fraction of the cost of
 /// hashing eight lattice points, for the large-scale wood pattern.
+#[inline]
 pub fn table_noise(u: f32, v: f32) -> f32 {
     const N: usize = 256;
     static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
@@ -141,6 +146,7 @@ pub fn table_noise(u: f32, v: f32) -> f32 {
 }
 
 /// One hash per unit cell, in [0, 1): fine grain without interpolation.
+#[inline]
 pub fn cell_noise(p: [f32; 3], seed: u32) -> f32 {
     lattice(
         p[0].floor() as i32,

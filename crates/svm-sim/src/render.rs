@@ -5,8 +5,10 @@
 //! Rasterizing beats ray casting here: a frame has some 20 000 triangles (most of them the
 //! gripper meshes) and 307 200 pixels, and two cores render it in a few milliseconds.
 
+use bytemuck::cast;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use rayon::prelude::*;
+use wide::{f32x4, i32x4, u32x4, CmpEq, CmpGe, CmpGt, CmpLe, CmpLt};
 
 use svm_camera_model::{Pinhole, PinholeF32};
 
@@ -117,19 +119,24 @@ pub struct RenderRequest<'a> {
     pub noise_seed: u64,
 }
 
+/// The nearest surface at a pixel. The depth test runs on inverse depth, which is affine
+/// in screen space, so the rasterizer never divides: shading recovers `z = 1 / inv_z` and
+/// the perspective-correct barycentrics `b_i = w_i · z` once per pixel.
 #[derive(Clone, Copy)]
 struct Fragment {
-    z: f32,
+    /// `1 / z`; 0 where nothing was hit.
+    inv_z: f32,
     tri: u32,
-    b1: f32,
-    b2: f32,
+    /// Screen-space barycentrics over their vertex's depth: `l_i / z_i`.
+    w1: f32,
+    w2: f32,
 }
 
 const EMPTY: Fragment = Fragment {
-    z: f32::INFINITY,
+    inv_z: 0.0,
     tri: u32::MAX,
-    b1: 0.0,
-    b2: 0.0,
+    w1: 0.0,
+    w2: 0.0,
 };
 
 /// A triangle in the optical frame, after near-plane clipping.
@@ -148,6 +155,8 @@ pub struct Renderer {
     fragments: Vec<Fragment>,
     triangles: Vec<CamTriangle>,
     surfaces: Vec<Surface>,
+    ray_x: Vec<f32>,
+    vignette_x: Vec<f32>,
 }
 
 const NEAR: f32 = 0.01;
@@ -199,7 +208,8 @@ impl Renderer {
         }
 
         // 2. Rasterize in horizontal bands, one rayon task per band.
-        self.fragments.clear();
+        // Each band clears its own rows: a serial clear of the 5 MB buffer would be a
+        // frame-sized memset on one core.
         self.fragments.resize(w * h, EMPTY);
         let triangles = &self.triangles;
         let k32 = k.to_f32();
@@ -209,6 +219,7 @@ impl Renderer {
             .for_each(|(band, frags)| {
                 let y_start = (band * BAND_ROWS) as i32;
                 let y_end = y_start + (frags.len() / w) as i32 - 1;
+                frags.fill(EMPTY);
                 for (index, tri) in triangles.iter().enumerate() {
                     if tri.bbox[3] < y_start || tri.bbox[1] > y_end {
                         continue;
@@ -224,7 +235,6 @@ impl Renderer {
             intensity: req.lighting.intensity as f32,
             ambient: req.lighting.ambient as f32,
         };
-        let fragments = &self.fragments;
         let cam = req.camera;
         let seed = hash32((req.noise_seed as u32) ^ hash32((req.noise_seed >> 32) as u32));
         // What each owner needs per pixel, looked up once per frame rather than per pixel:
@@ -262,28 +272,41 @@ impl Renderer {
         for (_, mesh) in req.robot {
             self.surfaces.push(surface(&mesh.material, None));
         }
-        let surfaces = &self.surfaces;
-        let surface_of = |owner: u32| -> Option<&Surface> {
-            if owner >= ROBOT_OWNER_BASE {
-                surfaces.get(robot_surfaces + (owner - ROBOT_OWNER_BASE) as usize)
-            } else {
-                surfaces.get(owner as usize)
-            }
+        // Pixel rays and vignetting are separable into a column and a row term; the column
+        // tables are padded to whole SIMD chunks.
+        let padded = w.div_ceil(LANES) * LANES;
+        self.ray_x.clear();
+        self.ray_x
+            .extend((0..padded).map(|x| (x as f32 - k32.cx) / k32.fx));
+        self.vignette_x.clear();
+        self.vignette_x.extend((0..padded).map(|x| {
+            let du = (x as f32 - k32.cx) / k32.cx;
+            1.0 - 0.18 * du * du
+        }));
+        let pass = ShadePass {
+            fragments: &self.fragments,
+            triangles: &self.triangles,
+            surfaces: &self.surfaces,
+            robot_surfaces,
+            shading,
+            ray_x: &self.ray_x,
+            vignette_x: &self.vignette_x,
+            k: k32,
+            width: w,
+            height: h,
+            seed,
+            gamma: gamma_table(),
+            normal: normal_table(),
+            base_dropout,
+            dark_dropout: depth_model.dark_dropout as f32,
+            edge_dropout: cam.edge_dropout as f32,
+            rgb_sigma: cam.rgb_noise as f32,
+            units_per_m: (1.0 / cam.depth_scale_m) as f32,
+            depth_range: (cam.depth_min_m as f32, cam.depth_max_m as f32),
+            noise_base_m: depth_model.noise_base_m as f32,
+            noise_quadratic: depth_model.noise_quadratic as f32,
+            depth_scale: depth_model.scale as f32,
         };
-        let gamma = gamma_table();
-        let normal = normal_table();
-        let dark_dropout = depth_model.dark_dropout as f32;
-        let rgb_sigma = cam.rgb_noise as f32;
-        let units_per_m = 1.0 / cam.depth_scale_m;
-        let edge_dropout = cam.edge_dropout as f32;
-        let (depth_min, depth_max) = (cam.depth_min_m as f32, cam.depth_max_m as f32);
-        // Vignetting is separable into a column and a row term.
-        let vignette_x: Vec<f32> = (0..w)
-            .map(|x| {
-                let du = (x as f32 - k32.cx) / k32.cx;
-                1.0 - 0.18 * du * du
-            })
-            .collect();
         out.rgb
             .par_chunks_mut(3 * w)
             .zip(out.depth.par_chunks_mut(w))
@@ -292,82 +315,286 @@ impl Renderer {
             .zip(out.true_depth.par_chunks_mut(w))
             .enumerate()
             .for_each(|(y, ((((rgb, depth), mask), owner), true_depth))| {
-                let dv = (y as f32 - k32.cy) / k32.cy;
-                let vignette_y = 0.18 * dv * dv;
-                let row = &fragments[y * w..(y + 1) * w];
-                for (x, frag) in row.iter().enumerate() {
-                    let pixel = (y * w + x) as u32;
-                    let hit = triangles
-                        .get(frag.tri as usize)
-                        .and_then(|tri| Some((tri, surface_of(tri.owner)?)));
-                    let (color, z, dropout_p) = match hit {
-                        None => {
-                            owner[x] = NO_OWNER;
-                            mask[x] = 0;
-                            ([0.02f32, 0.02, 0.02], 0.0f32, base_dropout)
-                        }
-                        Some((tri, surface)) => {
-                            owner[x] = tri.owner;
-                            mask[x] = if tri.owner >= ROBOT_OWNER_BASE {
-                                255
-                            } else {
-                                0
-                            };
-                            let (color, dark) = shading.shade(tri, frag, surface);
-                            // Stereo loses more on metal (specular) and dark (textureless)
-                            // surfaces.
-                            let dropout = if dark {
-                                surface.dropout.max(dark_dropout)
-                            } else {
-                                surface.dropout
-                            };
-                            (color, frag.z, dropout)
-                        }
-                    };
-                    true_depth[x] = z;
-
-                    // Vignetting, then sRGB encoding, then sensor noise.
-                    let vignette = vignette_x[x] - vignette_y;
-                    // Three hashes per pixel feed all sensor noise: 12-bit indices into a
-                    // Gaussian table for RGB and depth, 16-bit uniforms for dropout.
-                    let ha = hash32(pixel ^ seed);
-                    let hb = hash32(ha ^ 0x68e3_1da4);
-                    let hc = hash32(hb ^ 0x1b56_c4e9);
-                    let noise = [
-                        normal[(ha & 0xfff) as usize],
-                        normal[((ha >> 12) & 0xfff) as usize],
-                        normal[(hb & 0xfff) as usize],
-                    ];
-                    let out_rgb = &mut rgb[3 * x..3 * x + 3];
-                    for c in 0..3 {
-                        let linear = (color[c] * vignette).clamp(0.0, 1.0);
-                        let encoded = gamma[(linear * 4095.0) as usize & 0xfff];
-                        // `as u8` saturates: no clamp needed.
-                        out_rgb[c] = (encoded + noise[c] * rgb_sigma + 0.5) as u8;
-                    }
-
-                    // Depth: valid range, noise growing with distance, dropout.
-                    depth[x] = 0;
-                    if z >= depth_min && z <= depth_max {
-                        let dropout = (hc & 0xffff) as f32 / 65536.0 < dropout_p;
-                        let edge = !dropout
-                            && ((hc >> 16) as f32 / 65536.0) < edge_dropout
-                            && is_depth_edge(fragments, x, y, w, h, z);
-                        if !dropout && !edge {
-                            let zf = z as f64;
-                            let sigma =
-                                depth_model.noise_base_m + depth_model.noise_quadratic * zf * zf;
-                            let noisy = zf * depth_model.scale
-                                + sigma * normal[((hb >> 12) & 0xfff) as usize] as f64;
-                            let units = (noisy * units_per_m + 0.5).floor();
-                            if units >= 1.0 && units <= u16::MAX as f64 {
-                                depth[x] = units as u16;
-                            }
-                        }
-                    }
-                }
+                pass.row(
+                    y,
+                    RowOut {
+                        rgb,
+                        depth,
+                        mask,
+                        owner,
+                        true_depth,
+                    },
+                );
             });
     }
+}
+
+/// Pixels shaded together: one SSE register of `f32`.
+const LANES: usize = 4;
+
+/// One row's outputs.
+struct RowOut<'a> {
+    rgb: &'a mut [u8],
+    depth: &'a mut [u16],
+    mask: &'a mut [u8],
+    owner: &'a mut [u32],
+    true_depth: &'a mut [f32],
+}
+
+/// Everything the shading pass of one frame reads: the rasterized fragments, the per-owner
+/// surfaces, the light and the sensor model.
+struct ShadePass<'a> {
+    fragments: &'a [Fragment],
+    triangles: &'a [CamTriangle],
+    surfaces: &'a [Surface],
+    /// Index in `surfaces` of the first robot part.
+    robot_surfaces: usize,
+    shading: Shading,
+    /// `(x - cx) / fx` per column: the ray through a pixel at unit depth.
+    ray_x: &'a [f32],
+    vignette_x: &'a [f32],
+    k: PinholeF32,
+    width: usize,
+    height: usize,
+    seed: u32,
+    gamma: &'static [f32; 4096],
+    normal: &'static [f32; 4096],
+    base_dropout: f32,
+    dark_dropout: f32,
+    edge_dropout: f32,
+    rgb_sigma: f32,
+    units_per_m: f32,
+    depth_range: (f32, f32),
+    noise_base_m: f32,
+    noise_quadratic: f32,
+    depth_scale: f32,
+}
+
+impl ShadePass<'_> {
+    fn surface_of(&self, owner: u32) -> Option<&Surface> {
+        if owner >= ROBOT_OWNER_BASE {
+            self.surfaces
+                .get(self.robot_surfaces + (owner - ROBOT_OWNER_BASE) as usize)
+        } else {
+            self.surfaces.get(owner as usize)
+        }
+    }
+
+    /// Shades row `y` and applies the sensor model, [`LANES`] pixels at a time: what
+    /// depends on the material (the procedural albedo) is scalar per pixel, the lighting,
+    /// sRGB encoding, noise and depth are SIMD across the pixels.
+    fn row(&self, y: usize, out: RowOut<'_>) {
+        let w = self.width;
+        let RowOut {
+            rgb,
+            depth,
+            mask,
+            owner,
+            true_depth,
+        } = out;
+        let ray_y = (y as f32 - self.k.cy) / self.k.fy;
+        let dv = (y as f32 - self.k.cy) / self.k.cy;
+        let vignette_y = f32x4::splat(0.18 * dv * dv);
+        let fragments = &self.fragments[y * w..(y + 1) * w];
+        let light = self.shading.light;
+        let (light_x, light_y, light_z) = (
+            f32x4::splat(light.x),
+            f32x4::splat(light.y),
+            f32x4::splat(light.z),
+        );
+        let lane_index = u32x4::from([0, 1, 2, 3]);
+        for x0 in (0..w).step_by(LANES) {
+            let lanes = LANES.min(w - x0);
+            // Depth from inverse depth, 0 where nothing was hit.
+            let mut inv_z = [0.0f32; LANES];
+            for i in 0..lanes {
+                inv_z[i] = fragments[x0 + i].inv_z;
+            }
+            let inv_zv = f32x4::from(inv_z);
+            let hit = inv_zv.cmp_gt(f32x4::ZERO);
+            let zv = hit.blend(f32x4::ONE / inv_zv, f32x4::ZERO);
+            let z = zv.to_array();
+            // Gather: what each pixel hit, its interpolated normal and its albedo.
+            let mut normal = [[0.0f32; LANES]; 3];
+            let mut albedo = [[0.0f32; LANES]; 3];
+            let mut specular_strength = [0.0f32; LANES];
+            let mut exponent = [0i32; LANES];
+            let mut dropout = [self.base_dropout; LANES];
+            for i in 0..lanes {
+                let x = x0 + i;
+                let frag = &fragments[x];
+                let hit = self
+                    .triangles
+                    .get(frag.tri as usize)
+                    .and_then(|tri| Some((tri, self.surface_of(tri.owner)?)));
+                let Some((tri, surface)) = hit else {
+                    owner[x] = NO_OWNER;
+                    mask[x] = 0;
+                    continue;
+                };
+                owner[x] = tri.owner;
+                mask[x] = if tri.owner >= ROBOT_OWNER_BASE {
+                    255
+                } else {
+                    0
+                };
+                let (b1, b2) = (frag.w1 * z[i], frag.w2 * z[i]);
+                let n = tri.n[0] * (1.0 - b1 - b2) + tri.n[1] * b1 + tri.n[2] * b2;
+                for axis in 0..3 {
+                    normal[axis][i] = n[axis];
+                }
+                // The fragment lies on the pixel's ray at depth z.
+                let p = Vector3::new(self.ray_x[x] * z[i], ray_y * z[i], z[i]);
+                let texture_point = surface.rotation * p + surface.translation;
+                let (a, ks, e) =
+                    surface
+                        .material
+                        .albedo([texture_point.x, texture_point.y, texture_point.z]);
+                for c in 0..3 {
+                    albedo[c][i] = a[c];
+                }
+                specular_strength[i] = ks;
+                exponent[i] = e;
+                // Stereo loses more on metal (specular) and dark (textureless) surfaces.
+                dropout[i] = if a[0] + a[1] + a[2] < 3.0 * DARK_ALBEDO {
+                    surface.dropout.max(self.dark_dropout)
+                } else {
+                    surface.dropout
+                };
+            }
+
+            // Lighting: Blinn–Phong over the albedo, in the optical frame.
+            let px = lanes_at(self.ray_x, x0) * zv;
+            let py = f32x4::splat(ray_y) * zv;
+            let inv_p = f32x4::ONE
+                / (px * px + py * py + zv * zv)
+                    .max(f32x4::splat(1e-18))
+                    .sqrt();
+            let (vx, vy, vz) = (-px * inv_p, -py * inv_p, -zv * inv_p);
+            let (mut nx, mut ny, mut nz) = (
+                f32x4::from(normal[0]),
+                f32x4::from(normal[1]),
+                f32x4::from(normal[2]),
+            );
+            let len2 = nx * nx + ny * ny + nz * nz;
+            let inv_n = len2
+                .cmp_gt(f32x4::splat(1e-24))
+                .blend(f32x4::ONE / len2.sqrt(), f32x4::ONE);
+            // A normal turned away from the camera is the back of a two-sided surface.
+            let facing = (nx * vx + ny * vy + nz * vz).cmp_lt(f32x4::ZERO);
+            let sign = facing.blend(-inv_n, inv_n);
+            nx *= sign;
+            ny *= sign;
+            nz *= sign;
+            let diffuse = (nx * light_x + ny * light_y + nz * light_z).max(f32x4::ZERO);
+            let (hx, hy, hz) = (light_x + vx, light_y + vy, light_z + vz);
+            let inv_h = f32x4::ONE
+                / (hx * hx + hy * hy + hz * hz)
+                    .max(f32x4::splat(1e-18))
+                    .sqrt();
+            let n_dot_h = ((nx * hx + ny * hy + nz * hz) * inv_h).max(f32x4::ZERO);
+            let specular = f32x4::from(specular_strength)
+                * power(n_dot_h, i32x4::from(exponent))
+                * self.shading.intensity;
+            let shade = f32x4::splat(self.shading.intensity) * diffuse + self.shading.ambient;
+
+            // Vignetting, sRGB encoding, then sensor noise. Three hashes per pixel feed all
+            // of it: 12-bit indices into a Gaussian table for RGB and depth, 16-bit uniforms
+            // for dropout.
+            let vignette = lanes_at(self.vignette_x, x0) - vignette_y;
+            let pixel = u32x4::splat((y * w + x0) as u32) + lane_index;
+            let ha = hash32x4(pixel ^ u32x4::splat(self.seed));
+            let hb = hash32x4(ha ^ u32x4::splat(0x68e3_1da4));
+            let hc = hash32x4(hb ^ u32x4::splat(0x1b56_c4e9));
+            let twelve = u32x4::splat(0xfff);
+            let noise_index = [ha & twelve, (ha >> 12u32) & twelve, hb & twelve];
+            for c in 0..3 {
+                let color = hit.blend(
+                    f32x4::from(albedo[c]) * shade + specular,
+                    f32x4::splat(0.02),
+                );
+                let linear = (color * vignette).max(f32x4::ZERO).min(f32x4::ONE);
+                let index = (linear * 4095.0).trunc_int().to_array();
+                let noise_at = noise_index[c].to_array();
+                let mut encoded = [0.0f32; LANES];
+                let mut noise = [0.0f32; LANES];
+                for i in 0..LANES {
+                    encoded[i] = self.gamma[index[i] as usize & 0xfff];
+                    noise[i] = self.normal[noise_at[i] as usize];
+                }
+                let value = (f32x4::from(encoded) + f32x4::from(noise) * self.rgb_sigma + 0.5)
+                    .max(f32x4::ZERO)
+                    .min(f32x4::splat(255.0))
+                    .trunc_int()
+                    .to_array();
+                for i in 0..lanes {
+                    rgb[3 * (x0 + i) + c] = value[i] as u8;
+                }
+            }
+
+            // Depth: valid range, noise growing with distance, dropout at random and at
+            // depth edges.
+            let (depth_min, depth_max) = self.depth_range;
+            let in_range =
+                hit & zv.cmp_ge(f32x4::splat(depth_min)) & zv.cmp_le(f32x4::splat(depth_max));
+            let to_unit = 1.0 / 65536.0;
+            let dropout_draw = f32x4::from_i32x4(cast(hc & u32x4::splat(0xffff))) * to_unit;
+            let kept = in_range & dropout_draw.cmp_ge(f32x4::from(dropout));
+            let edge_draw = f32x4::from_i32x4(cast(hc >> 16u32)) * to_unit;
+            let edge_candidate =
+                (kept & edge_draw.cmp_lt(f32x4::splat(self.edge_dropout))).to_array();
+            let depth_noise_at = ((hb >> 12u32) & twelve).to_array();
+            let mut depth_noise = [0.0f32; LANES];
+            for i in 0..LANES {
+                depth_noise[i] = self.normal[depth_noise_at[i] as usize];
+            }
+            let sigma = f32x4::splat(self.noise_quadratic) * zv * zv + self.noise_base_m;
+            let noisy = zv * self.depth_scale + sigma * f32x4::from(depth_noise);
+            let units = (noisy * self.units_per_m + 0.5).floor();
+            let valid =
+                kept & units.cmp_ge(f32x4::ONE) & units.cmp_le(f32x4::splat(u16::MAX as f32));
+            let units = valid.blend(units, f32x4::ZERO).trunc_int().to_array();
+            for i in 0..lanes {
+                let x = x0 + i;
+                true_depth[x] = z[i];
+                let edge = edge_candidate[i] != 0.0
+                    && is_depth_edge(self.fragments, x, y, w, self.height, inv_z[i]);
+                depth[x] = if edge { 0 } else { units[i] as u16 };
+            }
+        }
+    }
+}
+
+/// `LANES` consecutive values of a padded column table.
+#[inline]
+fn lanes_at(table: &[f32], x0: usize) -> f32x4 {
+    let mut lanes = [0.0f32; LANES];
+    lanes.copy_from_slice(&table[x0..x0 + LANES]);
+    f32x4::from(lanes)
+}
+
+/// [`hash32`] on each lane.
+#[inline]
+fn hash32x4(mut x: u32x4) -> u32x4 {
+    x ^= x >> 16;
+    x = x * u32x4::splat(0x7feb_352d);
+    x ^= x >> 15;
+    x = x * u32x4::splat(0x846c_a68b);
+    x ^= x >> 16;
+    x
+}
+
+/// `x^exponent` per lane by binary powering (materials' exponents are under 64).
+#[inline]
+fn power(x: f32x4, exponent: i32x4) -> f32x4 {
+    let mut result = f32x4::ONE;
+    let mut square = x;
+    for bit in 0..6u32 {
+        let set: f32x4 = cast(((exponent >> bit) & i32x4::ONE).cmp_eq(i32x4::ONE));
+        result = set.blend(result * square, result);
+        square *= square;
+    }
+    result
 }
 
 /// An owner's shading inputs, resolved once per frame.
@@ -389,73 +616,13 @@ struct Shading {
     ambient: f32,
 }
 
-impl Shading {
-    /// Linear colour of a fragment (Blinn–Phong over the procedural albedo), and whether
-    /// its albedo is dark.
-    #[inline]
-    fn shade(&self, tri: &CamTriangle, frag: &Fragment, surface: &Surface) -> ([f32; 3], bool) {
-        let b0 = 1.0 - frag.b1 - frag.b2;
-        let p = tri.p[0] * b0 + tri.p[1] * frag.b1 + tri.p[2] * frag.b2;
-        let mut n = tri.n[0] * b0 + tri.n[1] * frag.b1 + tri.n[2] * frag.b2;
-        // Reciprocal square roots and products: divisions are the slow part of this loop.
-        let len2 = n.norm_squared();
-        if len2 > 1e-24 {
-            n *= len2.sqrt().recip();
-        }
-        let view = p * -p.norm().max(1e-9).recip();
-        if n.dot(&view) < 0.0 {
-            n = -n;
-        }
-        let texture_point = surface.rotation * p + surface.translation;
-        let (albedo, ks, exponent) =
-            surface
-                .material
-                .albedo([texture_point.x, texture_point.y, texture_point.z]);
-        let diffuse = n.dot(&self.light).max(0.0);
-        let half = self.light + view;
-        let half = half * half.norm().recip();
-        let specular = ks * specular_power(n.dot(&half).max(0.0), exponent) * self.intensity;
-        let shade = self.ambient + self.intensity * diffuse;
-        (
-            [
-                albedo[0] * shade + specular,
-                albedo[1] * shade + specular,
-                albedo[2] * shade + specular,
-            ],
-            (albedo[0] + albedo[1] + albedo[2]) / 3.0 < DARK_ALBEDO,
-        )
-    }
-}
-
-/// `x^exponent` with the exponents materials use unrolled into products (a variable `powi`
-/// is a call and a loop per pixel).
-#[inline]
-fn specular_power(x: f32, exponent: i32) -> f32 {
-    let x2 = x * x;
-    let x4 = x2 * x2;
-    let x8 = x4 * x4;
-    match exponent {
-        12 => x8 * x4,
-        16 => x8 * x8,
-        20 => x8 * x8 * x4,
-        30 => {
-            let x16 = x8 * x8;
-            x16 * x8 * x4 * x2
-        }
-        40 => {
-            let x32 = x8 * x8 * x8 * x8;
-            x32 * x8
-        }
-        e => x.powi(e),
-    }
-}
-
-/// A depth edge: a 4-neighbour more than 3 % of the depth away (stereo loses these).
-fn is_depth_edge(frags: &[Fragment], x: usize, y: usize, w: usize, h: usize, z: f32) -> bool {
-    let threshold = 0.03 * z;
+/// A depth edge: a 4-neighbour more than 3 % of the depth away (stereo loses these). With
+/// inverse depths `iz` here and `io` there, `|1/io - 1/iz| > 0.03 / iz` is
+/// `|iz - io| > 0.03 · io`, and a neighbour that hit nothing has `io = 0`.
+fn is_depth_edge(frags: &[Fragment], x: usize, y: usize, w: usize, h: usize, inv_z: f32) -> bool {
     let check = |xx: usize, yy: usize| {
-        let o = frags[yy * w + xx].z;
-        o.is_finite() && (o - z).abs() > threshold
+        let o = frags[yy * w + xx].inv_z;
+        o > 0.0 && (o - inv_z).abs() > 0.03 * o
     };
     (x > 0 && check(x - 1, y))
         || (x + 1 < w && check(x + 1, y))
@@ -675,14 +842,13 @@ fn raster_triangle(
             let l1 = (ax1 * px + c1).max(0.0);
             let l2 = (1.0 - l0 - l1).max(0.0);
             let iz = l0 * inv_z[0] + l1 * inv_z[1] + l2 * inv_z[2];
-            let z = 1.0 / iz;
             let f = &mut frags[row + x as usize];
-            if z < f.z {
+            if iz > f.inv_z {
                 *f = Fragment {
-                    z,
+                    inv_z: iz,
                     tri: index,
-                    b1: l1 * inv_z[1] * z,
-                    b2: l2 * inv_z[2] * z,
+                    w1: l1 * inv_z[1],
+                    w2: l2 * inv_z[2],
                 };
             }
         }
