@@ -1,7 +1,9 @@
 //! Procedural materials: wood, paint, metal, plastic, evaluated in each solid's own frame so
 //! the texture moves with the object.
 
+use bytemuck::cast;
 use serde::{Deserialize, Serialize};
+use wide::{f32x4, i32x4, u32x4};
 
 /// Material families the scene spec can name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,6 +84,117 @@ impl Material {
     }
 }
 
+/// Four points' albedo, lane by lane what [`Material::albedo`] gives (the same formulas in
+/// SIMD), with the specular strength and exponent that do not vary over a material.
+pub type Albedo4 = ([f32x4; 3], f32, i32);
+
+impl Material {
+    /// [`Material::albedo`] at four points of this material at once.
+    #[inline]
+    pub fn albedo4(&self, p: [f32x4; 3]) -> Albedo4 {
+        let splat3 = |c: [f32; 3]| c.map(f32x4::splat);
+        let scaled = |c: [f32; 3], s: f32x4| splat3(c).map(|c| c * s);
+        match self.kind {
+            MaterialKind::Wood => {
+                let q = [p[0] * 3.0, p[1] * self.frequency, p[2] * self.frequency];
+                let offset = (self.seed & 0xffff) as f32;
+                let warp = table_noise4(p[0] * 8.0 + offset, (p[1] + p[2] * 0.7) * 40.0);
+                let r = (q[1] * q[1] + q[2] * q[2]).sqrt() + warp * 2.5;
+                let rings = r * 6.0;
+                // `fract` is x - trunc(x); r is never negative, so floor is trunc.
+                let ring = rings - rings.floor();
+                let t = smoothstep4(0.0, 0.65, ring) * (f32x4::ONE - smoothstep4(0.75, 1.0, ring));
+                let fibre = cell_noise4([p[0] * 60.0, p[1] * 900.0, p[2] * 900.0], self.seed ^ 7);
+                let t = (t * 0.75 + fibre * 0.25).max(f32x4::ZERO).min(f32x4::ONE);
+                let (a, b) = (splat3(self.accent), splat3(self.base));
+                ([0, 1, 2].map(|c| a[c] + (b[c] - a[c]) * t), 0.08, 12)
+            }
+            MaterialKind::Paint => {
+                let f = self.frequency;
+                let n = cell_noise4([p[0] * f, p[1] * f, p[2] * f], self.seed);
+                (scaled(self.base, n * 0.08 + 0.96), 0.12, 20)
+            }
+            MaterialKind::Metal => {
+                let n = cell_noise4([p[0] * 20.0, p[1] * 1500.0, p[2] * 1500.0], self.seed);
+                (scaled(self.base, n * 0.3 + 0.85), 0.9, 40)
+            }
+            MaterialKind::Plastic => {
+                let n = cell_noise4([p[0] * 300.0, p[1] * 300.0, p[2] * 300.0], self.seed);
+                (scaled(self.base, n * 0.06 + 0.97), 0.35, 30)
+            }
+            MaterialKind::Gripper => {
+                let n = cell_noise4([p[0] * 400.0, p[1] * 400.0, p[2] * 400.0], self.seed);
+                (scaled(self.base, n * 0.2 + 0.9), 0.25, 16)
+            }
+        }
+    }
+}
+
+#[inline]
+fn smoothstep4(e0: f32, e1: f32, x: f32x4) -> f32x4 {
+    let t = ((x - e0) * (e1 - e0).recip())
+        .max(f32x4::ZERO)
+        .min(f32x4::ONE);
+    t * t * (f32x4::splat(3.0) - t * 2.0)
+}
+
+/// [`cell_noise`] on four points.
+#[inline]
+fn cell_noise4(p: [f32x4; 3], seed: u32) -> f32x4 {
+    let cell = |v: f32x4| -> u32x4 { cast(v.floor().trunc_int()) };
+    let h = hash32x4(
+        (cell(p[0]) * u32x4::splat(0x8da6_b343))
+            ^ (cell(p[1]) * u32x4::splat(0xd816_3841))
+            ^ (cell(p[2]) * u32x4::splat(0xcb1a_b31f))
+            ^ u32x4::splat(seed),
+    );
+    unit_of_top24(h)
+}
+
+/// `(h >> 8) / 2^24` per lane: a 24-bit uniform in [0, 1).
+#[inline]
+fn unit_of_top24(h: u32x4) -> f32x4 {
+    let top: i32x4 = cast(h >> 8u32);
+    f32x4::from_i32x4(top) * (1.0 / (1u32 << 24) as f32)
+}
+
+/// [`hash32`] on each lane.
+#[inline]
+pub fn hash32x4(mut x: u32x4) -> u32x4 {
+    x ^= x >> 16u32;
+    x = x * u32x4::splat(0x7feb_352d);
+    x ^= x >> 15u32;
+    x = x * u32x4::splat(0x846c_a68b);
+    x ^= x >> 16u32;
+    x
+}
+
+/// [`table_noise`] at four points: the interpolation in SIMD, the table read per lane.
+#[inline]
+fn table_noise4(u: f32x4, v: f32x4) -> f32x4 {
+    let table = noise_table();
+    let (fu, fv) = (u.floor(), v.floor());
+    let (tu, tv) = (u - fu, v - fv);
+    let three = f32x4::splat(3.0);
+    let (su, sv) = (tu * tu * (three - tu * 2.0), tv * tv * (three - tv * 2.0));
+    // The table wraps at 256 = a power of two: `& 255` is `rem_euclid` in two's complement.
+    let x0 = (fu.trunc_int() & i32x4::splat(255)).to_array();
+    let y0 = (fv.trunc_int() & i32x4::splat(255)).to_array();
+    let mut corners = [[0.0f32; 4]; 4];
+    for i in 0..4 {
+        let (x0, y0) = (x0[i] as usize, y0[i] as usize);
+        let (x1, y1) = ((x0 + 1) % NOISE_N, (y0 + 1) % NOISE_N);
+        corners[0][i] = table[y0 * NOISE_N + x0];
+        corners[1][i] = table[y0 * NOISE_N + x1];
+        corners[2][i] = table[y1 * NOISE_N + x0];
+        corners[3][i] = table[y1 * NOISE_N + x1];
+    }
+    let [c00, c10, c01, c11] = corners.map(f32x4::from);
+    let a = c00 + (c10 - c00) * su;
+    let b = c01 + (c11 - c01) * su;
+    a + (b - a) * sv
+}
+
 fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
     [
         a[0] + (b[0] - a[0]) * t,
@@ -123,17 +236,24 @@ fn lattice(ix: i32, iy: i32, iz: i32, seed: u32) -> f32 {
     (h >> 8) as f32 / (1u32 << 24) as f32
 }
 
+const NOISE_N: usize = 256;
+
+/// The 256×256 table of [`table_noise`], which wraps.
+fn noise_table() -> &'static [f32] {
+    static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        (0..NOISE_N * NOISE_N)
+            .map(|i| (hash32(i as u32 ^ 0xa511_e9b3) >> 8) as f32 / (1u32 << 24) as f32)
+            .collect()
+    })
+}
+
 /// Bilinear value noise in [0, 1) from a 256×256 table that wraps: a fraction of the cost of
 /// hashing eight lattice points, for the large-scale wood pattern.
 #[inline]
 pub fn table_noise(u: f32, v: f32) -> f32 {
-    const N: usize = 256;
-    static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
-    let table = TABLE.get_or_init(|| {
-        (0..N * N)
-            .map(|i| (hash32(i as u32 ^ 0xa511_e9b3) >> 8) as f32 / (1u32 << 24) as f32)
-            .collect()
-    });
+    const N: usize = NOISE_N;
+    let table = noise_table();
     let (fu, fv) = (u.floor(), v.floor());
     let (tu, tv) = (u - fu, v - fv);
     let (su, sv) = (tu * tu * (3.0 - 2.0 * tu), tv * tv * (3.0 - 2.0 * tv));
@@ -224,6 +344,51 @@ pub mod palette {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn four_lanes_give_the_scalar_albedo() {
+        let kinds = [
+            MaterialKind::Wood,
+            MaterialKind::Paint,
+            MaterialKind::Metal,
+            MaterialKind::Plastic,
+            MaterialKind::Gripper,
+        ];
+        for (k, kind) in kinds.into_iter().enumerate() {
+            let material = Material {
+                kind,
+                base: [0.55, 0.33, 0.16],
+                accent: [0.36, 0.19, 0.08],
+                frequency: 37.0,
+                seed: 0x1234_5678 + k as u32,
+            };
+            let mut differing = 0;
+            for i in 0..1000 {
+                let points: [[f32; 3]; 4] = std::array::from_fn(|lane| {
+                    let t = (4 * i + lane) as f32;
+                    [t * 0.0037 - 1.3, t * 0.0011 - 0.4, 0.7 - t * 0.0007]
+                });
+                let p4 = [0, 1, 2].map(|a| f32x4::from(points.map(|p| p[a])));
+                let (albedo4, ks4, e4) = material.albedo4(p4);
+                for (lane, p) in points.iter().enumerate() {
+                    let (albedo, ks, e) = material.albedo(*p);
+                    assert_eq!((ks, e), (ks4, e4), "{kind:?}");
+                    for c in 0..3 {
+                        let got = albedo4[c].to_array()[lane];
+                        // A point within rounding of a cell or ring boundary may fall on
+                        // the other side of it in one of the two.
+                        if (got - albedo[c]).abs() > 1e-5 {
+                            differing += 1;
+                        }
+                    }
+                }
+            }
+            assert!(
+                differing <= 12,
+                "{kind:?}: {differing} of 12000 channels differ"
+            );
+        }
+    }
 
     #[test]
     fn noise_is_bounded_and_deterministic() {

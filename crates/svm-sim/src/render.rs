@@ -13,7 +13,7 @@ use wide::{f32x4, i32x4, u32x4, CmpEq, CmpGe, CmpGt, CmpLe, CmpLt};
 use svm_camera_model::{Pinhole, PinholeF32};
 
 use crate::geometry::TriangleSoup;
-use crate::material::{hash32, Material, MaterialKind};
+use crate::material::{hash32, hash32x4, Material, MaterialKind};
 use crate::robot::{DepthModel, DARK_ALBEDO};
 use crate::spec::CameraSpec;
 
@@ -414,12 +414,9 @@ impl ShadePass<'_> {
             let hit = inv_zv.cmp_gt(f32x4::ZERO);
             let zv = hit.blend(f32x4::ONE / inv_zv, f32x4::ZERO);
             let z = zv.to_array();
-            // Gather: what each pixel hit, its interpolated normal and its albedo.
+            // Gather: what each pixel hit and its interpolated normal.
             let mut normal = [[0.0f32; LANES]; 3];
-            let mut albedo = [[0.0f32; LANES]; 3];
-            let mut specular_strength = [0.0f32; LANES];
-            let mut exponent = [0i32; LANES];
-            let mut dropout = [self.base_dropout; LANES];
+            let mut surfaces: [Option<&Surface>; LANES] = [None; LANES];
             for i in 0..lanes {
                 let x = x0 + i;
                 let frag = &fragments[x];
@@ -443,29 +440,70 @@ impl ShadePass<'_> {
                 for axis in 0..3 {
                     normal[axis][i] = n[axis];
                 }
-                // The fragment lies on the pixel's ray at depth z.
-                let p = Vector3::new(self.ray_x[x] * z[i], ray_y * z[i], z[i]);
-                let texture_point = surface.rotation * p + surface.translation;
-                let (a, ks, e) =
-                    surface
-                        .material
-                        .albedo([texture_point.x, texture_point.y, texture_point.z]);
-                for c in 0..3 {
-                    albedo[c][i] = a[c];
-                }
-                specular_strength[i] = ks;
-                exponent[i] = e;
-                // Stereo loses more on metal (specular) and dark (textureless) surfaces.
-                dropout[i] = if a[0] + a[1] + a[2] < 3.0 * DARK_ALBEDO {
-                    surface.dropout.max(self.dark_dropout)
-                } else {
-                    surface.dropout
-                };
+                surfaces[i] = Some(surface);
             }
-
-            // Lighting: Blinn–Phong over the albedo, in the optical frame.
+            // The fragment lies on the pixel's ray at depth z.
             let px = lanes_at(self.ray_x, x0) * zv;
             let py = f32x4::splat(ray_y) * zv;
+
+            // Albedo: four pixels of one surface (most chunks) in SIMD, others one by one.
+            let uniform = match surfaces {
+                [Some(a), Some(b), Some(c), Some(d)]
+                    if std::ptr::eq(a, b) && std::ptr::eq(a, c) && std::ptr::eq(a, d) =>
+                {
+                    Some(a)
+                }
+                _ => None,
+            };
+            let (albedo, specular_strength, exponent, dropout) = if let Some(surface) = uniform {
+                let r = &surface.rotation;
+                let t = &surface.translation;
+                let texture_point = [0, 1, 2]
+                    .map(|row| px * r[(row, 0)] + py * r[(row, 1)] + zv * r[(row, 2)] + t[row]);
+                let (albedo, ks, e) = surface.material.albedo4(texture_point);
+                let dark =
+                    (albedo[0] + albedo[1] + albedo[2]).cmp_lt(f32x4::splat(3.0 * DARK_ALBEDO));
+                let dropout = dark.blend(
+                    f32x4::splat(surface.dropout.max(self.dark_dropout)),
+                    f32x4::splat(surface.dropout),
+                );
+                (albedo, f32x4::splat(ks), i32x4::splat(e), dropout)
+            } else {
+                let (px, py) = (px.to_array(), py.to_array());
+                let mut albedo = [[0.0f32; LANES]; 3];
+                let mut specular_strength = [0.0f32; LANES];
+                let mut exponent = [0i32; LANES];
+                let mut dropout = [self.base_dropout; LANES];
+                for (i, surface) in surfaces.iter().enumerate() {
+                    let Some(surface) = surface else { continue };
+                    let p = Vector3::new(px[i], py[i], z[i]);
+                    let texture_point = surface.rotation * p + surface.translation;
+                    let (a, ks, e) = surface.material.albedo([
+                        texture_point.x,
+                        texture_point.y,
+                        texture_point.z,
+                    ]);
+                    for c in 0..3 {
+                        albedo[c][i] = a[c];
+                    }
+                    specular_strength[i] = ks;
+                    exponent[i] = e;
+                    // Stereo loses more on metal (specular) and dark (textureless) surfaces.
+                    dropout[i] = if a[0] + a[1] + a[2] < 3.0 * DARK_ALBEDO {
+                        surface.dropout.max(self.dark_dropout)
+                    } else {
+                        surface.dropout
+                    };
+                }
+                (
+                    albedo.map(f32x4::from),
+                    f32x4::from(specular_strength),
+                    i32x4::from(exponent),
+                    f32x4::from(dropout),
+                )
+            };
+
+            // Lighting: Blinn–Phong over the albedo, in the optical frame.
             let inv_p = f32x4::ONE
                 / (px * px + py * py + zv * zv)
                     .max(f32x4::splat(1e-18))
@@ -493,9 +531,7 @@ impl ShadePass<'_> {
                     .max(f32x4::splat(1e-18))
                     .sqrt();
             let n_dot_h = ((nx * hx + ny * hy + nz * hz) * inv_h).max(f32x4::ZERO);
-            let specular = f32x4::from(specular_strength)
-                * power(n_dot_h, i32x4::from(exponent))
-                * self.shading.intensity;
+            let specular = specular_strength * power(n_dot_h, exponent) * self.shading.intensity;
             let shade = f32x4::splat(self.shading.intensity) * diffuse + self.shading.ambient;
 
             // Vignetting, sRGB encoding, then sensor noise. Three hashes per pixel feed all
@@ -509,10 +545,7 @@ impl ShadePass<'_> {
             let twelve = u32x4::splat(0xfff);
             let noise_index = [ha & twelve, (ha >> 12u32) & twelve, hb & twelve];
             for c in 0..3 {
-                let color = hit.blend(
-                    f32x4::from(albedo[c]) * shade + specular,
-                    f32x4::splat(0.02),
-                );
+                let color = hit.blend(albedo[c] * shade + specular, f32x4::splat(0.02));
                 let linear = (color * vignette).max(f32x4::ZERO).min(f32x4::ONE);
                 let index = (linear * 4095.0).trunc_int().to_array();
                 let noise_at = noise_index[c].to_array();
@@ -539,7 +572,7 @@ impl ShadePass<'_> {
                 hit & zv.cmp_ge(f32x4::splat(depth_min)) & zv.cmp_le(f32x4::splat(depth_max));
             let to_unit = 1.0 / 65536.0;
             let dropout_draw = f32x4::from_i32x4(cast(hc & u32x4::splat(0xffff))) * to_unit;
-            let kept = in_range & dropout_draw.cmp_ge(f32x4::from(dropout));
+            let kept = in_range & dropout_draw.cmp_ge(dropout);
             let edge_draw = f32x4::from_i32x4(cast(hc >> 16u32)) * to_unit;
             let edge_candidate =
                 (kept & edge_draw.cmp_lt(f32x4::splat(self.edge_dropout))).to_array();
@@ -571,17 +604,6 @@ fn lanes_at(table: &[f32], x0: usize) -> f32x4 {
     let mut lanes = [0.0f32; LANES];
     lanes.copy_from_slice(&table[x0..x0 + LANES]);
     f32x4::from(lanes)
-}
-
-/// [`hash32`] on each lane.
-#[inline]
-fn hash32x4(mut x: u32x4) -> u32x4 {
-    x ^= x >> 16;
-    x = x * u32x4::splat(0x7feb_352d);
-    x ^= x >> 15;
-    x = x * u32x4::splat(0x846c_a68b);
-    x ^= x >> 16;
-    x
 }
 
 /// `x^exponent` per lane by binary powering (materials' exponents are under 64).
