@@ -11,6 +11,7 @@ use std::collections::VecDeque;
 
 use nalgebra::Isometry3;
 use svm_camera_model::Pinhole;
+use wide::{f32x4, CmpGe, CmpGt, CmpLt};
 
 /// A frame to paint: borrowed from the received sample, copied only when it is kept.
 #[derive(Clone, Copy, Debug)]
@@ -226,6 +227,35 @@ impl RayTables {
     }
 }
 
+/// The current camera's projection, four points at a time.
+struct Splat {
+    fx: f32x4,
+    fy: f32x4,
+    cx: f32x4,
+    cy: f32x4,
+    width: f32x4,
+    height: f32x4,
+}
+
+impl Splat {
+    /// The points' images (u, v, before flooring) and, as bits per lane, which points are in
+    /// front of the camera (z > 1 cm) with a 2×2 splat that touches the image. Flooring keeps
+    /// `u ≥ -1` and `u < width` (an integer) as they are, so the test reads the unfloored value.
+    #[inline]
+    fn project(&self, qx: f32x4, qy: f32x4, qz: f32x4) -> (f32x4, f32x4, u32) {
+        let inv_z = f32x4::ONE / qz;
+        let u = self.fx * qx * inv_z + self.cx;
+        let v = self.fy * qy * inv_z + self.cy;
+        let minus_one = f32x4::splat(-1.0);
+        let lands = qz.cmp_gt(f32x4::splat(0.01))
+            & u.cmp_ge(minus_one)
+            & v.cmp_ge(minus_one)
+            & u.cmp_lt(self.width)
+            & v.cmp_lt(self.height);
+        (u, v, lands.move_mask() as u32)
+    }
+}
+
 impl Reprojector {
     /// Keeps `capacity` frames (the paper: 10).
     pub fn new(capacity: usize) -> Self {
@@ -396,51 +426,78 @@ impl Reprojector {
             let mut used = false;
             // Pixels of this frame that land in the mask are z-buffered among themselves;
             // pixels already filled by a newer frame (z frozen at -inf) are kept.
+            let splat = Splat {
+                fx: f32x4::splat(k.fx),
+                fy: f32x4::splat(k.fy),
+                cx: f32x4::splat(k.cx),
+                cy: f32x4::splat(k.cy),
+                width: f32x4::splat(w as f32),
+                height: f32x4::splat(h as f32),
+            };
             for window in windows {
                 let window_rows = (window.y0..window.y1).zip(&rows[window.y0..window.y1]);
                 for (y, &row_n) in window_rows {
                     let row_ray = r1 * row_n + r2;
                     let base = y * w;
-                    let window_columns = (window.x0..window.x1).zip(&columns[window.x0..window.x1]);
-                    for (x, &column_n) in window_columns {
-                        let i = base + x;
-                        let d = source.depth[i];
-                        if d == 0 || source.mask[i] > 0 {
+                    // Four source pixels at a time: their points and images in SIMD (the same
+                    // operations in the same order as one at a time), the splat per pixel.
+                    for x in (window.x0..window.x1).step_by(4) {
+                        let lanes = (window.x1 - x).min(4);
+                        let mut z = [0.0f32; 4];
+                        let mut column_n = [0.0f32; 4];
+                        let mut valid = 0u32;
+                        for lane in 0..lanes {
+                            let i = base + x + lane;
+                            let d = source.depth[i];
+                            if d != 0 && source.mask[i] == 0 {
+                                z[lane] = d as f32 * scale;
+                                valid |= 1 << lane;
+                            }
+                            column_n[lane] = columns[x + lane];
+                        }
+                        if valid == 0 {
                             continue;
                         }
-                        let z = d as f32 * scale;
-                        let ray = r0 * column_n + row_ray;
-                        let q = ray * z + t;
-                        if q.z <= 0.01 {
+                        let column_n = f32x4::from(column_n);
+                        let z = f32x4::from(z);
+                        let qx = (f32x4::splat(r0.x) * column_n + row_ray.x) * z + t.x;
+                        let qy = (f32x4::splat(r0.y) * column_n + row_ray.y) * z + t.y;
+                        let qz = (f32x4::splat(r0.z) * column_n + row_ray.z) * z + t.z;
+                        let (u, v, landed) = splat.project(qx, qy, qz);
+                        let mut lands = valid & landed;
+                        if lands == 0 {
                             continue;
                         }
-                        // A 2×2 splat: the view moves closer during an approach, and single-pixel
-                        // splats would leave cracks when the surface is magnified.
-                        let inv_z = 1.0 / q.z;
-                        let u = (k.fx * q.x * inv_z + k.cx).floor();
-                        let v = (k.fy * q.y * inv_z + k.cy).floor();
-                        if u < -1.0 || v < -1.0 || u >= w as f32 || v >= h as f32 {
-                            continue;
-                        }
-                        let (u0, v0) = (u as isize, v as isize);
-                        for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                            let (uu, vv) = (u0 + du, v0 + dv);
-                            if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
-                                continue;
+                        let (u, v, qz) = (u.to_array(), v.to_array(), qz.to_array());
+                        while lands != 0 {
+                            let lane = lands.trailing_zeros() as usize;
+                            lands &= lands - 1;
+                            let i = base + x + lane;
+                            let q_z = qz[lane];
+                            // A 2×2 splat: the view moves closer during an approach, and
+                            // single-pixel splats would leave cracks when the surface is
+                            // magnified.
+                            let (u0, v0) = (u[lane].floor() as isize, v[lane].floor() as isize);
+                            for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                                let (uu, vv) = (u0 + du, v0 + dv);
+                                if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
+                                    continue;
+                                }
+                                let j = vv as usize * w + uu as usize;
+                                if mask[j] == 0 || q_z >= self.zbuffer[j] {
+                                    continue;
+                                }
+                                self.zbuffer[j] = q_z;
+                                rgb[3 * j..3 * j + 3]
+                                    .copy_from_slice(&source.rgb[3 * i..3 * i + 3]);
+                                depth[j] =
+                                    (q_z * units_per_m).round().clamp(1.0, u16::MAX as f32) as u16;
+                                if !self.filled[j] {
+                                    self.filled[j] = true;
+                                    filled_count += 1;
+                                }
+                                used = true;
                             }
-                            let j = vv as usize * w + uu as usize;
-                            if mask[j] == 0 || q.z >= self.zbuffer[j] {
-                                continue;
-                            }
-                            self.zbuffer[j] = q.z;
-                            rgb[3 * j..3 * j + 3].copy_from_slice(&source.rgb[3 * i..3 * i + 3]);
-                            depth[j] =
-                                (q.z * units_per_m).round().clamp(1.0, u16::MAX as f32) as u16;
-                            if !self.filled[j] {
-                                self.filled[j] = true;
-                                filled_count += 1;
-                            }
-                            used = true;
                         }
                     }
                 }
@@ -703,6 +760,48 @@ mod tests {
 
     const W: usize = 160;
     const H: usize = 120;
+
+    #[test]
+    fn four_points_project_as_one_at_a_time() {
+        let (fx, fy, cx, cy) = (100.0f32, 90.0f32, 80.0f32, 60.0f32);
+        let splat = Splat {
+            fx: f32x4::splat(fx),
+            fy: f32x4::splat(fy),
+            cx: f32x4::splat(cx),
+            cy: f32x4::splat(cy),
+            width: f32x4::splat(W as f32),
+            height: f32x4::splat(H as f32),
+        };
+        // In view, behind the camera, just left of the image (a splat still touches column 0),
+        // past the right edge, below the bottom edge, too near, on the border rows.
+        let points = [
+            [0.01f32, -0.02, 0.5],
+            [0.1, 0.1, -0.3],
+            [-0.8099, 0.0, 1.0],
+            [0.81, 0.0, 1.0],
+            [0.0, 0.67, 1.0],
+            [0.0, 0.0, 0.009],
+            [-0.8, -0.6, 1.0],
+            [0.79, 0.66, 1.0],
+        ];
+        for chunk in points.chunks(4) {
+            let lane = |c: usize| f32x4::from([chunk[0][c], chunk[1][c], chunk[2][c], chunk[3][c]]);
+            let (u, v, lands) = splat.project(lane(0), lane(1), lane(2));
+            let (u, v) = (u.to_array(), v.to_array());
+            for (l, q) in chunk.iter().enumerate() {
+                // The scalar warp's test: floored image, then the splat's bounds.
+                let inv_z = 1.0 / q[2];
+                let su = (fx * q[0] * inv_z + cx).floor();
+                let sv = (fy * q[1] * inv_z + cy).floor();
+                let scalar_lands =
+                    q[2] > 0.01 && su >= -1.0 && sv >= -1.0 && su < W as f32 && sv < H as f32;
+                assert_eq!(lands & (1 << l) != 0, scalar_lands, "point {q:?}");
+                if scalar_lands {
+                    assert_eq!((u[l].floor(), v[l].floor()), (su, sv), "point {q:?}");
+                }
+            }
+        }
+    }
 
     fn camera() -> Pinhole {
         Pinhole {
