@@ -252,16 +252,16 @@ fn noise_table() -> &'static [f32] {
 /// hashing eight lattice points, for the large-scale wood pattern.
 #[inline]
 pub fn table_noise(u: f32, v: f32) -> f32 {
-    const N: usize = NOISE_N;
     let table = noise_table();
     let (fu, fv) = (u.floor(), v.floor());
     let (tu, tv) = (u - fu, v - fv);
     let (su, sv) = (tu * tu * (3.0 - 2.0 * tu), tv * tv * (3.0 - 2.0 * tv));
-    let x0 = (fu as i64).rem_euclid(N as i64) as usize;
-    let y0 = (fv as i64).rem_euclid(N as i64) as usize;
-    let (x1, y1) = ((x0 + 1) % N, (y0 + 1) % N);
-    let a = table[y0 * N + x0] + (table[y0 * N + x1] - table[y0 * N + x0]) * su;
-    let b = table[y1 * N + x0] + (table[y1 * N + x1] - table[y1 * N + x0]) * su;
+    let x0 = (fu as i64).rem_euclid(NOISE_N as i64) as usize;
+    let y0 = (fv as i64).rem_euclid(NOISE_N as i64) as usize;
+    let (x1, y1) = ((x0 + 1) % NOISE_N, (y0 + 1) % NOISE_N);
+    let at = |x: usize, y: usize| table[y * NOISE_N + x];
+    let a = at(x0, y0) + (at(x1, y0) - at(x0, y0)) * su;
+    let b = at(x0, y1) + (at(x1, y1) - at(x0, y1)) * su;
     a + (b - a) * sv
 }
 

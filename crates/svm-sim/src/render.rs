@@ -297,7 +297,6 @@ impl Renderer {
             seed,
             gamma: gamma_table(),
             normal: normal_table(),
-            base_dropout,
             dark_dropout: depth_model.dark_dropout as f32,
             edge_dropout: cam.edge_dropout as f32,
             rgb_sigma: cam.rgb_noise as f32,
@@ -359,7 +358,6 @@ struct ShadePass<'a> {
     seed: u32,
     gamma: &'static [f32; 4096],
     normal: &'static [f32; 4096],
-    base_dropout: f32,
     dark_dropout: f32,
     edge_dropout: f32,
     rgb_sigma: f32,
@@ -380,9 +378,9 @@ impl ShadePass<'_> {
         }
     }
 
-    /// Shades row `y` and applies the sensor model, [`LANES`] pixels at a time: what
-    /// depends on the material (the procedural albedo) is scalar per pixel, the lighting,
-    /// sRGB encoding, noise and depth are SIMD across the pixels.
+    /// Shades row `y` and applies the sensor model, [`LANES`] pixels at a time: lighting,
+    /// sRGB encoding, noise and depth in SIMD across the pixels, and the procedural albedo
+    /// too where the four pixels are one surface (per pixel where they are not).
     fn row(&self, y: usize, out: RowOut<'_>) {
         let w = self.width;
         let RowOut {
@@ -446,62 +444,19 @@ impl ShadePass<'_> {
             let px = lanes_at(self.ray_x, x0) * zv;
             let py = f32x4::splat(ray_y) * zv;
 
-            // Albedo: four pixels of one surface (most chunks) in SIMD, others one by one.
-            let uniform = match surfaces {
-                [Some(a), Some(b), Some(c), Some(d)]
-                    if std::ptr::eq(a, b) && std::ptr::eq(a, c) && std::ptr::eq(a, d) =>
-                {
-                    Some(a)
-                }
-                _ => None,
-            };
-            let (albedo, specular_strength, exponent, dropout) = if let Some(surface) = uniform {
-                let r = &surface.rotation;
-                let t = &surface.translation;
-                let texture_point = [0, 1, 2]
-                    .map(|row| px * r[(row, 0)] + py * r[(row, 1)] + zv * r[(row, 2)] + t[row]);
-                let (albedo, ks, e) = surface.material.albedo4(texture_point);
-                let dark =
-                    (albedo[0] + albedo[1] + albedo[2]).cmp_lt(f32x4::splat(3.0 * DARK_ALBEDO));
-                let dropout = dark.blend(
-                    f32x4::splat(surface.dropout.max(self.dark_dropout)),
-                    f32x4::splat(surface.dropout),
-                );
-                (albedo, f32x4::splat(ks), i32x4::splat(e), dropout)
-            } else {
-                let (px, py) = (px.to_array(), py.to_array());
-                let mut albedo = [[0.0f32; LANES]; 3];
-                let mut specular_strength = [0.0f32; LANES];
-                let mut exponent = [0i32; LANES];
-                let mut dropout = [self.base_dropout; LANES];
-                for (i, surface) in surfaces.iter().enumerate() {
-                    let Some(surface) = surface else { continue };
-                    let p = Vector3::new(px[i], py[i], z[i]);
-                    let texture_point = surface.rotation * p + surface.translation;
-                    let (a, ks, e) = surface.material.albedo([
-                        texture_point.x,
-                        texture_point.y,
-                        texture_point.z,
-                    ]);
-                    for c in 0..3 {
-                        albedo[c][i] = a[c];
-                    }
-                    specular_strength[i] = ks;
-                    exponent[i] = e;
-                    // Stereo loses more on metal (specular) and dark (textureless) surfaces.
-                    dropout[i] = if a[0] + a[1] + a[2] < 3.0 * DARK_ALBEDO {
-                        surface.dropout.max(self.dark_dropout)
-                    } else {
-                        surface.dropout
-                    };
-                }
-                (
-                    albedo.map(f32x4::from),
-                    f32x4::from(specular_strength),
-                    i32x4::from(exponent),
-                    f32x4::from(dropout),
-                )
-            };
+            let SurfaceLanes {
+                albedo,
+                specular_strength,
+                exponent,
+                dropout: surface_dropout,
+            } = surface_lanes(&surfaces, [px, py, zv]);
+            // Stereo loses more on metal (specular) and dark (textureless) surfaces. A pixel
+            // that hit nothing has no depth to drop.
+            let dark = (albedo[0] + albedo[1] + albedo[2]).cmp_lt(f32x4::splat(3.0 * DARK_ALBEDO));
+            let dropout = dark.blend(
+                surface_dropout.max(f32x4::splat(self.dark_dropout)),
+                surface_dropout,
+            );
 
             // Lighting: Blinn–Phong over the albedo, in the optical frame.
             let inv_p = f32x4::ONE
@@ -595,6 +550,61 @@ impl ShadePass<'_> {
                 depth[x] = if edge { 0 } else { units[i] as u16 };
             }
         }
+    }
+}
+
+/// What four pixels' surfaces give them at their points (optical frame): albedo, specular
+/// strength and exponent, and the surface's own depth dropout (0 where nothing was hit).
+struct SurfaceLanes {
+    albedo: [f32x4; 3],
+    specular_strength: f32x4,
+    exponent: i32x4,
+    dropout: f32x4,
+}
+
+/// [`SurfaceLanes`] of four pixels: in SIMD where they are one surface (most chunks), one by
+/// one where they are not.
+#[inline]
+fn surface_lanes(surfaces: &[Option<&Surface>; LANES], p: [f32x4; 3]) -> SurfaceLanes {
+    if let [Some(a), Some(b), Some(c), Some(d)] = *surfaces {
+        if std::ptr::eq(a, b) && std::ptr::eq(a, c) && std::ptr::eq(a, d) {
+            let (r, t) = (&a.rotation, &a.translation);
+            let texture_point = [0, 1, 2]
+                .map(|row| p[0] * r[(row, 0)] + p[1] * r[(row, 1)] + p[2] * r[(row, 2)] + t[row]);
+            let (albedo, ks, e) = a.material.albedo4(texture_point);
+            return SurfaceLanes {
+                albedo,
+                specular_strength: f32x4::splat(ks),
+                exponent: i32x4::splat(e),
+                dropout: f32x4::splat(a.dropout),
+            };
+        }
+    }
+    let p = p.map(|axis| axis.to_array());
+    let mut albedo = [[0.0f32; LANES]; 3];
+    let mut specular_strength = [0.0f32; LANES];
+    let mut exponent = [0i32; LANES];
+    let mut dropout = [0.0f32; LANES];
+    for (i, surface) in surfaces.iter().enumerate() {
+        let Some(surface) = surface else { continue };
+        let point = Vector3::new(p[0][i], p[1][i], p[2][i]);
+        let texture_point = surface.rotation * point + surface.translation;
+        let (a, ks, e) =
+            surface
+                .material
+                .albedo([texture_point.x, texture_point.y, texture_point.z]);
+        for c in 0..3 {
+            albedo[c][i] = a[c];
+        }
+        specular_strength[i] = ks;
+        exponent[i] = e;
+        dropout[i] = surface.dropout;
+    }
+    SurfaceLanes {
+        albedo: albedo.map(f32x4::from),
+        specular_strength: f32x4::from(specular_strength),
+        exponent: i32x4::from(exponent),
+        dropout: f32x4::from(dropout),
     }
 }
 

@@ -238,6 +238,19 @@ struct Splat {
 }
 
 impl Splat {
+    /// `camera`'s intrinsics and image size in every lane.
+    fn of(camera: Pinhole) -> Self {
+        let k = camera.to_f32();
+        Self {
+            fx: f32x4::splat(k.fx),
+            fy: f32x4::splat(k.fy),
+            cx: f32x4::splat(k.cx),
+            cy: f32x4::splat(k.cy),
+            width: f32x4::splat(camera.width as f32),
+            height: f32x4::splat(camera.height as f32),
+        }
+    }
+
     /// The points' images (u, v, before flooring) and, as bits per lane, which points are in
     /// front of the camera (z > 1 cm) with a 2×2 splat that touches the image. Flooring keeps
     /// `u ≥ -1` and `u < width` (an integer) as they are, so the test reads the unfloored value.
@@ -379,7 +392,7 @@ impl Reprojector {
         let (w, h) = (current.width(), current.height());
         let mask = current.mask;
         let camera_from_odom = current.odom_from_camera.inverse();
-        let k = current.camera.to_f32();
+        let splat = Splat::of(current.camera);
         let depth_range = depth_range(current);
         let units_per_m = 1.0 / current.depth_scale_m as f32;
         let mut parts = mask_box.split_at_column_gaps(mask, w, 16);
@@ -426,14 +439,6 @@ impl Reprojector {
             let mut used = false;
             // Pixels of this frame that land in the mask are z-buffered among themselves;
             // pixels already filled by a newer frame (z frozen at -inf) are kept.
-            let splat = Splat {
-                fx: f32x4::splat(k.fx),
-                fy: f32x4::splat(k.fy),
-                cx: f32x4::splat(k.cx),
-                cy: f32x4::splat(k.cy),
-                width: f32x4::splat(w as f32),
-                height: f32x4::splat(h as f32),
-            };
             for window in windows {
                 let window_rows = (window.y0..window.y1).zip(&rows[window.y0..window.y1]);
                 for (y, &row_n) in window_rows {
@@ -764,14 +769,10 @@ mod tests {
     #[test]
     fn four_points_project_as_one_at_a_time() {
         let (fx, fy, cx, cy) = (100.0f32, 90.0f32, 80.0f32, 60.0f32);
-        let splat = Splat {
-            fx: f32x4::splat(fx),
-            fy: f32x4::splat(fy),
-            cx: f32x4::splat(cx),
-            cy: f32x4::splat(cy),
-            width: f32x4::splat(W as f32),
-            height: f32x4::splat(H as f32),
-        };
+        let splat = Splat::of(Pinhole {
+            fy: fy as f64,
+            ..camera()
+        });
         // In view, behind the camera, just left of the image (a splat still touches column 0),
         // past the right edge, below the bottom edge, too near, on the border rows.
         let points = [
