@@ -13,6 +13,7 @@ use svm_inpainter::fingers::{
 };
 use svm_inpainter::learned::OnnxInpainter;
 use svm_inpainter::node::{InpainterBackend, InpainterNode, InpainterStage, Painter};
+use svm_inpainter::reproject::{KeyframePolicy, Reprojector};
 use svm_kinematics::StretchKinematics;
 use svm_stage::{Stage, StageArgs};
 
@@ -29,6 +30,13 @@ struct Args {
     /// Frames kept for `reproject` (the paper: 10).
     #[arg(long, default_value_t = 10)]
     history: usize,
+    /// `reproject` keeps a frame when the camera moved this far (m) since the newest kept one.
+    #[arg(long, default_value_t = KeyframePolicy::default().min_translation_m)]
+    keyframe_translation_m: f64,
+    /// `reproject` keeps a frame when the camera turned this far (rad) since the newest kept
+    /// one. Both keyframe thresholds at 0 keep every frame (the `--history` most recent).
+    #[arg(long, default_value_t = KeyframePolicy::default().min_rotation_rad)]
+    keyframe_rotation_rad: f64,
     #[command(flatten)]
     stage: StageArgs,
 }
@@ -50,6 +58,18 @@ fn run(args: Args) -> Result<()> {
             args.history
         );
     }
+    for (flag, value) in [
+        ("--keyframe-translation-m", args.keyframe_translation_m),
+        ("--keyframe-rotation-rad", args.keyframe_rotation_rad),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            bail!("{flag} {value} must be finite and at least 0");
+        }
+    }
+    let reprojector = Reprojector::new(args.history).with_keyframes(KeyframePolicy {
+        min_translation_m: args.keyframe_translation_m,
+        min_rotation_rad: args.keyframe_rotation_rad,
+    });
     let painter = match (backend, &args.model) {
         (InpainterBackend::Passthrough, _) => Painter::Passthrough,
         (InpainterBackend::Reproject, _) => Painter::Reproject,
@@ -70,7 +90,7 @@ fn run(args: Args) -> Result<()> {
         PushToolModel::rod(&kinematics, RodShape::SHIPPED, ROD_SPACING_M),
         RodFitParams::default(),
     );
-    let node = InpainterNode::new(painter, args.history, kinematics, fingers);
+    let node = InpainterNode::new(painter, reprojector, kinematics, fingers);
     let mut stage =
         Stage::start(args.stage.config("inpainter", &args.backend)).context("inpainter stage")?;
     let (mut inpainter, wakes) = InpainterStage::open(&stage, node)?;

@@ -103,10 +103,10 @@ pub struct InpainterNode {
 }
 
 impl InpainterNode {
-    /// An inpainter keeping `history` frames (the paper: 10).
+    /// An inpainter whose `reproject` backends paint from `reprojector`'s kept frames.
     pub fn new(
         painter: Painter,
-        history: usize,
+        reprojector: Reprojector,
         kinematics: StretchKinematics,
         fingers: FingerObserver,
     ) -> Self {
@@ -114,7 +114,7 @@ impl InpainterNode {
             painter,
             model_failures: 0,
             kinematics,
-            reprojector: Reprojector::new(history),
+            reprojector,
             history: StateHistory::new(300),
             goal_watch: GoalWatch::default(),
             mask_config: MaskConfig::default(),
@@ -407,7 +407,7 @@ mod tests {
                 ),
                 crate::fingers::RodFitParams::default(),
             );
-        InpainterNode::new(painter, 10, kinematics, fingers)
+        InpainterNode::new(painter, Reprojector::new(10), kinematics, fingers)
     }
 
     fn frame(sequence: u64, capture_ns: u64) -> Box<RgbdFrame> {

@@ -1,7 +1,8 @@
 //! The `reproject` inpainter: the gripper painted out with what earlier frames saw behind it.
 //!
-//! The most recent frames are kept with their camera poses (interpolated from robot state at
-//! each capture time). Their unmasked pixels with valid depth are forward-warped into the
+//! Recent keyframes are kept with their camera poses (interpolated from robot state at each
+//! capture time): a frame is kept when the camera has moved far enough from the newest kept
+//! one to see something new behind the fingers ([`KeyframePolicy`]). Their unmasked pixels with valid depth are forward-warped into the
 //! current view (z-buffered; the most recent frame first, so newer content wins), filling the
 //! mask's pixels and their depth. What no frame saw is filled by a fast-marching-order fill:
 //! pixels are visited from the mask's edge inwards and each takes the distance-weighted mean
@@ -12,6 +13,54 @@ use std::collections::VecDeque;
 use nalgebra::Isometry3;
 use svm_camera_model::Pinhole;
 use wide::{f32x4, CmpGe, CmpGt, CmpLt};
+
+/// Which frames the [`Reprojector`] keeps. The fingers move with the camera, so a frame seen
+/// from the pose of the newest kept one shows nothing new behind them: at 30 fps the ten most
+/// recent frames span a third of a second and mostly repeat one view, while keyframes spaced
+/// by camera motion span the look-around and the approach (and warping fewer near-duplicates
+/// costs less). A frame is kept when the history is empty or the camera moved at least
+/// `min_translation_m` or turned at least `min_rotation_rad` since the newest kept frame.
+/// Both at 0 keep every frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeyframePolicy {
+    /// Camera translation since the newest kept frame (m).
+    pub min_translation_m: f64,
+    /// Camera rotation since the newest kept frame (rad).
+    pub min_rotation_rad: f64,
+}
+
+impl KeyframePolicy {
+    /// Every frame is kept: the ten most recent frames, as the paper.
+    pub const EVERY_FRAME: Self = Self {
+        min_translation_m: 0.0,
+        min_rotation_rad: 0.0,
+    };
+
+    /// Whether a frame at `odom_from_current` joins a history whose newest frame is at
+    /// `odom_from_newest` (`None`: the history is empty).
+    pub fn keeps(
+        &self,
+        odom_from_newest: Option<&Isometry3<f64>>,
+        odom_from_current: &Isometry3<f64>,
+    ) -> bool {
+        odom_from_newest.is_none_or(|odom_from_newest| {
+            let newest_from_current = odom_from_newest.inverse() * odom_from_current;
+            newest_from_current.translation.vector.norm() >= self.min_translation_m
+                || newest_from_current.rotation.angle() >= self.min_rotation_rad
+        })
+    }
+}
+
+impl Default for KeyframePolicy {
+    /// 2 cm or 0.05 rad: either moves the scene 20–25 px past the fingers at 30 cm, a strip
+    /// the newer frames did not show (tuned with `svm bench models --views 150`).
+    fn default() -> Self {
+        Self {
+            min_translation_m: 0.02,
+            min_rotation_rad: 0.05,
+        }
+    }
+}
 
 /// A frame to paint: borrowed from the received sample, copied only when it is kept.
 #[derive(Clone, Copy, Debug)]
@@ -108,6 +157,8 @@ impl KeptFrame {
 pub struct InpaintReport {
     /// Pixels under the mask.
     pub masked: u32,
+    /// Whether this frame joined the kept frames ([`KeyframePolicy`]).
+    pub kept: bool,
     /// Masked pixels filled from kept frames.
     pub from_sources: u32,
     /// Masked pixels filled by the edge-inwards fill.
@@ -196,8 +247,11 @@ impl PixelBox {
 pub struct Reprojector {
     history: VecDeque<KeptFrame>,
     capacity: usize,
+    keyframes: KeyframePolicy,
     zbuffer: Vec<f32>,
     filled: Vec<bool>,
+    /// Which 2×2 splats can still paint a pixel (see [`SplatTargets`]).
+    targets: SplatTargets,
     unseen: Vec<u8>,
     fill: HoleFill,
     /// The current camera's rays, rebuilt when its intrinsics change.
@@ -275,12 +329,20 @@ impl Reprojector {
         Self {
             history: VecDeque::with_capacity(capacity),
             capacity: capacity.max(1),
+            keyframes: KeyframePolicy::default(),
             zbuffer: Vec::new(),
             filled: Vec::new(),
+            targets: SplatTargets::default(),
             unseen: Vec::new(),
             fill: HoleFill::default(),
             rays: None,
         }
+    }
+
+    /// Keeps frames by `policy` instead of [`KeyframePolicy::default`].
+    pub fn with_keyframes(mut self, policy: KeyframePolicy) -> Self {
+        self.keyframes = policy;
+        self
     }
 
     /// Forgets every kept frame (a new task: see [`crate::GoalWatch`]).
@@ -300,7 +362,8 @@ impl Reprojector {
     }
 
     /// Paints the masked pixels of `current` (rgb and depth, in place) from the kept frames,
-    /// then keeps a copy of `current` (as received, before painting) for the frames after it.
+    /// then keeps a copy of `current` (as received, before painting) for the frames after it
+    /// if it is a keyframe ([`KeyframePolicy`]).
     ///
     /// The work is bounded by the mask: only the source pixels that can land in the mask's
     /// box are warped, and only the box is frozen, scanned and filled.
@@ -358,6 +421,13 @@ impl Reprojector {
             .fill
             .fill(mask, w, mask_box, &mut self.filled, rgb, depth);
 
+        report.kept = self.keyframes.keeps(
+            self.history.back().map(|newest| &newest.odom_from_camera),
+            &current.odom_from_camera,
+        );
+        if !report.kept {
+            return report;
+        }
         // The oldest frame's buffers become the newest's: no allocation once the history
         // is full.
         let recycled = if self.history.len() >= self.capacity {
@@ -396,6 +466,7 @@ impl Reprojector {
         let depth_range = depth_range(current);
         let units_per_m = 1.0 / current.depth_scale_m as f32;
         let mut parts = mask_box.split_at_column_gaps(mask, w, 16);
+        self.targets.rebuild(mask, &self.filled, w, h, mask_box);
         let mut filled_count = 0u32;
         for source in self.history.iter().rev() {
             if source.width() != w || source.height() != h {
@@ -483,6 +554,9 @@ impl Reprojector {
                             // single-pixel splats would leave cracks when the surface is
                             // magnified.
                             let (u0, v0) = (u[lane].floor() as isize, v[lane].floor() as isize);
+                            if !self.targets.reachable(u0, v0) {
+                                continue;
+                            }
                             for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
                                 let (uu, vv) = (u0 + du, v0 + dv);
                                 if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
@@ -522,9 +596,58 @@ impl Reprojector {
                 // shrink with it.
                 let filled = &self.filled;
                 parts = mask_box.parts(w, 16, |i| mask[i] > 0 && !filled[i]);
+                self.targets.rebuild(mask, filled, w, h, mask_box);
             }
         }
         filled_count
+    }
+}
+
+/// For each 2×2 splat of a `w`×`h` image, whether it covers a pixel that a source can still
+/// paint (masked, and not filled by a newer source): one load instead of four bounds, mask
+/// and z tests for the many warped pixels that land outside the mask. The splat whose
+/// top-left pixel is (u0, v0), u0 ∈ [-1, w), v0 ∈ [-1, h), is entry (v0 + 1)·(w + 1) + u0 + 1.
+#[derive(Default)]
+struct SplatTargets {
+    reachable: Vec<bool>,
+    stride: usize,
+    /// The rows of `reachable` that may hold a `true`: one per row of the mask box, and one
+    /// more.
+    rows: std::ops::Range<usize>,
+}
+
+impl SplatTargets {
+    /// The splats that reach a pixel of `mask_box` that is masked and not yet `filled`.
+    fn rebuild(&mut self, mask: &[u8], filled: &[bool], w: usize, h: usize, mask_box: PixelBox) {
+        let stride = w + 1;
+        if self.stride != stride || self.reachable.len() != stride * (h + 1) {
+            self.stride = stride;
+            self.reachable.clear();
+            self.reachable.resize(stride * (h + 1), false);
+        } else {
+            self.reachable[self.rows.start * stride..self.rows.end * stride].fill(false);
+        }
+        // Pixel (x, y) is painted by the splats at (x - 1 ..= x, y - 1 ..= y): entries
+        // (x ..= x + 1, y ..= y + 1).
+        for y in mask_box.y0..mask_box.y1 {
+            for x in mask_box.x0..mask_box.x1 {
+                let i = y * w + x;
+                if mask[i] > 0 && !filled[i] {
+                    let e = y * stride + x;
+                    self.reachable[e] = true;
+                    self.reachable[e + 1] = true;
+                    self.reachable[e + stride] = true;
+                    self.reachable[e + stride + 1] = true;
+                }
+            }
+        }
+        self.rows = mask_box.y0..mask_box.y1 + 1;
+    }
+
+    /// Whether the splat with top-left pixel (u0, v0) can paint; u0 ∈ [-1, w), v0 ∈ [-1, h).
+    #[inline]
+    fn reachable(&self, u0: isize, v0: isize) -> bool {
+        self.reachable[(v0 + 1) as usize * self.stride + (u0 + 1) as usize]
     }
 }
 
@@ -904,6 +1027,38 @@ mod tests {
         // Nearest-pixel forward warping of a texture with ~25 px periods: a few levels.
         assert!(err / n < 12.0, "mean colour error {} levels", err / n);
         assert!(derr / n < 0.002, "mean depth error {} m", derr / n);
+    }
+
+    #[test]
+    fn a_frame_joins_the_history_only_when_the_camera_moved() {
+        let pose = |x: f64, yaw: f64| {
+            Isometry3::from_parts(
+                Translation3::new(x, 0.0, 0.0),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            )
+        };
+        let paint = |r: &mut Reprojector, sequence: u64, pose: Isometry3<f64>| {
+            let f = frame(sequence, pose, vec![0u8; W * H]);
+            let (mut rgb, mut depth) = (f.rgb.clone(), f.depth.clone());
+            r.inpaint(&f.view(), &mut rgb, &mut depth).kept
+        };
+        let mut r = Reprojector::new(10);
+        assert!(paint(&mut r, 1, pose(0.0, 0.0)), "the first frame is kept");
+        assert!(!paint(&mut r, 2, pose(0.019, 0.0)), "moved under 2 cm");
+        assert!(!paint(&mut r, 3, pose(0.0, 0.049)), "turned under 0.05 rad");
+        assert!(paint(&mut r, 4, pose(0.021, 0.0)));
+        assert!(
+            !paint(&mut r, 5, pose(0.03, 0.0)),
+            "measured from the newest kept frame, not the first"
+        );
+        assert!(paint(&mut r, 6, pose(0.021, 0.051)));
+        assert_eq!(r.sources(), vec![6, 4, 1]);
+
+        let mut every = Reprojector::new(2).with_keyframes(KeyframePolicy::EVERY_FRAME);
+        for sequence in 1..=3 {
+            assert!(paint(&mut every, sequence, pose(0.0, 0.0)));
+        }
+        assert_eq!(every.sources(), vec![3, 2], "the two most recent");
     }
 
     #[test]
