@@ -33,7 +33,7 @@ pub(crate) struct ApproachView<'a> {
     pub reprojected_depth: &'a [u16],
     /// The true camera's intrinsics.
     pub camera: svm_camera_model::Pinhole,
-    /// The masked pixels no earlier view saw (255), which `reproject` filled edge-inwards.
+    /// The masked pixels no earlier view saw (255), which `reproject` filled by push-pull.
     pub unseen: &'a [u8],
     /// What `reproject` took (ms).
     pub reproject_ms: f64,

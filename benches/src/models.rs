@@ -7,7 +7,7 @@
 //! inpainter should produce). Every backend gets the same raw frames with the reported robot
 //! state and the hand-drawn gripper mask, as the stage does:
 //! - `none`: the raw frame (the gripper left in);
-//! - `reproject`: earlier frames warped in, then the edge-inwards fill;
+//! - `reproject`: earlier frames warped in, then the push-pull fill;
 //! - `onnx`: the inpainting model over the whole mask;
 //! - `reproject+onnx`: earlier frames, then the model over what none saw.
 //!

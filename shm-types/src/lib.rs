@@ -147,10 +147,10 @@ pub struct InpaintedFrame {
     pub source_count: u32,
     /// Masked pixels filled from earlier frames.
     pub filled_from_sources: u32,
-    /// Masked pixels no earlier frame saw, filled by the edge-inwards fill (and, when
+    /// Masked pixels no earlier frame saw, filled by the push-pull fill (and, when
     /// `inpainted` is 2, painted over by the inpainting model).
     pub filled_by_fallback: u32,
-    /// 0 = passthrough; 1 = inpainted, what no earlier frame saw by the edge-inwards fill;
+    /// 0 = passthrough; 1 = inpainted, what no earlier frame saw by the push-pull fill;
     /// 2 = inpainted, what no earlier frame saw (or, for the `onnx` backend, the whole mask)
     /// by an inpainting model.
     pub inpainted: u32,

@@ -169,7 +169,7 @@ pub struct PhaseMark {
 pub struct InpaintedCounts {
     /// Passed through (no inpainting, or no camera pose at capture).
     pub passthrough: u64,
-    /// Painted; what no earlier frame saw by the edge-inwards fill.
+    /// Painted; what no earlier frame saw by the push-pull fill.
     pub fill: u64,
     /// Painted; what no earlier frame saw (or the whole mask) by an inpainting model.
     pub model: u64,

@@ -1,6 +1,6 @@
 //! The inpainter stage as a node: every camera frame gets the coarse gripper mask and —
 //! with the `reproject` backend, unless the goal asks for no inpainting — the masked pixels
-//! painted from the recent frames; robot states give each frame's camera pose and the
+//! painted from recent keyframes; robot states give each frame's camera pose and the
 //! gripper opening, and a new goal drops the frame history.
 
 use shm_types::{
@@ -22,11 +22,11 @@ use crate::GoalWatch;
 pub enum InpainterBackend {
     /// Not at all: the frame passes through with its mask attached.
     Passthrough,
-    /// From the recent frames, warped by depth and kinematics; then an edge-inwards fill.
+    /// From recent keyframes, warped by depth and kinematics; then a push-pull fill.
     Reproject,
     /// By an inpainting model (`--model FILE`) over the whole mask; no frame history.
     Onnx,
-    /// From the recent frames, then the model over what none of them saw.
+    /// From recent keyframes, then the model over what none of them saw.
     ReprojectOnnx,
 }
 
@@ -80,14 +80,14 @@ impl Painter {
     }
 }
 
-/// Why a model run failed and the frame kept the edge-inwards fill: logged for the first
+/// Why a model run failed and the frame kept the push-pull fill: logged for the first
 /// failure and then every this many.
 const MODEL_FAILURE_LOG_EVERY: u64 = 100;
 
 /// The inpainter's state between frames.
 pub struct InpainterNode {
     painter: Painter,
-    /// Model runs that failed (the frame kept the edge-inwards fill).
+    /// Model runs that failed (the frame kept the push-pull fill).
     model_failures: u64,
     kinematics: StretchKinematics,
     reprojector: Reprojector,
@@ -235,7 +235,7 @@ impl InpainterNode {
             }
         } else if self.painting() {
             if let Painter::Model(model) = &mut self.painter {
-                // The model paints the colour; depth gets the edge-inwards fill.
+                // The model paints the colour; depth gets the push-pull fill.
                 let mut filled = vec![false; n];
                 out.filled_by_fallback = fill_holes(
                     &mask[..n],
@@ -320,7 +320,7 @@ fn log_model_failure(failures: &mut u64, error: &crate::learned::InpaintModelErr
     if failures.is_multiple_of(MODEL_FAILURE_LOG_EVERY) {
         tracing::warn!(
             failures = *failures + 1,
-            "{error}; the frame keeps the edge-inwards fill"
+            "{error}; the frame keeps the push-pull fill"
         );
     }
     *failures += 1;

@@ -2,11 +2,12 @@
 //!
 //! Recent keyframes are kept with their camera poses (interpolated from robot state at each
 //! capture time): a frame is kept when the camera has moved far enough from the newest kept
-//! one to see something new behind the fingers ([`KeyframePolicy`]). Their unmasked pixels with valid depth are forward-warped into the
-//! current view (z-buffered; the most recent frame first, so newer content wins), filling the
-//! mask's pixels and their depth. What no frame saw is filled by a fast-marching-order fill:
-//! pixels are visited from the mask's edge inwards and each takes the distance-weighted mean
-//! of its known neighbours (Telea's order and weights without the gradient term).
+//! one to see something new behind the fingers ([`KeyframePolicy`]). Their unmasked pixels
+//! with valid depth are forward-warped into the current view (z-buffered; the most recent
+//! frame first, so newer content wins), filling the mask's pixels and their depth. What no
+//! frame saw is filled by push-pull (Gortler et al., "The Lumigraph", 1996): the known pixels
+//! around it are averaged down a pyramid, and each hole takes the upsampled coarser level, so
+//! it gets a smooth blend of all its surroundings, near ones weighing most.
 
 use std::collections::VecDeque;
 
@@ -161,7 +162,7 @@ pub struct InpaintReport {
     pub kept: bool,
     /// Masked pixels filled from kept frames.
     pub from_sources: u32,
-    /// Masked pixels filled by the edge-inwards fill.
+    /// Masked pixels filled by the push-pull fill.
     pub by_fallback: u32,
     /// Kept frames that filled at least one pixel.
     pub sources_used: u32,
@@ -253,7 +254,7 @@ pub struct Reprojector {
     /// Which 2×2 splats can still paint a pixel (see [`SplatTargets`]).
     targets: SplatTargets,
     unseen: Vec<u8>,
-    fill: HoleFill,
+    fill: PushPull,
     /// The current camera's rays, rebuilt when its intrinsics change.
     rays: Option<RayTables>,
 }
@@ -334,7 +335,7 @@ impl Reprojector {
             filled: Vec::new(),
             targets: SplatTargets::default(),
             unseen: Vec::new(),
-            fill: HoleFill::default(),
+            fill: PushPull::default(),
             rays: None,
         }
     }
@@ -351,7 +352,7 @@ impl Reprojector {
     }
 
     /// The masked pixels of the last [`Reprojector::inpaint`] that no kept frame saw (255;
-    /// the edge-inwards fill painted them), one byte per pixel.
+    /// the push-pull fill painted them), one byte per pixel.
     pub fn unseen(&self) -> &[u8] {
         &self.unseen
     }
@@ -402,7 +403,7 @@ impl Reprojector {
             filled_count = self.warp_sources(current, mask_box, rgb, depth, &mut report);
         }
         report.from_sources = filled_count;
-        // What no kept frame saw: the edge-inwards fill paints it, and it is kept as
+        // What no kept frame saw: the push-pull fill paints it, and it is kept as
         // `unseen` for a model to paint over (`reproject+onnx`).
         self.unseen.clear();
         self.unseen.resize(n, 0);
@@ -726,7 +727,7 @@ fn source_window(
 }
 
 /// Fills the pixels of `mask` (non-zero) not yet `filled` in a `w`-wide image, rgb and
-/// depth, from the edge inwards; returns how many it filled.
+/// depth, by push-pull from the known pixels around them; returns how many it filled.
 pub fn fill_holes(
     mask: &[u8],
     w: usize,
@@ -735,40 +736,44 @@ pub fn fill_holes(
     depth: &mut [u16],
 ) -> u32 {
     let mask_box = PixelBox::of_mask(mask, w);
-    HoleFill::default().fill(mask, w, mask_box, filled, rgb, depth)
+    PushPull::default().fill(mask, w, mask_box, filled, rgb, depth)
 }
 
-/// The 5×5 neighbourhood of the edge-inwards fill, row by row, with inverse squared
-/// distance weights.
-const FILL_TAPS: [(isize, isize, f32); 24] = {
-    let mut taps = [(0isize, 0isize, 0.0f32); 24];
-    let mut k = 0;
-    let mut dy = -2isize;
-    while dy <= 2 {
-        let mut dx = -2isize;
-        while dx <= 2 {
-            if dx != 0 || dy != 0 {
-                taps[k] = (dx, dy, 1.0 / (dx * dx + dy * dy) as f32);
-                k += 1;
-            }
-            dx += 1;
-        }
-        dy += 1;
-    }
-    taps
-};
+/// Known pixels around the mask's box that the push-pull fill reads (px).
+const PUSH_PULL_MARGIN: usize = 16;
 
-/// The edge-inwards fill with its buffers, kept across frames.
+/// The push-pull fill (Gortler et al., "The Lumigraph", 1996) with its buffers, kept across
+/// frames: the known pixels are averaged down a pyramid (pull), and each level's holes take
+/// the bilinearly upsampled coarser level (push). Colour and depth are lanes of one `f32x4`
+/// (r, g, b, depth) with their own weights: a known pixel without depth adds colour only.
 #[derive(Default)]
-struct HoleFill {
-    known: Vec<bool>,
-    frontier: Vec<usize>,
-    next: Vec<usize>,
-    queued: Vec<bool>,
-    updates: Vec<(usize, [u8; 3], u16)>,
+struct PushPull {
+    /// Finest first: the region around the mask's box, then halved until one cell.
+    levels: Vec<PyramidLevel>,
 }
 
-impl HoleFill {
+#[derive(Default)]
+struct PyramidLevel {
+    w: usize,
+    h: usize,
+    /// The mean of the known pixels a cell covers, per lane.
+    value: Vec<f32x4>,
+    /// How much of the cell is known, per lane, at most 1.
+    weight: Vec<f32x4>,
+}
+
+impl PyramidLevel {
+    fn reset(&mut self, w: usize, h: usize) {
+        self.w = w;
+        self.h = h;
+        self.value.clear();
+        self.value.resize(w * h, f32x4::ZERO);
+        self.weight.clear();
+        self.weight.resize(w * h, f32x4::ZERO);
+    }
+}
+
+impl PushPull {
     /// [`fill_holes`] over the pixels of `mask_box` (every masked pixel lies in it).
     fn fill(
         &mut self,
@@ -779,104 +784,122 @@ impl HoleFill {
         rgb: &mut [u8],
         depth: &mut [u16],
     ) -> u32 {
-        let Some(mask_box) = mask_box else {
+        let Some(b) = mask_box else {
             return 0;
         };
         let h = filled.len() / w.max(1);
-        // One flag per pixel, kept up to date as pixels fill: a single load per tap.
-        let mut known = std::mem::take(&mut self.known);
-        known.clear();
-        known.resize(w * h, true);
-        for r in mask_box.rows(w) {
-            for i in r {
-                known[i] = mask[i] == 0 || filled[i];
-            }
-        }
-        let neighbours = |i: usize| {
-            let (x, y) = ((i % w) as isize, (i / w) as isize);
-            [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)]
-                .into_iter()
-                .filter_map(move |(dx, dy)| {
-                    let (nx, ny) = (x + dx, y + dy);
-                    (nx >= 0 && ny >= 0 && nx < w as isize && ny < h as isize)
-                        .then(|| ny as usize * w + nx as usize)
-                })
+        let region = PixelBox {
+            x0: b.x0.saturating_sub(PUSH_PULL_MARGIN),
+            y0: b.y0.saturating_sub(PUSH_PULL_MARGIN),
+            x1: (b.x1 + PUSH_PULL_MARGIN).min(w),
+            y1: (b.y1 + PUSH_PULL_MARGIN).min(h),
         };
-        self.frontier.clear();
-        self.queued.clear();
-        self.queued.resize(w * h, false);
-        for r in mask_box.rows(w) {
-            for i in r {
-                if !known[i] && neighbours(i).any(|j| known[j]) {
-                    self.frontier.push(i);
-                    self.queued[i] = true;
+        let (rw, rh) = (region.x1 - region.x0, region.y1 - region.y0);
+        // The pyramid's sizes: halved (rounded up) until one cell.
+        let mut sizes = vec![(rw, rh)];
+        while let Some(&(lw, lh)) = sizes.last().filter(|&&(lw, lh)| lw > 1 || lh > 1) {
+            sizes.push((lw.div_ceil(2), lh.div_ceil(2)));
+        }
+        self.levels.resize_with(sizes.len(), PyramidLevel::default);
+        for (level, &(lw, lh)) in self.levels.iter_mut().zip(&sizes) {
+            level.reset(lw, lh);
+        }
+        // Level 0: the known pixels.
+        let one = f32x4::ONE;
+        let colour_only = f32x4::from([1.0, 1.0, 1.0, 0.0]);
+        {
+            let level = &mut self.levels[0];
+            for y in 0..rh {
+                let row = (region.y0 + y) * w + region.x0;
+                for x in 0..rw {
+                    let i = row + x;
+                    if mask[i] > 0 && !filled[i] {
+                        continue;
+                    }
+                    let d = depth[i];
+                    level.value[y * rw + x] = f32x4::from([
+                        rgb[3 * i] as f32,
+                        rgb[3 * i + 1] as f32,
+                        rgb[3 * i + 2] as f32,
+                        d as f32,
+                    ]);
+                    level.weight[y * rw + x] = if d > 0 { one } else { colour_only };
                 }
             }
         }
-        let mut count = 0;
-        while !self.frontier.is_empty() {
-            self.next.clear();
-            self.updates.clear();
-            for &i in &self.frontier {
-                let (x, y) = (i % w, i / w);
-                let interior = x >= 2 && y >= 2 && x + 2 < w && y + 2 < h;
-                let (mut sum, mut wsum) = ([0.0f32; 3], 0.0f32);
-                let (mut dsum, mut dw) = (0.0f32, 0.0f32);
-                let mut add = |j: usize, weight: f32| {
-                    if !known[j] {
-                        return;
-                    }
-                    let c = &rgb[3 * j..3 * j + 3];
-                    sum[0] += weight * c[0] as f32;
-                    sum[1] += weight * c[1] as f32;
-                    sum[2] += weight * c[2] as f32;
-                    wsum += weight;
-                    if depth[j] > 0 {
-                        dsum += weight * depth[j] as f32;
-                        dw += weight;
-                    }
-                };
-                if interior {
-                    // Away from the border every neighbour exists: precomputed offsets.
-                    for &(dx, dy, weight) in &FILL_TAPS {
-                        add((i as isize + dy * w as isize + dx) as usize, weight);
-                    }
-                } else {
-                    for &(dx, dy, weight) in &FILL_TAPS {
-                        let (nx, ny) = (x as isize + dx, y as isize + dy);
-                        if nx >= 0 && ny >= 0 && nx < w as isize && ny < h as isize {
-                            add(ny as usize * w + nx as usize, weight);
+        // Pull: each cell the weighted mean of its (up to) four children, its weight their sum
+        // clamped to 1.
+        for k in 1..self.levels.len() {
+            let (fine, coarse) = self.levels.split_at_mut(k);
+            let (fine, coarse) = (&fine[k - 1], &mut coarse[0]);
+            for y in 0..coarse.h {
+                for x in 0..coarse.w {
+                    let (mut sum, mut total) = (f32x4::ZERO, f32x4::ZERO);
+                    for cy in 2 * y..(2 * y + 2).min(fine.h) {
+                        for cx in 2 * x..(2 * x + 2).min(fine.w) {
+                            let j = cy * fine.w + cx;
+                            sum += fine.value[j] * fine.weight[j];
+                            total += fine.weight[j];
                         }
                     }
-                }
-                if wsum > 0.0 {
-                    let color = [
-                        (sum[0] / wsum) as u8,
-                        (sum[1] / wsum) as u8,
-                        (sum[2] / wsum) as u8,
-                    ];
-                    let d = if dw > 0.0 { (dsum / dw) as u16 } else { 0 };
-                    self.updates.push((i, color, d));
+                    let known = total.cmp_gt(f32x4::ZERO);
+                    let i = y * coarse.w + x;
+                    coarse.value[i] = known.blend(sum / total.max(f32x4::splat(1e-6)), f32x4::ZERO);
+                    coarse.weight[i] = total.min(one);
                 }
             }
-            for &(i, color, d) in &self.updates {
-                rgb[3 * i..3 * i + 3].copy_from_slice(&color);
-                depth[i] = d;
+        }
+        // Push: from the coarsest level down, each cell blends in the coarser level's
+        // bilinear value by how much of it is unknown.
+        for k in (0..self.levels.len() - 1).rev() {
+            let (fine, coarse) = self.levels.split_at_mut(k + 1);
+            let (fine, coarse) = (&mut fine[k], &coarse[0]);
+            // A fine cell's centre in coarse cells: x / 2 - 0.25; its two coarse neighbours
+            // and the weight of the nearer (0.75).
+            let taps = |x: usize, n: usize| {
+                let near = x / 2;
+                let far = if x.is_multiple_of(2) {
+                    near.saturating_sub(1)
+                } else {
+                    (near + 1).min(n - 1)
+                };
+                (near, far)
+            };
+            for y in 0..fine.h {
+                let (ny, fy) = taps(y, coarse.h);
+                for x in 0..fine.w {
+                    let i = y * fine.w + x;
+                    let wgt = fine.weight[i];
+                    if wgt.cmp_ge(one).move_mask() == 0b1111 {
+                        continue;
+                    }
+                    let (nx, fx) = taps(x, coarse.w);
+                    let at = |cx: usize, cy: usize| coarse.value[cy * coarse.w + cx];
+                    let up = (at(nx, ny) * f32x4::splat(0.5625)
+                        + at(fx, ny) * f32x4::splat(0.1875))
+                        + (at(nx, fy) * f32x4::splat(0.1875) + at(fx, fy) * f32x4::splat(0.0625));
+                    fine.value[i] = fine.value[i] * wgt + up * (one - wgt);
+                    fine.weight[i] = one;
+                }
+            }
+        }
+        let level = &self.levels[0];
+        let mut count = 0;
+        for y in b.y0..b.y1 {
+            for x in b.x0..b.x1 {
+                let i = y * w + x;
+                if mask[i] == 0 || filled[i] {
+                    continue;
+                }
+                let v = level.value[(y - region.y0) * rw + (x - region.x0)].to_array();
+                for c in 0..3 {
+                    rgb[3 * i + c] = v[c].round().clamp(0.0, 255.0) as u8;
+                }
+                depth[i] = v[3].round().clamp(0.0, u16::MAX as f32) as u16;
                 filled[i] = true;
-                known[i] = true;
                 count += 1;
             }
-            for &(i, _, _) in &self.updates {
-                for j in neighbours(i) {
-                    if !known[j] && !self.queued[j] {
-                        self.queued[j] = true;
-                        self.next.push(j);
-                    }
-                }
-            }
-            std::mem::swap(&mut self.frontier, &mut self.next);
         }
-        self.known = known;
         count
     }
 }
@@ -1062,7 +1085,7 @@ mod tests {
     }
 
     #[test]
-    fn what_no_frame_saw_is_filled_from_the_edge() {
+    fn what_no_frame_saw_is_filled_from_its_surroundings() {
         let mut r = Reprojector::new(10);
         let mut mask = vec![0u8; W * H];
         for y in 40..80 {
@@ -1079,6 +1102,55 @@ mod tests {
         // Depth of a flat wall is filled close to the truth.
         let i = 60 * W + 80;
         assert!((depth[i] as f64 * 1e-4 - 0.5).abs() < 0.01, "{}", depth[i]);
+    }
+
+    #[test]
+    fn push_pull_blends_the_surroundings_nearest_first() {
+        let (w, h) = (64, 48);
+        // Red on the left, blue on the right; the left half's top rows have no depth.
+        let mut rgb = vec![0u8; 3 * w * h];
+        let mut depth = vec![5000u16; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                rgb[3 * i..3 * i + 3].copy_from_slice(if x < 32 {
+                    &[200, 0, 0]
+                } else {
+                    &[0, 0, 200]
+                });
+                if x < 32 && y < 20 {
+                    depth[i] = 0;
+                }
+            }
+        }
+        let mut mask = vec![0u8; w * h];
+        for y in 16..32 {
+            for x in 12..52 {
+                mask[y * w + x] = 255;
+            }
+        }
+        let (before_rgb, before_depth) = (rgb.clone(), depth.clone());
+        let mut filled = vec![false; w * h];
+        let count = fill_holes(&mask, w, &mut filled, &mut rgb, &mut depth);
+        assert_eq!(count, 40 * 16);
+        for i in 0..w * h {
+            if mask[i] == 0 {
+                assert_eq!(rgb[3 * i..3 * i + 3], before_rgb[3 * i..3 * i + 3]);
+                assert_eq!(depth[i], before_depth[i]);
+            } else {
+                assert!(filled[i]);
+                // Pixels without depth add colour only: the filled depth stays the wall's.
+                assert!(depth[i].abs_diff(5000) <= 1, "depth {}", depth[i]);
+            }
+        }
+        let at = |x: usize, y: usize| &rgb[3 * (y * w + x)..3 * (y * w + x) + 3];
+        let (left, right, middle) = (at(13, 24), at(50, 24), at(31, 24));
+        assert!(left[0] > 150 && left[2] < 50, "left edge {left:?}");
+        assert!(right[2] > 150 && right[0] < 50, "right edge {right:?}");
+        assert!(
+            middle[0] > 50 && middle[2] > 50,
+            "a blend in the middle {middle:?}"
+        );
     }
 
     #[test]
