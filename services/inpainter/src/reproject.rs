@@ -611,6 +611,10 @@ impl Reprojector {
 #[derive(Default)]
 struct SplatTargets {
     reachable: Vec<bool>,
+    /// Scratch rows of the rebuild.
+    paintable: Vec<bool>,
+    previous: Vec<bool>,
+    current: Vec<bool>,
     stride: usize,
     /// The rows of `reachable` that may hold a `true`: one per row of the mask box, and one
     /// more.
@@ -628,19 +632,41 @@ impl SplatTargets {
         } else {
             self.reachable[self.rows.start * stride..self.rows.end * stride].fill(false);
         }
-        // Pixel (x, y) is painted by the splats at (x - 1 ..= x, y - 1 ..= y): entries
-        // (x ..= x + 1, y ..= y + 1).
-        for y in mask_box.y0..mask_box.y1 {
-            for x in mask_box.x0..mask_box.x1 {
-                let i = y * w + x;
-                if mask[i] > 0 && !filled[i] {
-                    let e = y * stride + x;
-                    self.reachable[e] = true;
-                    self.reachable[e + 1] = true;
-                    self.reachable[e + stride] = true;
-                    self.reachable[e + stride + 1] = true;
+        // Pixel (x, y) is painted by the splats at (x - 1 ..= x, y - 1 ..= y): entry column e
+        // covers pixel columns e - 1 and e, entry row r pixel rows r - 1 and r. Row by row, as
+        // ORs of neighbours (no scatter, so the loops vectorize): the paintable pixels of a
+        // row, their pairs along the row, then the pairs of those rows.
+        let PixelBox { x0, y0, x1, y1 } = mask_box;
+        let columns = x1 - x0 + 1;
+        let (paintable, previous, current) =
+            (&mut self.paintable, &mut self.previous, &mut self.current);
+        paintable.resize(x1 - x0, false);
+        previous.clear();
+        previous.resize(columns, false);
+        current.resize(columns, false);
+        for r in y0..=y1 {
+            if r < y1 {
+                let row = r * w + x0..r * w + x1;
+                for ((p, &m), &f) in paintable
+                    .iter_mut()
+                    .zip(&mask[row.clone()])
+                    .zip(&filled[row])
+                {
+                    *p = m > 0 && !f;
                 }
+                current[0] = paintable[0];
+                for k in 1..columns - 1 {
+                    current[k] = paintable[k - 1] | paintable[k];
+                }
+                current[columns - 1] = paintable[columns - 2];
+            } else {
+                current.fill(false);
             }
+            let entries = &mut self.reachable[r * stride + x0..r * stride + x0 + columns];
+            for ((e, &a), &b) in entries.iter_mut().zip(previous.iter()).zip(current.iter()) {
+                *e = a | b;
+            }
+            std::mem::swap(previous, current);
         }
         self.rows = mask_box.y0..mask_box.y1 + 1;
     }

@@ -317,7 +317,7 @@ pub fn track_dataset(opts: &TrackDatasetOptions<'_>, out: &Path) -> Result<()> {
     use std::io::Write;
 
     use rand::{Rng, SeedableRng};
-    use svm_inpainter::reproject::{FrameView, KeyframePolicy, Reprojector};
+    use svm_inpainter::reproject::{FrameView, Reprojector};
     use svm_sim::dataset::{lerp_joints, pregrasp, sample_view};
 
     let parsed: Vec<usize> = opts
@@ -385,9 +385,7 @@ pub fn track_dataset(opts: &TrackDatasetOptions<'_>, out: &Path) -> Result<()> {
         };
         let t0 = rng.random_range(0.0..0.6);
         let dt = rng.random_range(0.006..0.045);
-        // Every view is kept, as when the shipped tracker's data were made (the views are
-        // spaced along the approach already): the script still reproduces that dataset.
-        let mut reprojector = Reprojector::new(10).with_keyframes(KeyframePolicy::EVERY_FRAME);
+        let mut reprojector = Reprojector::new(10);
         let mut points = Vec::new();
         let mut frames = Vec::with_capacity(opts.views * 3 * mh * mw);
         let mut small_masks = Vec::with_capacity(opts.views * mh * mw);
