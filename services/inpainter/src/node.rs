@@ -14,7 +14,7 @@ use svm_state::StateHistory;
 use crate::fingers::FingerObserver;
 use crate::learned::OnnxInpainter;
 use crate::mask::{GripperMask, MaskConfig};
-use crate::reproject::{fill_holes, FrameView, Reprojector};
+use crate::reproject::{FrameView, Reprojector};
 use crate::GoalWatch;
 
 /// How the masked pixels are filled (the stage's `--backend`).
@@ -236,11 +236,9 @@ impl InpainterNode {
         } else if self.painting() {
             if let Painter::Model(model) = &mut self.painter {
                 // The model paints the colour; depth gets the push-pull fill.
-                let mut filled = vec![false; n];
-                out.filled_by_fallback = fill_holes(
+                out.filled_by_fallback = self.reprojector.fill_holes(
                     &mask[..n],
                     h.width as usize,
-                    &mut filled,
                     &mut out.rgb[..3 * n],
                     &mut out.depth[..n],
                 );

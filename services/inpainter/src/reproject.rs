@@ -346,6 +346,17 @@ impl Reprojector {
         self
     }
 
+    /// Fills the masked pixels of a `w`-wide image by push-pull alone, no kept frame read,
+    /// with this reprojector's buffers (the `onnx` backend's depth); returns how many it
+    /// filled.
+    pub fn fill_holes(&mut self, mask: &[u8], w: usize, rgb: &mut [u8], depth: &mut [u16]) -> u32 {
+        self.filled.clear();
+        self.filled.resize(mask.len(), false);
+        let mask_box = PixelBox::of_mask(mask, w);
+        self.fill
+            .fill(mask, w, mask_box, &mut self.filled, rgb, depth)
+    }
+
     /// Forgets every kept frame (a new task: see [`crate::GoalWatch`]).
     pub fn clear(&mut self) {
         self.history.clear();
@@ -668,7 +679,7 @@ impl SplatTargets {
             }
             std::mem::swap(previous, current);
         }
-        self.rows = mask_box.y0..mask_box.y1 + 1;
+        self.rows = y0..y1 + 1;
     }
 
     /// Whether the splat with top-left pixel (u0, v0) can paint; u0 ∈ [-1, w), v0 ∈ [-1, h).
@@ -789,12 +800,11 @@ struct PyramidLevel {
 }
 
 impl PyramidLevel {
-    fn reset(&mut self, w: usize, h: usize) {
+    /// `w`×`h` cells; their contents are stale until the pull writes every one.
+    fn resize(&mut self, w: usize, h: usize) {
         self.w = w;
         self.h = h;
-        self.value.clear();
         self.value.resize(w * h, f32x4::ZERO);
-        self.weight.clear();
         self.weight.resize(w * h, f32x4::ZERO);
     }
 }
@@ -828,9 +838,9 @@ impl PushPull {
         }
         self.levels.resize_with(sizes.len(), PyramidLevel::default);
         for (level, &(lw, lh)) in self.levels.iter_mut().zip(&sizes) {
-            level.reset(lw, lh);
+            level.resize(lw, lh);
         }
-        // Level 0: the known pixels.
+        // Level 0: the known pixels, the holes at weight 0.
         let one = f32x4::ONE;
         let colour_only = f32x4::from([1.0, 1.0, 1.0, 0.0]);
         {
@@ -839,17 +849,20 @@ impl PushPull {
                 let row = (region.y0 + y) * w + region.x0;
                 for x in 0..rw {
                     let i = row + x;
-                    if mask[i] > 0 && !filled[i] {
-                        continue;
-                    }
-                    let d = depth[i];
-                    level.value[y * rw + x] = f32x4::from([
-                        rgb[3 * i] as f32,
-                        rgb[3 * i + 1] as f32,
-                        rgb[3 * i + 2] as f32,
-                        d as f32,
-                    ]);
-                    level.weight[y * rw + x] = if d > 0 { one } else { colour_only };
+                    let (value, weight) = if mask[i] > 0 && !filled[i] {
+                        (f32x4::ZERO, f32x4::ZERO)
+                    } else {
+                        let d = depth[i];
+                        let value = f32x4::from([
+                            rgb[3 * i] as f32,
+                            rgb[3 * i + 1] as f32,
+                            rgb[3 * i + 2] as f32,
+                            d as f32,
+                        ]);
+                        (value, if d > 0 { one } else { colour_only })
+                    };
+                    level.value[y * rw + x] = value;
+                    level.weight[y * rw + x] = weight;
                 }
             }
         }
