@@ -176,3 +176,24 @@ def test_the_depth_sensor_drops_and_quantises_as_the_scene_file_says() -> None:
     assert np.median(metres) == pytest.approx(0.5 * bias, abs=0.001)
     assert 0.001 < np.std(metres) < 0.01, "noise of sigma 0.5 mm + 0.012 z^2"
     assert abs(float(noisy_rgb.mean()) - 128.0) < 1.0 and noisy_rgb.std() > 1.0
+
+
+def test_a_trace_replays_the_episode_exactly(tmp_path: Any) -> None:
+    """SVM_MUJOCO_TRACE's file: the commands it recorded, fed to a fresh robot of the same
+    scene, give the state it recorded."""
+    from svm_hw.mujoco_robot import Episode
+
+    rng = np.random.default_rng(7)
+    episode = Episode(MujocoRobot(scene("light-button-1.json")), 4, "light-button", 1)
+    for _ in range(60):
+        command = rng.uniform(-0.05, 0.05, 8)
+        episode.robot.step(command, 0.01)
+        episode.record(command)
+    episode.write_trace(str(tmp_path))
+    trace = np.load(tmp_path / "light-button-1-4.npz")
+    assert trace["qpos"].shape == (60, episode.robot.model.nq)
+    replayed = MujocoRobot(scene("light-button-1.json"))
+    for command in trace["command"]:
+        replayed.step(command, 0.01)
+    assert np.array_equal(replayed.data.qpos, trace["qpos"][-1])
+    assert trace["time_s"][-1] == pytest.approx(0.6)

@@ -8,6 +8,11 @@ the physics (svm_hw.mujoco_world) and publishes what the encoders and odometry r
 true poses, the target articulation's position, the tool's contact force and MuJoCo's own
 state (`qpos`) for the camera to render. A `sim/reset` builds the next episode's scene.
 
+With `SVM_MUJOCO_TRACE=DIR` in its environment the stage writes each episode's physics state
+(time, `qpos`, `qvel`, the commanded velocities) every control period to
+`DIR/<family>-<seed>-<episode>.npz` when the episode ends, for replaying it offline
+(`mujoco.mj_forward` on a model that `svm_hw.mujoco_scene.build` made from the same scene).
+
 Scenes come from `svm sim scene` (the Rust scene generator, so both worlds run one scene per
 seed); `--svm PATH` names the binary, else the supervisor's `SVM_BIN_DIR` or PATH gives it.
 """
@@ -17,6 +22,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import logging
+import os
 import sys
 import time
 from typing import Optional
@@ -50,6 +56,31 @@ class Episode:
         self.command: np.ndarray = np.zeros(COMMAND_JOINTS)
         self.valid_until_ns = 0
         self.deadline_stopped = True
+        self.trace: list[np.ndarray] = []
+
+    def record(self, command: np.ndarray) -> None:
+        """One control period's state for the trace."""
+        robot = self.robot
+        self.trace.append(np.concatenate([[robot.time_s], robot.data.qpos, robot.data.qvel,
+                                          command]))
+
+    def write_trace(self, folder: str) -> None:
+        """The episode's trace as `folder/<family>-<seed>-<episode>.npz`; a trace that cannot
+        be written is logged, never raised (it is a debugging aid)."""
+        if not self.trace:
+            return
+        path = os.path.join(folder, f"{self.family}-{self.seed}-{self.number}.npz")
+        model = self.robot.model
+        rows = np.array(self.trace)
+        try:
+            os.makedirs(folder, exist_ok=True)
+            np.savez_compressed(path, time_s=rows[:, 0], qpos=rows[:, 1:1 + model.nq],
+                                qvel=rows[:, 1 + model.nq:1 + model.nq + model.nv],
+                                command=rows[:, 1 + model.nq + model.nv:])
+            log.info("wrote the physics trace %s (%d periods)", path, len(rows))
+        except OSError as e:
+            log.error("SVM_MUJOCO_TRACE: cannot write %s: %s", path, e)
+        self.trace = []
 
 
 class MujocoRobotStage:
@@ -66,6 +97,12 @@ class MujocoRobotStage:
         self.truth_out = stage.output(stage.name("sim/world"), SimWorld)
         self.sequence = 0
         self.episode: Optional[Episode] = None
+        self.trace_dir = os.environ.get("SVM_MUJOCO_TRACE") or None
+
+    def finish(self) -> None:
+        """Ends the running episode: writes its trace when one is asked for."""
+        if self.episode is not None and self.trace_dir is not None:
+            self.episode.write_trace(self.trace_dir)
 
     def start(self, family: str, seed: int, number: int) -> None:
         description = describe(self.svm, family, seed, self.scenes)
@@ -73,6 +110,7 @@ class MujocoRobotStage:
         if len(robot.qpos()) > MAX_SIM_QPOS:
             raise SceneError(f"{description['id']}: {len(robot.qpos())} state values, more than "
                              f"sim/world carries ({MAX_SIM_QPOS})")
+        self.finish()
         self.episode = Episode(robot, number, family, seed)
         log.info("episode %d: %s in MuJoCo", number, description["id"])
 
@@ -111,6 +149,8 @@ class MujocoRobotStage:
         command = np.zeros(COMMAND_JOINTS) if episode.deadline_stopped else episode.command
         robot = episode.robot
         robot.step(command, self.dt)
+        if self.trace_dir is not None:
+            episode.record(command)
         self.sequence += 1
         if self.sequence % DEBUG_EVERY == 0 and log.isEnabledFor(logging.DEBUG):
             grasp, _ = robot.pose("link_grasp_center")
@@ -202,6 +242,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     stage.install_signal_handlers()
     reason = stage.run([(robot.commands, robot.on_command), (robot.resets, robot.on_reset)],
                        [(robot.dt, robot.on_tick)])
+    robot.finish()
     log.info("stopped (%s)", reason)
     return 0
 
