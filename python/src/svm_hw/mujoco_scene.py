@@ -328,11 +328,12 @@ def _robot(spec: Any, description: dict[str, Any]) -> None:
         for geom in spec.body(name).geoms:
             if geom.contype:
                 geom.friction = [grip["finger_friction"], 0.005, 0.0001]
-    # The fingertips meet 0.171 m from the finger joints (stretch_body's finger_length_m):
-    # the squeeze there is the joint torque over that lever.
+    # The fingertips meet 0.171 m from the finger joints (stretch_body's finger_length_m).
+    # One actuator closes both fingers (the right follows the left through an equality), as
+    # the SG3's one motor does: each fingertip squeezes with half its torque over the lever.
     finger_lever_m = 0.171
     actuator = spec.actuator("gripper")
-    torque = grip["grip_force_n"] * finger_lever_m
+    torque = 2.0 * grip["grip_force_n"] * finger_lever_m
     actuator.forcerange = [-torque, torque]
     if description["target"]["interaction"] == "push":
         ty, tz = imp["push_tool_tilt_rad"]
