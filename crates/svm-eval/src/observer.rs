@@ -730,7 +730,7 @@ impl<'a> EpisodeObserver<'a> {
             "timeout: the servo reported no end".into(),
             self.started.elapsed().as_secs_f64(),
         ));
-        let success = judgement.success && phase == TaskPhase::Done;
+        let success = episode_success(judgement.success, outcome.is_some(), phase);
         let failure_reason = if success {
             None
         } else if phase == TaskPhase::Failed {
@@ -1083,11 +1083,30 @@ pub(crate) fn drive(
     ports.finish()
 }
 
+/// Whether an episode succeeded, from the truth's judgement of its end and the servo's last
+/// phase. Where physics judges (`physical`: the truth carries the articulation) what the part
+/// did is the outcome, as in the paper: a drawer pulled past 24 cm is open even when the arm
+/// then runs out of travel and the servo reports a stall. Elsewhere the region rule judges the
+/// servo's end, and only a finished task has one.
+fn episode_success(judged: bool, physical: bool, phase: TaskPhase) -> bool {
+    judged && (physical || phase == TaskPhase::Done)
+}
+
 #[cfg(test)]
 mod tests {
     use std::sync::Arc;
 
     use super::*;
+
+    #[test]
+    fn physics_judges_what_the_part_did_whatever_the_servo_reported() {
+        // A drawer past its mark after the servo stalled: open, in a world with physics…
+        assert!(episode_success(true, true, TaskPhase::Failed));
+        // …but a region rule judges only a finished task.
+        assert!(!episode_success(true, false, TaskPhase::Failed));
+        assert!(episode_success(true, false, TaskPhase::Done));
+        assert!(!episode_success(false, true, TaskPhase::Done));
+    }
     use crate::Method;
     use shm_types::{Interaction, TaskFamily};
     use svm_kinematics::StretchKinematics;
