@@ -63,6 +63,11 @@ pub struct TaskParams {
     /// A round target's grasp centre goes at least this past its radius behind its front
     /// (m), so the fingertips close behind a mushroom cap's equator.
     pub grasp_past_radius_m: f64,
+    /// A grasp approach stopped by a contact (a fingertip pad on the door, felt only past the
+    /// robot's contact threshold) backs off this far along the approach before the gripper
+    /// closes (m): closing with a pad pressed on the door drags the gripper sideways off the
+    /// knob.
+    pub grasp_backoff_m: f64,
     /// Gripper closing speed (rad/s).
     pub close_speed: f64,
     /// Gripper position that counts as closed (rad).
@@ -82,6 +87,16 @@ pub struct TaskParams {
     pub roll_min_lead: f64,
     /// Wrist roll gain (1/s).
     pub roll_gain: f64,
+    /// A knob or a bar on a surface of known normal is grasped square to it: when the
+    /// gripper points further than this off the surface's normal (rad), the wrist's yaw and
+    /// pitch turn it into the surface before the grasp, and the grasp goes in along the
+    /// normal. Coming in obliquely (the camera's view from above or beside a knob), the
+    /// fingertip pads meet the door or the knob's front rim before they reach its sides.
+    pub square_min_rad: f64,
+    /// Gain of the wrist's yaw and pitch while squaring (1/s).
+    pub square_gain: f64,
+    /// Squaring is over when the grasp centre is this near its hold point again (m).
+    pub square_hold_tolerance_m: f64,
     /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on.
     pub prepare_timeout_s: f64,
     /// The gap between the fingertips before a grasp: the target's width across them plus
@@ -111,6 +126,7 @@ impl Default for TaskParams {
             retract_m: 0.03,
             grasp_depth_m: 0.025,
             grasp_past_radius_m: 0.008,
+            grasp_backoff_m: 0.005,
             close_speed: 0.6,
             gripper_closed_rad: -0.01,
             timeout_s: 60.0,
@@ -120,6 +136,9 @@ impl Default for TaskParams {
             roll_min_rad: 0.15,
             roll_min_lead: 0.1,
             roll_gain: 3.0,
+            square_min_rad: 20f64.to_radians(),
+            square_gain: 2.0,
+            square_hold_tolerance_m: 0.005,
             prepare_timeout_s: 4.0,
             grasp_margin_m: 0.02,
             grasp_min_gap_m: 0.06,
@@ -140,15 +159,21 @@ enum Step {
         contact_at: Option<Point3<f64>>,
     },
     /// Before a grasp the gripper opens wide and the wrist rolls to `roll` (rad) when the
-    /// target has a long axis, the grasp centre held still.
+    /// target has a long axis, the grasp centre held still; a grasp on a surface of known
+    /// normal is first squared to it (`square`: the wrist's yaw and pitch, rad).
     Prepare {
         roll: Option<f64>,
+        square: Option<[f64; 2]>,
         gripper: f64,
         since: u64,
     },
     /// The approach and the squeeze.
     Grasp {
         closing_since: Option<u64>,
+    },
+    /// The approach met a contact: the grasp centre backs off to `goal` before the squeeze.
+    BackOff {
+        goal: Point3<f64>,
     },
     /// After the grasp: the door or drawer pulled open along the goal's estimate.
     Open(Opening),
@@ -196,6 +221,9 @@ pub struct Task {
     committed: bool,
     /// The servo phase's newest distance to its standoff goal (m; infinite before it).
     servo_error_m: f64,
+    /// The grasp was squared to its surface: from then on the wrist's pitch and roll and the
+    /// base's turn hold the gripper's pointing.
+    squared: bool,
     /// The primitive's best distance to its goal so far and when it was reached: a primitive
     /// that stops making progress (a joint limit, a collision) fails instead of timing out.
     progress: (f64, u64),
@@ -224,6 +252,7 @@ impl Task {
             reason: String::new(),
             committed: false,
             servo_error_m: f64::INFINITY,
+            squared: false,
             progress: (f64::INFINITY, 0),
             gripper_correction: None,
         }
@@ -276,6 +305,7 @@ impl Task {
         self.settled_since = None;
         self.reason.clear();
         self.committed = false;
+        self.squared = false;
         self.servo_error_m = f64::INFINITY;
         self.progress = (f64::INFINITY, now_ns);
         self.gripper_correction = None;
@@ -384,6 +414,109 @@ impl Task {
             .normal
             .map_or(1.0, |n| self.approach.dot(&n).abs().clamp(0.5, 1.0));
         wanted / across
+    }
+
+    /// The wrist yaw and pitch (rad) that point the gripper into the surface a grasped
+    /// target stands on (along the negative normal), when it points further than
+    /// [`TaskParams::square_min_rad`] off it; the nearest reachable when the joints' limits
+    /// do not allow the whole turn. `None` for a push, a target with neither a long axis (a
+    /// bar) nor a known size (a knob), or an unknown surface.
+    fn square_goal(&self, kin: &StretchKinematics, joints: &StretchJoints) -> Option<[f64; 2]> {
+        let sized = self.size_m[0] > 0.0 && self.size_m[1] > 0.0;
+        if self.push_task() || !(sized || self.axis.is_some()) {
+            return None;
+        }
+        let into = -self.normal?;
+        let pointing = |j: &StretchJoints| {
+            kin.odom_from_link(j, kin.links.grasp_center).rotation * Vector3::x()
+        };
+        if pointing(joints).angle(&into) < self.params.square_min_rad {
+            return None;
+        }
+        let limits = kin.limits();
+        let (yaw_range, pitch_range) = (limits.wrist_yaw, limits.wrist_pitch);
+        // Gauss-Newton on the pointing axis over the two joints (a few steps converge: the
+        // pointing is smooth in both, and the clamp keeps each step reachable).
+        let mut j = *joints;
+        for _ in 0..12 {
+            let now = pointing(&j);
+            let h = 1e-5;
+            let by_yaw = (pointing(&StretchJoints {
+                wrist_yaw: j.wrist_yaw + h,
+                ..j
+            }) - now)
+                / h;
+            let by_pitch = (pointing(&StretchJoints {
+                wrist_pitch: j.wrist_pitch + h,
+                ..j
+            }) - now)
+                / h;
+            let jacobian = nalgebra::Matrix3x2::from_columns(&[by_yaw, by_pitch]);
+            let step = jacobian.pseudo_inverse(1e-9).ok()? * (into - now);
+            j.wrist_yaw = yaw_range.clamp(j.wrist_yaw + step[0]);
+            j.wrist_pitch = pitch_range.clamp(j.wrist_pitch + step[1]);
+        }
+        Some([j.wrist_yaw, j.wrist_pitch])
+    }
+
+    /// The servo's gains for the grasp's approach and back-off: slow, and, once squared, with
+    /// the gripper's pitch and roll and the base's turn held.
+    fn grasp_pbvs(&self) -> PbvsParams {
+        let slow = 0.03;
+        if self.squared {
+            self.holding_pointing(slow)
+        } else {
+            PbvsParams {
+                max_tool_speed: slow,
+                ..self.pbvs
+            }
+        }
+    }
+
+    /// The servo's gains with the base's turn and the wrist's pitch and roll all but held (the
+    /// opening's weight on them), so that the gripper keeps pointing where it points (the
+    /// wrist's presets still turn it). The wrist's yaw stays free: across the arm it is the
+    /// only joint for the last millimetres sideways, which the base's travel cannot make
+    /// inside its dead band.
+    fn holding_pointing(&self, max_tool_speed: f64) -> PbvsParams {
+        use svm_kinematics::Dof;
+        let mut joint_weights = self.pbvs.joint_weights;
+        for dof in [Dof::BaseRotation, Dof::WristPitch, Dof::WristRoll] {
+            joint_weights[dof as usize] = self.params.opening.held_joint_weight;
+        }
+        PbvsParams {
+            max_tool_speed,
+            joint_weights,
+            ..self.pbvs
+        }
+    }
+
+    /// Where the servo brings the tool before the primitive: the standoff along the approach,
+    /// and for a grasp on a surface of known normal further out by as much as a fingertip
+    /// leads the grasp centre towards the surface (open fingers closing along the normal,
+    /// seen from a stance far off it, would put a fingertip on the door first).
+    fn standoff_goal(
+        &self,
+        kin: &StretchKinematics,
+        joints: &StretchJoints,
+        p: &Point3<f64>,
+    ) -> Point3<f64> {
+        if self.push_task() {
+            return p + self.approach * self.params.push_standoff_m;
+        }
+        let Some(normal) = self.normal else {
+            return p + self.approach * self.params.grasp_standoff_m;
+        };
+        let centre = kin
+            .odom_from_link(joints, kin.links.grasp_center)
+            .translation
+            .vector;
+        let lead = [kin.links.fingertip_left, kin.links.fingertip_right]
+            .into_iter()
+            .map(|tip| (centre - kin.odom_from_link(joints, tip).translation.vector).dot(&normal))
+            .fold(0.0, f64::max);
+        let across = self.approach.dot(&normal).abs().max(0.3);
+        p + self.approach * (self.params.grasp_standoff_m + lead / across)
     }
 
     /// The wrist roll (rad) at which the fingers close across the target's long axis, when
@@ -497,6 +630,7 @@ impl Task {
                 | Step::Push { .. }
                 | Step::Prepare { .. }
                 | Step::Grasp { .. }
+                | Step::BackOff { .. }
                 | Step::Open(_)
         ) && elapsed > self.params.timeout_s
         {
@@ -579,12 +713,7 @@ impl Task {
                                 .try_normalize(1e-9)
                                 .unwrap_or(Vector3::x());
                         }
-                        let standoff = if self.push_task() {
-                            self.params.push_standoff_m
-                        } else {
-                            self.params.grasp_standoff_m
-                        };
-                        let goal = p + self.approach * standoff;
+                        let goal = self.standoff_goal(kin, joints, &p);
                         // The camera is kept on the target on the way only: near the goal the
                         // target is in view anyway, and the pointing rows, traded against the
                         // position ones, would leave the tool short of the goal wherever a
@@ -607,8 +736,27 @@ impl Task {
                                 self.step = if self.push_task() {
                                     Step::Push { contact_at: None }
                                 } else {
+                                    let square = self.square_goal(kin, joints);
+                                    if let (Some(_), Some(normal)) = (square, self.normal) {
+                                        self.approach = normal;
+                                        self.squared = true;
+                                    }
+                                    // The roll for the pose the wrist turns to; pointing into
+                                    // the surface, the fingers close along it at any roll, so
+                                    // only a long axis asks for one.
+                                    let aimed =
+                                        square.map_or(*joints, |[yaw, pitch]| StretchJoints {
+                                            wrist_yaw: yaw,
+                                            wrist_pitch: pitch,
+                                            ..*joints
+                                        });
+                                    let roll = match (square, self.axis) {
+                                        (Some(_), None) => None,
+                                        _ => self.roll_goal(kin, &aimed),
+                                    };
                                     Step::Prepare {
-                                        roll: self.roll_goal(kin, joints),
+                                        roll,
+                                        square,
                                         gripper: self.grasp_opening(kin, joints),
                                         since: now_ns,
                                     }
@@ -689,6 +837,7 @@ impl Task {
             }
             Step::Prepare {
                 roll,
+                square,
                 gripper,
                 since,
             } => {
@@ -697,26 +846,50 @@ impl Task {
                     self.fail("no target for the grasp");
                     return self.finish(out);
                 };
-                let error = roll.map_or(0.0, |goal| goal - joints.wrist_roll);
+                use svm_kinematics::Dof;
+                let mut wrist = Vec::with_capacity(3);
+                if let Some(goal) = roll {
+                    wrist.push((
+                        Dof::WristRoll,
+                        goal - joints.wrist_roll,
+                        self.params.roll_gain,
+                    ));
+                }
+                if let Some([yaw, pitch]) = square {
+                    let gain = self.params.square_gain;
+                    wrist.push((Dof::WristYaw, yaw - joints.wrist_yaw, gain));
+                    wrist.push((Dof::WristPitch, pitch - joints.wrist_pitch, gain));
+                }
+                let presets: Vec<PresetJoint> = wrist
+                    .iter()
+                    .map(|&(dof, error, gain)| {
+                        let max = kin.limits().speed[dof as usize] * self.pbvs.speed_fraction;
+                        PresetJoint {
+                            dof: dof as usize,
+                            velocity: (gain * error).clamp(-max, max),
+                        }
+                    })
+                    .collect();
+                // The grasp centre holds where the servo settled, or, squaring, moves to the
+                // standoff along the surface's normal.
+                let hold = self.standoff_goal(kin, joints, &p);
+                let pbvs = if square.is_some() {
+                    self.holding_pointing(self.pbvs.max_tool_speed)
+                } else {
+                    self.pbvs
+                };
+                let (v, e) = servo_step_with(kin, &pbvs, joints, &tool, &hold, None, dt, &presets);
                 let opening = gripper - joints.gripper;
                 let opened = opening.abs() < 0.02;
+                let turned = wrist.iter().all(|&(_, error, _)| error.abs() < 0.03);
+                let held = square.is_none() || e < self.params.square_hold_tolerance_m;
                 let preparing_for = now_ns.saturating_sub(since) as f64 * 1e-9;
-                if (error.abs() < 0.03 && opened) || preparing_for > self.params.prepare_timeout_s {
+                if (turned && opened && held) || preparing_for > self.params.prepare_timeout_s {
                     self.progress = (f64::INFINITY, now_ns);
                     self.step = Step::Grasp {
                         closing_since: None,
                     };
                 } else {
-                    let max = kin.limits().speed[svm_kinematics::Dof::WristRoll as usize]
-                        * self.pbvs.speed_fraction;
-                    let presets = [PresetJoint {
-                        dof: svm_kinematics::Dof::WristRoll as usize,
-                        velocity: (self.params.roll_gain * error).clamp(-max, max),
-                    }];
-                    // The grasp centre holds where the servo settled.
-                    let hold = p + self.approach * self.params.grasp_standoff_m;
-                    let (v, e) =
-                        servo_step_with(kin, &self.pbvs, joints, &tool, &hold, None, dt, &presets);
                     out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                     if !opened {
                         out.velocity[SERVO_DOFS] = self.params.close_speed * opening.signum();
@@ -725,6 +898,20 @@ impl Task {
                 }
             }
             Step::Open(opening) => self.open(opening, kin, joints, &tool, now_ns, dt, &mut out),
+            Step::BackOff { goal } => {
+                out.phase = TaskPhase::Primitive;
+                let slow = self.grasp_pbvs();
+                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                // Backed off, or as far as it goes (the last millimetre inside a dead band).
+                if e < 0.002 || self.stalled(e, now_ns) {
+                    self.step = Step::Grasp {
+                        closing_since: Some(now_ns),
+                    };
+                } else {
+                    out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                    out.error_m = e;
+                }
+            }
             Step::Grasp { closing_since } => {
                 out.phase = TaskPhase::Primitive;
                 let Some((p, _)) = target else {
@@ -735,14 +922,16 @@ impl Task {
                     None => {
                         let depth = self.grasp_depth();
                         let goal = p - self.approach * depth;
-                        let slow = PbvsParams {
-                            max_tool_speed: 0.03,
-                            ..self.pbvs
-                        };
+                        let slow = self.grasp_pbvs();
                         let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
                         out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                         out.error_m = e;
-                        if e < 0.003 || contact {
+                        if contact && self.params.grasp_backoff_m > 0.0 {
+                            self.progress = (f64::INFINITY, now_ns);
+                            self.step = Step::BackOff {
+                                goal: tool_now + self.approach * self.params.grasp_backoff_m,
+                            };
+                        } else if e < 0.003 || contact {
                             self.step = Step::Grasp {
                                 closing_since: Some(now_ns),
                             };
@@ -825,10 +1014,21 @@ impl Task {
                 self.reason = "grasped and opened".into();
             }
             // Reasons travel in a `Text64`: each stays under 64 bytes.
-            OpeningStep::Stalled => self.fail(&format!(
-                "opening stalled: the grasp could not follow its path for {} s",
-                self.params.opening.stall_timeout_s
-            )),
+            OpeningStep::Stalled => {
+                // The arm or the lift at the end of its travel (a drawer pulled along the arm
+                // from a near start runs out of arm), or something that does not give.
+                let limits = kin.limits();
+                let at_end =
+                    |x: f64, r: svm_kinematics::Range| x <= r.min + 0.005 || x >= r.max - 0.005;
+                if at_end(joints.arm, limits.arm) || at_end(joints.lift, limits.lift) {
+                    self.fail("opening stalled at the arm's or the lift's joint limit");
+                } else {
+                    self.fail(&format!(
+                        "opening stalled: the grasp could not follow its path for {} s",
+                        self.params.opening.stall_timeout_s
+                    ));
+                }
+            }
             OpeningStep::Slipped => {
                 self.fail("opening lost the grasp: the gripper closed on nothing")
             }
@@ -997,6 +1197,119 @@ mod tests {
         // Facing the door, or nearly: no roll.
         assert_eq!(with_normal(-pointing), None);
         assert_eq!(with_normal(-pointing + 0.05 * closing), None);
+    }
+
+    #[test]
+    fn a_round_knob_seen_obliquely_is_squared_to_its_door() {
+        let k = kin();
+        let j = StretchJoints {
+            wrist_pitch: -0.6,
+            wrist_yaw: 0.4,
+            ..within_reach()
+        };
+        let pointing = k.odom_from_link(&j, k.links.grasp_center).rotation * Vector3::x();
+        // The door faces the gripper 40° and 20° off its pointing: the knob is seen from
+        // above and beside, as from a start that looks down at it.
+        let turned = UnitQuaternion::from_scaled_axis(Vector3::z() * 40f64.to_radians())
+            * UnitQuaternion::from_scaled_axis(Vector3::x() * 20f64.to_radians());
+        let square_for = |normal: Vector3<f64>, axis: [f64; 3], size_m: [f64; 2]| {
+            let mut task = without_look_around();
+            task.set_goal(&grasp_goal(), 0, &k, &j);
+            task.on_target(&PointTarget {
+                goal_id: 1,
+                capture_ns: 1,
+                status: TargetStatus::Valid.code(),
+                point_odom: [1.0, 0.0, 0.8],
+                normal_odom: normal.normalize().into(),
+                axis_odom: axis,
+                size_m,
+                ..PointTarget::default()
+            });
+            task.square_goal(&k, &j)
+        };
+        let knob = [0.04, 0.04];
+        let normal = -(turned * pointing);
+        let Some([yaw, pitch]) = square_for(normal, [0.0; 3], knob) else {
+            panic!("no squaring for a knob 40° off")
+        };
+        let squared = StretchJoints {
+            wrist_yaw: yaw,
+            wrist_pitch: pitch,
+            ..j
+        };
+        let now = k.odom_from_link(&squared, k.links.grasp_center).rotation * Vector3::x();
+        assert!(
+            now.angle(&-normal) < 1e-3,
+            "{}° off the normal",
+            now.angle(&-normal).to_degrees()
+        );
+        // A bar is squared too (then rolled across its axis); nearly facing the door, or a
+        // target of unknown size and no axis (a tracked point): not.
+        assert!(square_for(normal, [0.0, 0.0, 1.0], [0.0; 2]).is_some());
+        let near = UnitQuaternion::from_scaled_axis(Vector3::z() * 10f64.to_radians());
+        assert_eq!(square_for(-(near * pointing), [0.0; 3], knob), None);
+        assert_eq!(square_for(normal, [0.0; 3], [0.0; 2]), None);
+    }
+
+    #[test]
+    fn a_grasp_stopped_by_a_contact_backs_off_before_it_closes() {
+        let k = kin();
+        let mut task = without_look_around();
+        let mut j = StretchJoints {
+            lift: 0.7,
+            arm: 0.15,
+            ..StretchJoints::default()
+        };
+        let goal = TaskGoal {
+            goal_id: 4,
+            interaction: Interaction::Grasp.code(),
+            ..TaskGoal::default()
+        };
+        task.set_goal(&goal, 0, &k, &j);
+        let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.02, 0.01, 0.25);
+        let mut touched_at = None;
+        for i in 1..3000u64 {
+            let now = i * 10_000_000;
+            task.on_target(&PointTarget {
+                goal_id: 4,
+                capture_ns: now,
+                status: TargetStatus::Valid.code(),
+                point_odom: p.coords.into(),
+                ..PointTarget::default()
+            });
+            let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
+            // A door 1 cm short of the grasp's depth: felt once the grasp centre is there.
+            let approaching = matches!(
+                task.step,
+                Step::Grasp {
+                    closing_since: None
+                }
+            );
+            let contact = approaching && (centre - p).dot(&task.approach) < -0.01;
+            if contact {
+                touched_at.get_or_insert(centre);
+            }
+            let out = task.step(now, &k, &j, contact, 0.01);
+            if let Step::Grasp {
+                closing_since: Some(_),
+            } = task.step
+            {
+                let Some(touched) = touched_at else {
+                    panic!("closed without the contact")
+                };
+                let back = (centre - touched).dot(&task.approach);
+                assert!(
+                    (back - task.params.grasp_backoff_m).abs() < 0.003,
+                    "closed {back} m back from the contact"
+                );
+                return;
+            }
+            assert!(out.phase != TaskPhase::Failed, "{out:?}");
+            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
+            j = StretchKinematics::step(&j, &delta);
+            j.gripper += out.velocity[SERVO_DOFS] * 0.01;
+        }
+        panic!("the grasp never began to close: {:?}", task.step);
     }
 
     #[test]
