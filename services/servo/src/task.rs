@@ -1254,19 +1254,7 @@ mod tests {
     #[test]
     fn a_grasp_stopped_by_a_contact_backs_off_before_it_closes() {
         let k = kin();
-        let mut task = without_look_around();
-        let mut j = StretchJoints {
-            lift: 0.7,
-            arm: 0.15,
-            ..StretchJoints::default()
-        };
-        let goal = TaskGoal {
-            goal_id: 4,
-            interaction: Interaction::Grasp.code(),
-            ..TaskGoal::default()
-        };
-        task.set_goal(&goal, 0, &k, &j);
-        let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.02, 0.01, 0.25);
+        let (mut task, mut j, p) = grasp_from_rest(&k);
         let mut touched_at = None;
         for i in 1..3000u64 {
             let now = i * 10_000_000;
@@ -1543,13 +1531,11 @@ mod tests {
         }
     }
 
-    /// Runs a grasp on an ideal robot (the commanded velocities integrated) until the gripper
-    /// starts closing; returns the joints then and the grasp centre's largest distance from
-    /// where the servo settled, while the wrist rolled.
-    fn grasp_until_closing(axis: [f64; 3]) -> (StretchJoints, f64) {
-        let k = kin();
+    /// Goal 4, a grasp, set on a task at rest with the arm out and the lift up; returns the
+    /// task, the joints and a target 25 cm ahead of the camera.
+    fn grasp_from_rest(k: &StretchKinematics) -> (Task, StretchJoints, Point3<f64>) {
         let mut task = without_look_around();
-        let mut j = StretchJoints {
+        let j = StretchJoints {
             lift: 0.7,
             arm: 0.15,
             ..StretchJoints::default()
@@ -1559,8 +1545,17 @@ mod tests {
             interaction: Interaction::Grasp.code(),
             ..TaskGoal::default()
         };
-        task.set_goal(&goal, 0, &k, &j);
+        task.set_goal(&goal, 0, k, &j);
         let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.02, 0.01, 0.25);
+        (task, j, p)
+    }
+
+    /// Runs a grasp on an ideal robot (the commanded velocities integrated) until the gripper
+    /// starts closing; returns the joints then and the grasp centre's largest distance from
+    /// where the servo settled, while the wrist rolled.
+    fn grasp_until_closing(axis: [f64; 3]) -> (StretchJoints, f64) {
+        let k = kin();
+        let (mut task, mut j, p) = grasp_from_rest(&k);
         let mut settled_at = None;
         let mut drift: f64 = 0.0;
         for i in 1..3000u64 {
