@@ -34,8 +34,8 @@ pub struct OpeningParams {
     /// The grasp has slipped off when the gripper, stopped by what it held more than twice
     /// this above its closed position, closes to within this of it (rad).
     pub slip_margin_rad: f64,
-    /// The opening has stalled when the goal has not moved on and the tool has not come this
-    /// much nearer to it (m)…
+    /// The opening has stalled when the tool has neither gone this much further along its
+    /// path nor come this much nearer to its goal (m)…
     pub stall_progress_m: f64,
     /// …for this long (s): a joint at its limit, or a door that does not give.
     pub stall_timeout_s: f64,
@@ -77,8 +77,8 @@ pub struct Opening {
     start_heading: Vector3<f64>,
     /// How far along its path the goal is (rad for a hinge, m for a slide).
     progress: f64,
-    /// The tracking error when the opening last made progress, and when, for the stall check.
-    mark: (f64, u64),
+    /// Whether the tool still makes progress (the stall check).
+    watch: StallWatch,
     /// The gripper position below which the grasp has slipped off (rad), when the gripper
     /// stopped on what it holds (a gripper that closed fully holds nothing it can tell).
     slipped_below: Option<f64>,
@@ -128,7 +128,7 @@ impl Opening {
             turn_axis,
             start_heading: heading(kin, joints, &turn_axis)?,
             progress: 0.0,
-            mark: (f64::INFINITY, now_ns),
+            watch: StallWatch::new(now_ns),
             slipped_below: (joints.gripper > closed_rad + 2.0 * params.slip_margin_rad)
                 .then_some(closed_rad + params.slip_margin_rad),
         })
@@ -143,6 +143,23 @@ impl Opening {
                 (self.anchor + turn * (self.start - self.anchor), progress)
             }
             _ => (self.start + self.axis * progress, 0.0),
+        }
+    }
+
+    /// How far the tool has gone along the path from its start (m: along a slide, or round
+    /// the hinge's arc at the start's radius).
+    fn travelled(&self, tool: &Point3<f64>) -> f64 {
+        match self.kind {
+            OpeningKind::Hinge => {
+                let across = |p: &Point3<f64>| {
+                    let r = p - self.anchor;
+                    r - self.axis * r.dot(&self.axis)
+                };
+                let (from, now) = (across(&self.start), across(tool));
+                let angle = from.cross(&now).dot(&self.axis).atan2(from.dot(&now));
+                angle * from.norm()
+            }
+            _ => (tool - self.start).dot(&self.axis),
         }
     }
 
@@ -188,12 +205,13 @@ impl Opening {
         if self.progress >= length && lag < params.finish_tolerance_m {
             return OpeningStep::Opened;
         }
-        // A tool creeping towards a goal it cannot reach (a joint at its limit, the rest
-        // barely helping) is a stall too: progress is the goal moving on, or the tool coming
-        // `stall_progress_m` nearer.
-        if advancing || lag < self.mark.0 - params.stall_progress_m {
-            self.mark = (lag, now_ns);
-        } else if now_ns.saturating_sub(self.mark.1) as f64 * 1e-9 > params.stall_timeout_s {
+        // Progress is the tool's own, not the goal's: a tool creeping at a joint's limit (the
+        // held joints barely helping) keeps coming back within the track tolerance, and the
+        // goal stepping on each time is no opening.
+        if self
+            .watch
+            .stalled(self.travelled(&tool_now), lag, now_ns, params)
+        {
             return OpeningStep::Stalled;
         }
         let (goal, turn) = self.along(self.progress);
@@ -252,6 +270,50 @@ impl Opening {
             dof,
             velocity: (params.yaw_gain * error / per_rad).clamp(-max, max),
         })
+    }
+}
+
+/// The opening's stall check: the last time the tool went `stall_progress_m` further along
+/// its path or came that much nearer to its goal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct StallWatch {
+    /// The furthest the tool had gone along the path at the last progress (m).
+    travelled_m: f64,
+    /// The tool's distance to its goal at the last progress (m).
+    lag_m: f64,
+    /// When the last progress was.
+    since_ns: u64,
+}
+
+impl StallWatch {
+    fn new(now_ns: u64) -> Self {
+        Self {
+            travelled_m: 0.0,
+            lag_m: f64::INFINITY,
+            since_ns: now_ns,
+        }
+    }
+
+    /// Records this period's travel and lag; `true` once neither has improved by
+    /// `stall_progress_m` for `stall_timeout_s`.
+    fn stalled(
+        &mut self,
+        travelled_m: f64,
+        lag_m: f64,
+        now_ns: u64,
+        params: &OpeningParams,
+    ) -> bool {
+        if travelled_m > self.travelled_m + params.stall_progress_m
+            || lag_m < self.lag_m - params.stall_progress_m
+        {
+            *self = Self {
+                travelled_m: travelled_m.max(self.travelled_m),
+                lag_m,
+                since_ns: now_ns,
+            };
+            return false;
+        }
+        now_ns.saturating_sub(self.since_ns) as f64 * 1e-9 > params.stall_timeout_s
     }
 }
 
@@ -445,6 +507,44 @@ mod tests {
             t < 10.0,
             "stalled within a few seconds of the limit: {t:.1} s"
         );
+    }
+
+    #[test]
+    fn a_tool_creeping_after_a_goal_that_steps_on_is_a_stall() {
+        // As in MuJoCo at the arm's limit: the drawer stays at 229 mm, the wrist creeps the
+        // tool 0.5 mm/s, and the goal's lag flickers about the track tolerance as it steps on.
+        let params = OpeningParams::default();
+        let mut watch = StallWatch::new(0);
+        let stalled_at = (0..1000u64).find_map(|i| {
+            let t = i as f64 * 0.01;
+            let lag = if i % 2 == 0 { 0.0199 } else { 0.0201 };
+            watch
+                .stalled(0.229 + 0.0005 * t, lag, i * 10_000_000, &params)
+                .then_some(t)
+        });
+        let Some(t) = stalled_at else {
+            panic!("a tool creeping 0.5 mm/s never stalled")
+        };
+        assert!(t <= params.stall_timeout_s + 0.05, "stalled after {t:.2} s");
+    }
+
+    #[test]
+    fn a_tool_that_follows_its_path_or_closes_on_its_goal_does_not_stall() {
+        let params = OpeningParams::default();
+        let mut following = StallWatch::new(0);
+        let mut closing = StallWatch::new(0);
+        for i in 0..1000u64 {
+            let t = i as f64 * 0.01;
+            let now = i * 10_000_000;
+            assert!(
+                !following.stalled(params.speed_m_s * t, 0.02, now, &params),
+                "a tool at the opening's speed stalled at {t:.2} s"
+            );
+            assert!(
+                !closing.stalled(0.1, 0.5 - 0.01 * t, now, &params),
+                "a tool closing on its goal at 1 cm/s stalled at {t:.2} s"
+            );
+        }
     }
 
     #[test]
