@@ -652,335 +652,435 @@ impl Task {
             }
         }
 
+        let at = Period {
+            now_ns,
+            kin,
+            joints,
+            contact,
+            dt,
+            tool,
+            tool_now,
+            target,
+            fresh_target,
+        };
         match self.step {
             Step::Idle => {}
             Step::Done => out.phase = TaskPhase::Done,
             Step::Failed => out.phase = TaskPhase::Failed,
             Step::LookAround { waypoint, origin } => {
-                out.phase = TaskPhase::LookAround;
-                let camera = kin.odom_from_link(joints, kin.links.camera);
-                let right = camera.rotation * Vector3::x();
-                let lateral = Vector3::new(right.x, right.y, 0.0)
-                    .try_normalize(1e-9)
-                    .unwrap_or(Vector3::x());
-                let a = self.params.look_around_m;
-                let offsets = [
-                    Vector3::z() * a,
-                    lateral * a,
-                    -Vector3::z() * a,
-                    -lateral * a,
-                    Vector3::zeros(),
-                ];
-                if waypoint >= offsets.len() {
-                    self.step = Step::Servo;
-                } else {
-                    let goal = origin + offsets[waypoint];
-                    let look = target.map(|(p, _)| p);
-                    let quick = PbvsParams {
-                        gain: 4.0,
-                        ..self.pbvs
-                    };
-                    let (v, e) = servo_step(kin, &quick, joints, &tool, &goal, look.as_ref(), dt);
-                    out.velocity[..SERVO_DOFS].copy_from_slice(&v);
-                    out.error_m = e;
-                    // A waypoint beyond a joint limit (the lift at its top) is given up after
-                    // 2 s without progress: the look-around only needs the views it can get.
-                    if e < 0.004 || self.stalled(e, now_ns) {
-                        self.progress = (f64::INFINITY, now_ns);
-                        self.step = Step::LookAround {
-                            waypoint: waypoint + 1,
-                            origin,
-                        };
-                    }
-                }
+                self.look_around(&at, waypoint, origin, &mut out)
             }
-            Step::Servo => {
-                out.phase = TaskPhase::Servo;
-                match fresh_target {
-                    None => {
-                        // Held still, the tool keeps the error it had against the last
-                        // target, so a settle under way goes on: with the capture-to-target
-                        // latency near the age limit (a loaded machine) every target is fresh
-                        // for a few periods only, and a settle the holds restarted never ended.
-                        out.holding = true;
-                        out.reason = "holding: target stale".into();
-                    }
-                    Some((p, _)) => {
-                        if self.approach == Vector3::zeros() {
-                            let camera = kin.odom_from_link(joints, kin.links.camera);
-                            let back = camera.translation.vector - p.coords;
-                            self.approach = Vector3::new(back.x, back.y, 0.0)
-                                .try_normalize(1e-9)
-                                .unwrap_or(Vector3::x());
-                        }
-                        let goal = self.standoff_goal(kin, joints, &p);
-                        // The camera is kept on the target on the way only: near the goal the
-                        // target is in view anyway, and the pointing rows, traded against the
-                        // position ones, would leave the tool short of the goal wherever a
-                        // joint is at its limit (a high button with the lift at its top needs
-                        // the wrist to pitch the tool up, against the pointing).
-                        let look_at =
-                            (self.servo_error_m > self.params.point_camera_beyond_m).then_some(&p);
-                        let (v, e) = servo_step(kin, &self.pbvs, joints, &tool, &goal, look_at, dt);
-                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
-                        out.error_m = e;
-                        self.servo_error_m = e;
-                        if e < self.params.arrive_tolerance_m {
-                            let since = *self.settled_since.get_or_insert(now_ns);
-                            if (now_ns - since) as f64 * 1e-9 >= self.params.settle_s {
-                                // From here on the target is at arm's length, behind the tool
-                                // and the fingers: its estimates get worse, not better, so the
-                                // primitive acts on the one the servo settled on.
-                                self.committed = true;
-                                self.progress = (f64::INFINITY, now_ns);
-                                self.step = if self.push_task() {
-                                    Step::Push { contact_at: None }
-                                } else {
-                                    let square = self.square_goal(kin, joints);
-                                    if let (Some(_), Some(normal)) = (square, self.normal) {
-                                        self.approach = normal;
-                                        self.squared = true;
-                                    }
-                                    // The roll for the pose the wrist turns to; pointing into
-                                    // the surface, the fingers close along it at any roll, so
-                                    // only a long axis asks for one.
-                                    let aimed =
-                                        square.map_or(*joints, |[yaw, pitch]| StretchJoints {
-                                            wrist_yaw: yaw,
-                                            wrist_pitch: pitch,
-                                            ..*joints
-                                        });
-                                    let roll = match (square, self.axis) {
-                                        (Some(_), None) => None,
-                                        _ => self.roll_goal(kin, &aimed),
-                                    };
-                                    Step::Prepare {
-                                        roll,
-                                        square,
-                                        gripper: self.grasp_opening(kin, joints),
-                                        since: now_ns,
-                                    }
-                                };
-                            }
-                        } else {
-                            self.settled_since = None;
-                        }
-                    }
-                }
-            }
-            Step::Push { contact_at } => {
-                out.phase = TaskPhase::Primitive;
-                let Some((p, _)) = target else {
-                    self.fail("no target for the push");
-                    return self.finish(out);
-                };
-                let slow = PbvsParams {
-                    max_tool_speed: self.params.push_speed,
-                    ..self.pbvs
-                };
-                match contact_at {
-                    None if contact => {
-                        self.progress = (f64::INFINITY, now_ns);
-                        self.step = Step::Push {
-                            contact_at: Some(tool_now),
-                        };
-                    }
-                    None => {
-                        // Along the approach axis, through the surface, until contact.
-                        let goal = p - self.approach * self.params.push_beyond_m;
-                        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
-                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
-                        out.error_m = e;
-                        if e < 0.002 {
-                            // The whole stroke without a contact the robot felt (a button's
-                            // travel, a sliding book, a tool sliding along a surface): the
-                            // push is over all the same, and what it did is for the truth to
-                            // judge.
-                            self.progress = (f64::INFINITY, now_ns);
-                            self.reason = "pushed the whole stroke: no contact felt".into();
-                            self.step = Step::Push {
-                                contact_at: Some(tool_now),
-                            };
-                        } else if self.stalled(e, now_ns) {
-                            if (tool_now - p).dot(&self.approach) < 0.0 {
-                                // Held back past the target's front, under the contact
-                                // threshold (a book at the back of its shelf, a rocker at
-                                // its stop): the push went as far as it goes.
-                                self.progress = (f64::INFINITY, now_ns);
-                                self.reason = "pushed until held back".into();
-                                self.step = Step::Push {
-                                    contact_at: Some(tool_now),
-                                };
-                            } else {
-                                self.fail("push blocked short of the target: no progress for 2 s");
-                            }
-                        }
-                    }
-                    Some(at) => {
-                        let goal = at + self.approach * self.params.retract_m;
-                        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
-                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
-                        out.error_m = e;
-                        if e < 0.003 {
-                            self.step = Step::Done;
-                            if self.reason.is_empty() {
-                                self.reason = "pushed and retracted".into();
-                            }
-                        } else if self.stalled(e, now_ns) {
-                            // The push is over; a retract that stops short (the last
-                            // millimetres inside the base's dead band) ends it too.
-                            self.step = Step::Done;
-                            self.reason = "pushed; the retract stopped short".into();
-                        }
-                    }
-                }
-            }
+            Step::Servo => self.servo(&at, &mut out),
+            Step::Push { contact_at } => self.push(&at, contact_at, &mut out),
             Step::Prepare {
                 roll,
                 square,
                 gripper,
                 since,
-            } => {
-                out.phase = TaskPhase::Primitive;
-                let Some((p, _)) = target else {
-                    self.fail("no target for the grasp");
-                    return self.finish(out);
-                };
-                use svm_kinematics::Dof;
-                let mut wrist = Vec::with_capacity(3);
-                if let Some(goal) = roll {
-                    wrist.push((
-                        Dof::WristRoll,
-                        goal - joints.wrist_roll,
-                        self.params.roll_gain,
-                    ));
-                }
-                if let Some([yaw, pitch]) = square {
-                    let gain = self.params.square_gain;
-                    wrist.push((Dof::WristYaw, yaw - joints.wrist_yaw, gain));
-                    wrist.push((Dof::WristPitch, pitch - joints.wrist_pitch, gain));
-                }
-                let presets: Vec<PresetJoint> = wrist
-                    .iter()
-                    .map(|&(dof, error, gain)| {
-                        let max = kin.limits().speed[dof as usize] * self.pbvs.speed_fraction;
-                        PresetJoint {
-                            dof: dof as usize,
-                            velocity: (gain * error).clamp(-max, max),
-                        }
-                    })
-                    .collect();
-                // The grasp centre holds where the servo settled, or, squaring, moves to the
-                // standoff along the surface's normal.
-                let hold = self.standoff_goal(kin, joints, &p);
-                let pbvs = if square.is_some() {
-                    self.holding_pointing(self.pbvs.max_tool_speed)
-                } else {
-                    self.pbvs
-                };
-                let (v, e) = servo_step_with(kin, &pbvs, joints, &tool, &hold, None, dt, &presets);
-                let opening = gripper - joints.gripper;
-                let opened = opening.abs() < 0.02;
-                let turned = wrist.iter().all(|&(_, error, _)| error.abs() < 0.03);
-                let held = square.is_none() || e < self.params.square_hold_tolerance_m;
-                let preparing_for = now_ns.saturating_sub(since) as f64 * 1e-9;
-                if (turned && opened && held) || preparing_for > self.params.prepare_timeout_s {
-                    self.progress = (f64::INFINITY, now_ns);
-                    self.step = Step::Grasp {
-                        closing_since: None,
-                    };
-                } else {
-                    out.velocity[..SERVO_DOFS].copy_from_slice(&v);
-                    if !opened {
-                        out.velocity[SERVO_DOFS] = self.params.close_speed * opening.signum();
-                    }
-                    out.error_m = e;
-                }
-            }
+            } => self.prepare(&at, roll, square, gripper, since, &mut out),
             Step::Open(opening) => self.open(opening, kin, joints, &tool, now_ns, dt, &mut out),
-            Step::BackOff { goal } => {
-                out.phase = TaskPhase::Primitive;
-                let slow = self.grasp_pbvs();
-                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
-                // Backed off, or as far as it goes (the last millimetre inside a dead band).
-                if e < 0.002 || self.stalled(e, now_ns) {
-                    self.step = Step::Grasp {
-                        closing_since: Some(now_ns),
-                    };
-                } else {
-                    out.velocity[..SERVO_DOFS].copy_from_slice(&v);
-                    out.error_m = e;
-                }
-            }
-            Step::Grasp { closing_since } => {
-                out.phase = TaskPhase::Primitive;
-                let Some((p, _)) = target else {
-                    self.fail("no target for the grasp");
-                    return self.finish(out);
-                };
-                match closing_since {
-                    None => {
-                        let depth = self.grasp_depth();
-                        let goal = p - self.approach * depth;
-                        let slow = self.grasp_pbvs();
-                        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
-                        out.velocity[..SERVO_DOFS].copy_from_slice(&v);
-                        out.error_m = e;
-                        if contact && self.params.grasp_backoff_m > 0.0 {
-                            self.progress = (f64::INFINITY, now_ns);
-                            self.step = Step::BackOff {
-                                goal: tool_now + self.approach * self.params.grasp_backoff_m,
-                            };
-                        } else if e < 0.003 || contact {
-                            self.step = Step::Grasp {
-                                closing_since: Some(now_ns),
-                            };
-                        } else if self.stalled(e, now_ns) {
-                            // Held back past the target's front (a fingertip on the door, too
-                            // light for the contact threshold): the fingers are as deep as
-                            // they go and close there. Short of the front, nothing is between
-                            // them.
-                            if e < depth {
-                                self.step = Step::Grasp {
-                                    closing_since: Some(now_ns),
-                                };
-                            } else {
-                                self.fail("grasp approach blocked: no progress for 2 s");
-                            }
-                        }
-                    }
-                    Some(since) => {
-                        out.velocity[SERVO_DOFS] = -self.params.close_speed;
-                        let closing_for = (now_ns - since) as f64 * 1e-9;
-                        // Closed, or blocked by the object (the gripper stops moving).
-                        if joints.gripper <= self.params.gripper_closed_rad + 0.02
-                            || (closing_for > 0.5 && contact)
-                            || closing_for > 2.0
-                        {
-                            let opening = self.goal.and_then(|g| {
-                                Opening::start(
-                                    &g.opening,
-                                    &self.params.opening,
-                                    kin,
-                                    joints,
-                                    &tool,
-                                    self.params.gripper_closed_rad,
-                                    now_ns,
-                                )
-                            });
-                            self.step = match opening {
-                                Some(o) => Step::Open(o),
-                                None => Step::Done,
-                            };
-                            self.reason = "gripper closed".into();
-                        }
-                    }
-                }
-            }
+            Step::BackOff { goal } => self.back_off(&at, goal, &mut out),
+            Step::Grasp { closing_since } => self.grasp(&at, closing_since, &mut out),
         }
         self.finish(out)
     }
 
+    /// The `look_around` step of [`Task::step`]: one control period.
+    fn look_around(
+        &mut self,
+        at: &Period,
+        waypoint: usize,
+        origin: Point3<f64>,
+        out: &mut StepOutput,
+    ) {
+        let Period {
+            now_ns,
+            kin,
+            joints,
+            dt,
+            tool,
+            target,
+            ..
+        } = *at;
+        out.phase = TaskPhase::LookAround;
+        let camera = kin.odom_from_link(joints, kin.links.camera);
+        let right = camera.rotation * Vector3::x();
+        let lateral = Vector3::new(right.x, right.y, 0.0)
+            .try_normalize(1e-9)
+            .unwrap_or(Vector3::x());
+        let a = self.params.look_around_m;
+        let offsets = [
+            Vector3::z() * a,
+            lateral * a,
+            -Vector3::z() * a,
+            -lateral * a,
+            Vector3::zeros(),
+        ];
+        if waypoint >= offsets.len() {
+            self.step = Step::Servo;
+        } else {
+            let goal = origin + offsets[waypoint];
+            let look = target.map(|(p, _)| p);
+            let quick = PbvsParams {
+                gain: 4.0,
+                ..self.pbvs
+            };
+            let (v, e) = servo_step(kin, &quick, joints, &tool, &goal, look.as_ref(), dt);
+            out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+            out.error_m = e;
+            // A waypoint beyond a joint limit (the lift at its top) is given up after
+            // 2 s without progress: the look-around only needs the views it can get.
+            if e < 0.004 || self.stalled(e, now_ns) {
+                self.progress = (f64::INFINITY, now_ns);
+                self.step = Step::LookAround {
+                    waypoint: waypoint + 1,
+                    origin,
+                };
+            }
+        }
+    }
+
+    /// The `servo` step of [`Task::step`]: one control period.
+    fn servo(&mut self, at: &Period, out: &mut StepOutput) {
+        let Period {
+            now_ns,
+            kin,
+            joints,
+            dt,
+            tool,
+            fresh_target,
+            ..
+        } = *at;
+        out.phase = TaskPhase::Servo;
+        match fresh_target {
+            None => {
+                // Held still, the tool keeps the error it had against the last
+                // target, so a settle under way goes on: with the capture-to-target
+                // latency near the age limit (a loaded machine) every target is fresh
+                // for a few periods only, and a settle the holds restarted never ended.
+                out.holding = true;
+                out.reason = "holding: target stale".into();
+            }
+            Some((p, _)) => {
+                if self.approach == Vector3::zeros() {
+                    let camera = kin.odom_from_link(joints, kin.links.camera);
+                    let back = camera.translation.vector - p.coords;
+                    self.approach = Vector3::new(back.x, back.y, 0.0)
+                        .try_normalize(1e-9)
+                        .unwrap_or(Vector3::x());
+                }
+                let goal = self.standoff_goal(kin, joints, &p);
+                // The camera is kept on the target on the way only: near the goal the
+                // target is in view anyway, and the pointing rows, traded against the
+                // position ones, would leave the tool short of the goal wherever a
+                // joint is at its limit (a high button with the lift at its top needs
+                // the wrist to pitch the tool up, against the pointing).
+                let look_at =
+                    (self.servo_error_m > self.params.point_camera_beyond_m).then_some(&p);
+                let (v, e) = servo_step(kin, &self.pbvs, joints, &tool, &goal, look_at, dt);
+                out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                out.error_m = e;
+                self.servo_error_m = e;
+                if e < self.params.arrive_tolerance_m {
+                    let since = *self.settled_since.get_or_insert(now_ns);
+                    if (now_ns - since) as f64 * 1e-9 >= self.params.settle_s {
+                        // From here on the target is at arm's length, behind the tool
+                        // and the fingers: its estimates get worse, not better, so the
+                        // primitive acts on the one the servo settled on.
+                        self.committed = true;
+                        self.progress = (f64::INFINITY, now_ns);
+                        self.step = if self.push_task() {
+                            Step::Push { contact_at: None }
+                        } else {
+                            let square = self.square_goal(kin, joints);
+                            if let (Some(_), Some(normal)) = (square, self.normal) {
+                                self.approach = normal;
+                                self.squared = true;
+                            }
+                            // The roll for the pose the wrist turns to; pointing into
+                            // the surface, the fingers close along it at any roll, so
+                            // only a long axis asks for one.
+                            let aimed = square.map_or(*joints, |[yaw, pitch]| StretchJoints {
+                                wrist_yaw: yaw,
+                                wrist_pitch: pitch,
+                                ..*joints
+                            });
+                            let roll = match (square, self.axis) {
+                                (Some(_), None) => None,
+                                _ => self.roll_goal(kin, &aimed),
+                            };
+                            Step::Prepare {
+                                roll,
+                                square,
+                                gripper: self.grasp_opening(kin, joints),
+                                since: now_ns,
+                            }
+                        };
+                    }
+                } else {
+                    self.settled_since = None;
+                }
+            }
+        }
+    }
+
+    /// The `push` step of [`Task::step`]: one control period.
+    fn push(&mut self, at: &Period, contact_at: Option<Point3<f64>>, out: &mut StepOutput) {
+        let Period {
+            now_ns,
+            kin,
+            joints,
+            contact,
+            dt,
+            tool,
+            tool_now,
+            target,
+            ..
+        } = *at;
+        out.phase = TaskPhase::Primitive;
+        let Some((p, _)) = target else {
+            self.fail("no target for the push");
+            return;
+        };
+        let slow = PbvsParams {
+            max_tool_speed: self.params.push_speed,
+            ..self.pbvs
+        };
+        match contact_at {
+            None if contact => {
+                self.progress = (f64::INFINITY, now_ns);
+                self.step = Step::Push {
+                    contact_at: Some(tool_now),
+                };
+            }
+            None => {
+                // Along the approach axis, through the surface, until contact.
+                let goal = p - self.approach * self.params.push_beyond_m;
+                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                out.error_m = e;
+                if e < 0.002 {
+                    // The whole stroke without a contact the robot felt (a button's
+                    // travel, a sliding book, a tool sliding along a surface): the
+                    // push is over all the same, and what it did is for the truth to
+                    // judge.
+                    self.progress = (f64::INFINITY, now_ns);
+                    self.reason = "pushed the whole stroke: no contact felt".into();
+                    self.step = Step::Push {
+                        contact_at: Some(tool_now),
+                    };
+                } else if self.stalled(e, now_ns) {
+                    if (tool_now - p).dot(&self.approach) < 0.0 {
+                        // Held back past the target's front, under the contact
+                        // threshold (a book at the back of its shelf, a rocker at
+                        // its stop): the push went as far as it goes.
+                        self.progress = (f64::INFINITY, now_ns);
+                        self.reason = "pushed until held back".into();
+                        self.step = Step::Push {
+                            contact_at: Some(tool_now),
+                        };
+                    } else {
+                        self.fail("push blocked short of the target: no progress for 2 s");
+                    }
+                }
+            }
+            Some(at) => {
+                let goal = at + self.approach * self.params.retract_m;
+                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                out.error_m = e;
+                if e < 0.003 {
+                    self.step = Step::Done;
+                    if self.reason.is_empty() {
+                        self.reason = "pushed and retracted".into();
+                    }
+                } else if self.stalled(e, now_ns) {
+                    // The push is over; a retract that stops short (the last
+                    // millimetres inside the base's dead band) ends it too.
+                    self.step = Step::Done;
+                    self.reason = "pushed; the retract stopped short".into();
+                }
+            }
+        }
+    }
+
+    /// The `prepare` step of [`Task::step`]: one control period.
+    fn prepare(
+        &mut self,
+        at: &Period,
+        roll: Option<f64>,
+        square: Option<[f64; 2]>,
+        gripper: f64,
+        since: u64,
+        out: &mut StepOutput,
+    ) {
+        let Period {
+            now_ns,
+            kin,
+            joints,
+            dt,
+            tool,
+            target,
+            ..
+        } = *at;
+        out.phase = TaskPhase::Primitive;
+        let Some((p, _)) = target else {
+            self.fail("no target for the grasp");
+            return;
+        };
+        use svm_kinematics::Dof;
+        let mut wrist = Vec::with_capacity(3);
+        if let Some(goal) = roll {
+            wrist.push((
+                Dof::WristRoll,
+                goal - joints.wrist_roll,
+                self.params.roll_gain,
+            ));
+        }
+        if let Some([yaw, pitch]) = square {
+            let gain = self.params.square_gain;
+            wrist.push((Dof::WristYaw, yaw - joints.wrist_yaw, gain));
+            wrist.push((Dof::WristPitch, pitch - joints.wrist_pitch, gain));
+        }
+        let presets: Vec<PresetJoint> = wrist
+            .iter()
+            .map(|&(dof, error, gain)| {
+                let max = kin.limits().speed[dof as usize] * self.pbvs.speed_fraction;
+                PresetJoint {
+                    dof: dof as usize,
+                    velocity: (gain * error).clamp(-max, max),
+                }
+            })
+            .collect();
+        // The grasp centre holds where the servo settled, or, squaring, moves to the
+        // standoff along the surface's normal.
+        let hold = self.standoff_goal(kin, joints, &p);
+        let pbvs = if square.is_some() {
+            self.holding_pointing(self.pbvs.max_tool_speed)
+        } else {
+            self.pbvs
+        };
+        let (v, e) = servo_step_with(kin, &pbvs, joints, &tool, &hold, None, dt, &presets);
+        let opening = gripper - joints.gripper;
+        let opened = opening.abs() < 0.02;
+        let turned = wrist.iter().all(|&(_, error, _)| error.abs() < 0.03);
+        let held = square.is_none() || e < self.params.square_hold_tolerance_m;
+        let preparing_for = now_ns.saturating_sub(since) as f64 * 1e-9;
+        if (turned && opened && held) || preparing_for > self.params.prepare_timeout_s {
+            self.progress = (f64::INFINITY, now_ns);
+            self.step = Step::Grasp {
+                closing_since: None,
+            };
+        } else {
+            out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+            if !opened {
+                out.velocity[SERVO_DOFS] = self.params.close_speed * opening.signum();
+            }
+            out.error_m = e;
+        }
+    }
+
+    /// The `back_off` step of [`Task::step`]: one control period.
+    fn back_off(&mut self, at: &Period, goal: Point3<f64>, out: &mut StepOutput) {
+        let Period {
+            now_ns,
+            kin,
+            joints,
+            dt,
+            tool,
+            ..
+        } = *at;
+        out.phase = TaskPhase::Primitive;
+        let slow = self.grasp_pbvs();
+        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+        // Backed off, or as far as it goes (the last millimetre inside a dead band).
+        if e < 0.002 || self.stalled(e, now_ns) {
+            self.step = Step::Grasp {
+                closing_since: Some(now_ns),
+            };
+        } else {
+            out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+            out.error_m = e;
+        }
+    }
+
+    /// The `grasp` step of [`Task::step`]: one control period.
+    fn grasp(&mut self, at: &Period, closing_since: Option<u64>, out: &mut StepOutput) {
+        let Period {
+            now_ns,
+            kin,
+            joints,
+            contact,
+            dt,
+            tool,
+            tool_now,
+            target,
+            ..
+        } = *at;
+        out.phase = TaskPhase::Primitive;
+        let Some((p, _)) = target else {
+            self.fail("no target for the grasp");
+            return;
+        };
+        match closing_since {
+            None => {
+                let depth = self.grasp_depth();
+                let goal = p - self.approach * depth;
+                let slow = self.grasp_pbvs();
+                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                out.velocity[..SERVO_DOFS].copy_from_slice(&v);
+                out.error_m = e;
+                if contact && self.params.grasp_backoff_m > 0.0 {
+                    self.progress = (f64::INFINITY, now_ns);
+                    self.step = Step::BackOff {
+                        goal: tool_now + self.approach * self.params.grasp_backoff_m,
+                    };
+                } else if e < 0.003 || contact {
+                    self.step = Step::Grasp {
+                        closing_since: Some(now_ns),
+                    };
+                } else if self.stalled(e, now_ns) {
+                    // Held back past the target's front (a fingertip on the door, too
+                    // light for the contact threshold): the fingers are as deep as
+                    // they go and close there. Short of the front, nothing is between
+                    // them.
+                    if e < depth {
+                        self.step = Step::Grasp {
+                            closing_since: Some(now_ns),
+                        };
+                    } else {
+                        self.fail("grasp approach blocked: no progress for 2 s");
+                    }
+                }
+            }
+            Some(since) => {
+                out.velocity[SERVO_DOFS] = -self.params.close_speed;
+                let closing_for = (now_ns - since) as f64 * 1e-9;
+                // Closed, or blocked by the object (the gripper stops moving).
+                if joints.gripper <= self.params.gripper_closed_rad + 0.02
+                    || (closing_for > 0.5 && contact)
+                    || closing_for > 2.0
+                {
+                    let opening = self.goal.and_then(|g| {
+                        Opening::start(
+                            &g.opening,
+                            &self.params.opening,
+                            kin,
+                            joints,
+                            &tool,
+                            self.params.gripper_closed_rad,
+                            now_ns,
+                        )
+                    });
+                    self.step = match opening {
+                        Some(o) => Step::Open(o),
+                        None => Step::Done,
+                    };
+                    self.reason = "gripper closed".into();
+                }
+            }
+        }
+    }
     /// The opening after a grasp, the gripper kept squeezing.
     #[allow(clippy::too_many_arguments)]
     fn open(
@@ -1049,6 +1149,24 @@ impl Task {
     }
 }
 
+/// What one control period of [`Task::step`] knows, handed to each step's method.
+#[derive(Clone, Copy)]
+struct Period<'a> {
+    now_ns: u64,
+    kin: &'a StretchKinematics,
+    joints: &'a StretchJoints,
+    /// The robot felt a contact this period.
+    contact: bool,
+    dt: f64,
+    tool: ToolPoint,
+    /// The tool point in odom.
+    tool_now: Point3<f64>,
+    /// The newest target and its capture stamp…
+    target: Option<(Point3<f64>, u64)>,
+    /// …and the same while it is fresh enough to act on (always, open loop).
+    fresh_target: Option<(Point3<f64>, u64)>,
+}
+
 /// The vector from the right fingertip to the left one (odom): the closing direction, and
 /// (beyond its closed length) how wide the gripper is open.
 fn fingertip_span(kin: &StretchKinematics, joints: &StretchJoints) -> Vector3<f64> {
@@ -1092,6 +1210,21 @@ mod tests {
     }
 
     /// A task whose look-around has zero amplitude (it ends after one period per waypoint).
+    /// A task with a grasp goal that has seen one valid target at (1, 0, 0.8) with `seen`'s
+    /// normal, axis and size.
+    fn grasping_seen(k: &StretchKinematics, j: &StretchJoints, seen: PointTarget) -> Task {
+        let mut task = without_look_around();
+        task.set_goal(&grasp_goal(), 0, k, j);
+        task.on_target(&PointTarget {
+            goal_id: 1,
+            capture_ns: 1,
+            status: TargetStatus::Valid.code(),
+            point_odom: [1.0, 0.0, 0.8],
+            ..seen
+        });
+        task
+    }
+
     fn without_look_around() -> Task {
         Task::new(
             TaskParams {
@@ -1165,16 +1298,14 @@ mod tests {
         let closing = fingertip_span(&k, &j).normalize();
         let pointing = k.odom_from_link(&j, k.links.grasp_center).rotation * Vector3::x();
         let with_normal = |normal: Vector3<f64>| {
-            let mut task = without_look_around();
-            task.set_goal(&grasp_goal(), 0, &k, &j);
-            task.on_target(&PointTarget {
-                goal_id: 1,
-                capture_ns: 1,
-                status: TargetStatus::Valid.code(),
-                point_odom: [1.0, 0.0, 0.8],
-                normal_odom: normal.normalize().into(),
-                ..PointTarget::default()
-            });
+            let task = grasping_seen(
+                &k,
+                &j,
+                PointTarget {
+                    normal_odom: normal.normalize().into(),
+                    ..PointTarget::default()
+                },
+            );
             task.roll_goal(&k, &j)
         };
         // The door turned towards the closing direction: one fingertip would lead by
@@ -1213,18 +1344,16 @@ mod tests {
         let turned = UnitQuaternion::from_scaled_axis(Vector3::z() * 40f64.to_radians())
             * UnitQuaternion::from_scaled_axis(Vector3::x() * 20f64.to_radians());
         let square_for = |normal: Vector3<f64>, axis: [f64; 3], size_m: [f64; 2]| {
-            let mut task = without_look_around();
-            task.set_goal(&grasp_goal(), 0, &k, &j);
-            task.on_target(&PointTarget {
-                goal_id: 1,
-                capture_ns: 1,
-                status: TargetStatus::Valid.code(),
-                point_odom: [1.0, 0.0, 0.8],
-                normal_odom: normal.normalize().into(),
-                axis_odom: axis,
-                size_m,
-                ..PointTarget::default()
-            });
+            let task = grasping_seen(
+                &k,
+                &j,
+                PointTarget {
+                    normal_odom: normal.normalize().into(),
+                    axis_odom: axis,
+                    size_m,
+                    ..PointTarget::default()
+                },
+            );
             task.square_goal(&k, &j)
         };
         let knob = [0.04, 0.04];
