@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Trains the project's small detector for the simulated world and exports it to ONNX.
 
-Data: `svm sim dataset --n N --out DIR` (YOLO labels, gripper not in view).
+Data: one or more folders of `svm sim dataset [--world mujoco] --n N --out DIR` (YOLO labels,
+robot not in view); every 10th image of each folder is held out for validation.
 Model: a small anchor-free detector (FCOS-style: per cell, distances to the four box edges and
 per-class scores) at strides 8 and 16 on a 320x320 letterboxed RGB input.
 Export: the Ultralytics layout the perception stage decodes (`detector:onnx`, layout `yolo`):
@@ -9,7 +10,7 @@ input `images` [1, 3, 320, 320] float32 RGB in [0, 1], letterboxed with gray 114
 output `output0` [1, 4 + nc, N]: cx, cy, w, h in input pixels, then per-class scores in [0, 1].
 
 CPU only, fixed seed:
-    python scripts/train_detector.py --data out/dataset --out models/sim-detector
+    python scripts/train_detector.py --data out/dataset out/dataset-mujoco --out models/sim-detector
 Needs torch, onnx, onnxruntime, numpy, pillow (an offline training environment, not CI).
 """
 
@@ -271,10 +272,52 @@ def evaluate(export, images, targets, nc, threshold, iou_match=0.5):
     ]
 
 
+class OnnxExport:
+    """An exported detector through onnxruntime, called as `Export` is (one image at a time:
+    the export's batch is 1)."""
+
+    def __init__(self, path):
+        import onnxruntime as ort
+        self.session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+
+    def eval(self):
+        return self
+
+    def __call__(self, images):
+        out = [self.session.run(None, {"images": images[k:k + 1].numpy()})[0] for k in range(len(images))]
+        return torch.as_tensor(np.concatenate(out))
+
+
+def evaluate_per_source(args, export, images, boxes, source, val_idx, classes):
+    """Validation precision and recall of each dataset folder's held-out images."""
+    per_source = {}
+    for i, root in enumerate(args.data):
+        idx = val_idx[source[val_idx] == i]
+        part = evaluate(export, images[idx], [boxes[k] for k in idx], len(classes), args.threshold)
+        per_source[root] = {c: m for c, m in zip(classes, part)}
+        for c, m in zip(classes, part):
+            print(f"validation {root} {c}: precision {m['precision']:.3f} recall {m['recall']:.3f} "
+                  f"({m['boxes']} boxes)")
+    return per_source
+
+
+def evaluate_model(args, export, images, boxes, source, val_idx, classes):
+    """`--evaluate MODEL`: a shipped export on the held-out images, nothing trained."""
+    per_source = evaluate_per_source(args, export, images, boxes, source, val_idx, classes)
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "evaluation.json"), "w") as f:
+            json.dump({"model": args.evaluate, "score_threshold": args.threshold,
+                       "validation_per_data": per_source}, f, indent=2)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--data", required=True, nargs="+",
+                    help="dataset folders (e.g. the Rust world's and MuJoCo's); their classes must agree")
+    ap.add_argument("--out", help="where model.onnx and metrics.json go (with --evaluate: evaluation.json)")
+    ap.add_argument("--evaluate", metavar="MODEL.onnx",
+                    help="train nothing: report this export's precision and recall on each folder's held-out images")
     ap.add_argument("--epochs", type=int, default=24)
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--lr", type=float, default=3e-3)
@@ -282,15 +325,28 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threshold", type=float, default=0.4, help="score threshold of the reported precision/recall")
     args = ap.parse_args()
+    if not args.out and not args.evaluate:
+        ap.error("--out is required unless --evaluate is given")
 
     random.seed(args.seed)
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     started = time.time()
-    classes, images, boxes = load_dataset(args.data)
+    parts = [load_dataset(root) for root in args.data]
+    classes = parts[0][0]
+    for root, part in zip(args.data, parts):
+        if part[0] != classes:
+            raise SystemExit(f"{root}/classes.txt lists {part[0]}, {args.data[0]}'s lists {classes}")
+    images = np.concatenate([p[1] for p in parts])
+    boxes = [b for p in parts for b in p[2]]
+    source = np.concatenate([np.full(len(p[1]), i) for i, p in enumerate(parts)])
     nc = len(classes)
-    val = np.arange(len(images)) % 10 == 0
+    # Every 10th image of each folder is held out.
+    val = np.concatenate([np.arange(len(p[1])) % 10 == 0 for p in parts])
+    if args.evaluate:
+        evaluate_model(args, OnnxExport(args.evaluate), images, boxes, source, np.nonzero(val)[0], classes)
+        return
     train_idx = np.nonzero(~val)[0]
     val_idx = np.nonzero(val)[0]
     print(f"{len(images)} images ({len(train_idx)} train, {len(val_idx)} validation), classes {classes}, "
@@ -331,6 +387,7 @@ def main():
     metrics = evaluate(export, images[val_idx], [boxes[i] for i in val_idx], nc, args.threshold)
     for c, m in zip(classes, metrics):
         print(f"validation {c}: precision {m['precision']:.3f} recall {m['recall']:.3f} ({m['boxes']} boxes)")
+    per_source = evaluate_per_source(args, export, images, boxes, source, val_idx, classes)
 
     os.makedirs(args.out, exist_ok=True)
     onnx_path = os.path.join(args.out, "model.onnx")
@@ -348,8 +405,11 @@ def main():
         "input": [1, 3, INPUT, INPUT],
         "parameters": params,
         "epochs": args.epochs,
-        "images": {"train": int(len(train_idx)), "validation": int(len(val_idx))},
+        "images": {"train": int(len(train_idx)), "validation": int(len(val_idx)),
+                   "per_data": {root: int(len(p[1])) for root, p in zip(args.data, parts)}},
+        "data": args.data,
         "validation": {c: m for c, m in zip(classes, metrics)},
+        "validation_per_data": per_source,
         "score_threshold": args.threshold,
         "seed": args.seed,
         "training_seconds": round(time.time() - started),

@@ -197,3 +197,46 @@ def test_a_trace_replays_the_episode_exactly(tmp_path: Any) -> None:
         replayed.step(command, 0.01)
     assert np.array_equal(replayed.data.qpos, trace["qpos"][-1])
     assert trace["time_s"][-1] == pytest.approx(0.6)
+
+
+def test_a_detector_training_view_boxes_the_target_without_the_robot() -> None:
+    """`svm sim dataset --world mujoco`'s view: the robot is not rendered, the distance
+    ahead is the camera's, and the target's box holds the pixel the camera projects it to."""
+    from svm_hw import mujoco_dataset as md
+
+    use_egl()
+    description = fixture("knob-cabinet-3.json")
+    s = scene("knob-cabinet-3.json")
+    data = mujoco.MjData(s.model)
+    set_state(s.model, data, ms.start_qpos(s))
+    renderer = WristRenderer(s, show_robot=False)
+    try:
+        geoms = renderer.geoms(data)
+    finally:
+        renderer.close()
+    shown = {int(g) for g in np.unique(geoms) if g >= 0}
+    assert shown and shown <= set(s.solid_of_geom), "only scene solids are rendered"
+    body = s.bodies["true_camera"]
+    point = data.xmat[body].reshape(3, 3).T @ (
+        np.array(description["target"]["point"]) - data.xpos[body])
+    assert md.target_ahead(s, data) == pytest.approx(point[2], abs=1e-6)
+
+    rgb, boxes, joints = md.render_view(description, ["knob", "handle"], 30)
+    assert rgb.shape == (480, 640, 3)
+    # The drawn viewpoint stays inside the joint limits and near the start.
+    limits = description["limits"]
+    assert limits["arm"]["min"] <= joints["arm"] <= limits["arm"]["max"]
+    assert abs(joints["base_theta"] - description["start"]["base_theta"]) <= 0.18
+    target = [b for b in boxes if b.object == description["target"]["object"]]
+    assert len(target) == 1 and target[0].cls == 0, f"the target knob is not boxed: {boxes}"
+    # From that viewpoint the camera projects the target inside its box.
+    set_state(s.model, data, ms.qpos_at(s, joints))
+    cam = description["camera"]
+    point = data.xmat[body].reshape(3, 3).T @ (
+        np.array(description["target"]["point"]) - data.xpos[body])
+    u = cam["fx"] * point[0] / point[2] + cam["cx"]
+    v = cam["fy"] * point[1] / point[2] + cam["cy"]
+    x0, y0, x1, y1 = target[0].bbox
+    assert x0 - 2 <= u <= x1 + 2 and y0 - 2 <= v <= y1 + 2, (u, v, target[0].bbox)
+    line = md.yolo_line(target[0], 640, 480).split()
+    assert line[0] == "0" and float(line[1]) == pytest.approx((x0 + x1) / 1280, abs=1e-6)

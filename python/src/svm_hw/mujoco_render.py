@@ -18,7 +18,9 @@ __all__ = ["DepthSensor", "WristRenderer", "use_egl"]
 class WristRenderer:
     """Renders the scene model's `d405` camera for a `MjData`."""
 
-    def __init__(self, scene: SceneModel) -> None:
+    def __init__(self, scene: SceneModel, *, show_robot: bool = True) -> None:
+        """`show_robot=False` renders the scene alone (the detector's training views: a
+        detector trained on internet images never saw this gripper either)."""
         use_egl()
         import mujoco  # noqa: PLC0415
 
@@ -36,7 +38,7 @@ class WristRenderer:
         # collision boxes (group 3).
         self._option.geomgroup[:] = 0
         self._option.geomgroup[0] = 1
-        self._option.geomgroup[1] = 1
+        self._option.geomgroup[1] = int(show_robot)
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._camera.fixedcamid = scene.camera

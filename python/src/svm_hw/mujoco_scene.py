@@ -464,21 +464,26 @@ def start_qpos(scene: SceneModel) -> np.ndarray:
     """The model's state at the episode's start: the true joints at the start pose (the wrist
     off its encoders by their offsets), the arm's segments sharing its extension, nothing
     moved."""
+    return qpos_at(scene, scene.description["start"])
+
+
+def qpos_at(scene: SceneModel, joints: dict[str, float]) -> np.ndarray:
+    """The model's state with the robot at `joints` (the scene file's joint names, as
+    `start`), the wrist off its encoders by the episode's offsets, nothing moved."""
     model = scene.model
     qpos = model.qpos0.copy()
-    start = scene.description["start"]
     offsets = scene.description["imperfections"]["wrist_offsets_rad"]
     q = scene.qpos
-    qpos[q["base_x"]] = start["base_x"]
-    qpos[q["base_y"]] = start["base_y"]
-    qpos[q["base_yaw"]] = start["base_theta"]
-    qpos[q["joint_lift"]] = start["lift"]
+    qpos[q["base_x"]] = joints["base_x"]
+    qpos[q["base_y"]] = joints["base_y"]
+    qpos[q["base_yaw"]] = joints["base_theta"]
+    qpos[q["joint_lift"]] = joints["lift"]
     for name in ARM_JOINTS:
-        qpos[q[name]] = start["arm"] / len(ARM_JOINTS)
-    qpos[q["joint_wrist_yaw"]] = start["wrist_yaw"] + offsets[0]
-    qpos[q["joint_wrist_pitch"]] = start["wrist_pitch"] + offsets[1]
-    qpos[q["joint_wrist_roll"]] = start["wrist_roll"] + offsets[2]
-    qpos[q["joint_gripper_finger_left"]] = start["gripper"]
-    qpos[q["joint_gripper_finger_right"]] = start["gripper"]
+        qpos[q[name]] = joints["arm"] / len(ARM_JOINTS)
+    qpos[q["joint_wrist_yaw"]] = joints["wrist_yaw"] + offsets[0]
+    qpos[q["joint_wrist_pitch"]] = joints["wrist_pitch"] + offsets[1]
+    qpos[q["joint_wrist_roll"]] = joints["wrist_roll"] + offsets[2]
+    qpos[q["joint_gripper_finger_left"]] = joints["gripper"]
+    qpos[q["joint_gripper_finger_right"]] = joints["gripper"]
     qpos[q[ARTICULATION_JOINT]] = 0.0
     return qpos

@@ -342,14 +342,19 @@ pub enum SimCommand {
         out: PathBuf,
     },
     /// Labelled detector training images of all six families from varied viewpoints, rendered
-    /// without the gripper: images/*.png, labels/*.txt (YOLO), classes.txt, index.json.
+    /// without the robot: images/*.png, labels/*.txt (YOLO), classes.txt, index.json.
     Dataset {
         /// Number of images (the families take turns).
         #[arg(long, default_value_t = 2000)]
         n: usize,
-        /// First scene seed; the default keeps training scenes apart from evaluation seeds.
-        #[arg(long, default_value_t = 1_000_000)]
-        seed: u64,
+        /// First scene seed; the defaults (1000000 in the Rust world, 4000000 in MuJoCo) keep
+        /// training scenes apart from evaluation seeds and the two worlds' scenes apart.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The world that renders: `rust` (the project's renderer) or `mujoco` (MuJoCo's,
+        /// through .venv's svm-dataset-mujoco; same layout).
+        #[arg(long, value_enum, default_value_t = svm_supervisor::World::Rust)]
+        world: svm_supervisor::World,
         /// Labels to box, comma-separated, in class-id order.
         #[arg(long, default_value = "knob,handle")]
         classes: String,

@@ -96,10 +96,31 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Sim(SimCommand::Dataset {
             n,
             seed,
+            world: svm_supervisor::World::Rust,
             classes,
             scenes,
             out,
-        }) => sim::dataset(n, seed, &classes, scenes.as_deref(), &out),
+        }) => sim::dataset(
+            n,
+            seed.unwrap_or(1_000_000),
+            &classes,
+            scenes.as_deref(),
+            &out,
+        ),
+        Command::Sim(SimCommand::Dataset {
+            n,
+            seed,
+            world: svm_supervisor::World::Mujoco,
+            classes,
+            scenes,
+            out,
+        }) => sim::dataset_mujoco(
+            n,
+            seed.unwrap_or(4_000_000),
+            &classes,
+            scenes.as_deref(),
+            &out,
+        ),
         Command::Sim(SimCommand::InpaintDataset {
             n,
             seed,

@@ -95,22 +95,56 @@ pub fn render_mujoco(
     if task != "all" {
         task.parse::<TaskFamily>()?;
     }
-    let mut args: Vec<std::ffi::OsString> = vec![
+    let args = [
         "--task".into(),
         task.into(),
         "--seed".into(),
         seed.to_string().into(),
+    ];
+    run_mujoco_tool("svm-render-mujoco", args, scenes, out)
+}
+
+/// `svm sim dataset --world mujoco`: the same layout rendered by MuJoCo, by the checkout's
+/// `.venv/bin/svm-dataset-mujoco`, given this `svm` for the scenes.
+pub fn dataset_mujoco(
+    images: usize,
+    seed: u64,
+    classes: &str,
+    scenes: Option<&Path>,
+    out: &Path,
+) -> Result<()> {
+    let args = [
+        "--n".into(),
+        images.to_string().into(),
+        "--seed".into(),
+        seed.to_string().into(),
+        "--classes".into(),
+        classes.into(),
+    ];
+    run_mujoco_tool("svm-dataset-mujoco", args, scenes, out)
+}
+
+/// Runs one of `.venv/bin`'s MuJoCo tools with `args`, the output folder, the scene file and
+/// this `svm` (which describes the scenes).
+fn run_mujoco_tool(
+    tool: &str,
+    args: impl IntoIterator<Item = std::ffi::OsString>,
+    scenes: Option<&Path>,
+    out: &Path,
+) -> Result<()> {
+    let mut args: Vec<std::ffi::OsString> = args.into_iter().collect();
+    args.extend([
         "--out".into(),
         out.into(),
         "--svm".into(),
         std::env::current_exe()
             .context("the path of this svm")?
             .into(),
-    ];
+    ]);
     if let Some(scenes) = scenes {
         args.extend(["--scenes".into(), scenes.into()]);
     }
-    Ok(svm_paths::run_venv_tool("svm-render-mujoco", args)?)
+    Ok(svm_paths::run_venv_tool(tool, args)?)
 }
 
 pub fn dataset(

@@ -93,3 +93,51 @@ fn the_oracle_does_each_task_in_mujoco() {
         );
     }
 }
+
+/// `svm sim dataset --world mujoco`: MuJoCo's renders in the Rust world's layout, the families
+/// in turn from the MuJoCo default seed, the knob scenes with their knobs boxed.
+#[test]
+fn the_mujoco_dataset_has_the_rust_worlds_layout() {
+    let dir = std::env::temp_dir().join(format!("svm-it-mujoco-dataset-{}", std::process::id()));
+    let output = Command::new(env!("CARGO_BIN_EXE_svm"))
+        .args(["sim", "dataset", "--world", "mujoco", "--n", "3", "--out"])
+        .arg(&dir)
+        .output()
+        .expect("run svm");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "svm sim dataset failed: {stderr}");
+    let classes = std::fs::read_to_string(dir.join("classes.txt")).expect("classes.txt");
+    assert_eq!(classes.lines().collect::<Vec<_>>(), ["knob", "handle"]);
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).expect("index.json"))
+            .expect("json");
+    let images = index.as_array().expect("an array");
+    let scenes: Vec<&str> = images.iter().filter_map(|i| i["scene"].as_str()).collect();
+    assert_eq!(
+        scenes,
+        [
+            "knob-cabinet/4000000",
+            "knob-drawer/4000001",
+            "handle-cabinet/4000002"
+        ]
+    );
+    for (i, image) in images.iter().enumerate() {
+        let png = image::open(dir.join(format!("images/{i:06}.png"))).expect("a PNG");
+        assert_eq!((png.width(), png.height()), (640, 480));
+        let labels =
+            std::fs::read_to_string(dir.join(format!("labels/{i:06}.txt"))).expect("label file");
+        let boxes = image["boxes"].as_array().map_or(0, Vec::len);
+        assert_eq!(
+            labels.lines().count(),
+            boxes,
+            "labels/{i:06}.txt against index.json"
+        );
+    }
+    let knobs = images[..2]
+        .iter()
+        .flat_map(|i| i["boxes"].as_array().cloned().unwrap_or_default())
+        .filter(|b| b["label"] == "knob")
+        .count();
+    assert!(knobs >= 2, "knobs boxed in the knob scenes: {index}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
