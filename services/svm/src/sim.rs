@@ -104,24 +104,34 @@ pub fn render_mujoco(
     run_mujoco_tool("svm-render-mujoco", args, scenes, out)
 }
 
-/// `svm sim dataset --world mujoco`: the same layout rendered by MuJoCo, by the checkout's
-/// `.venv/bin/svm-dataset-mujoco`, given this `svm` for the scenes.
-pub fn dataset_mujoco(
-    images: usize,
-    seed: u64,
-    classes: &str,
-    scenes: Option<&Path>,
-    out: &Path,
-) -> Result<()> {
-    let args = [
-        "--n".into(),
-        images.to_string().into(),
-        "--seed".into(),
-        seed.to_string().into(),
-        "--classes".into(),
-        classes.into(),
-    ];
-    run_mujoco_tool("svm-dataset-mujoco", args, scenes, out)
+/// What `svm sim dataset` renders, in either world.
+pub struct DatasetRequest<'a> {
+    pub images: usize,
+    /// The first scene seed; `None` for the world's default.
+    pub seed: Option<u64>,
+    /// Labels to box, comma-separated, in class-id order.
+    pub classes: &'a str,
+    pub scenes: Option<&'a Path>,
+    pub out: &'a Path,
+}
+
+/// `svm sim dataset`: the Rust world's renderer, or MuJoCo's by the checkout's
+/// `.venv/bin/svm-dataset-mujoco` (the same layout), given this `svm` for the scenes.
+pub fn dataset(world: svm_supervisor::World, request: &DatasetRequest<'_>) -> Result<()> {
+    match world {
+        svm_supervisor::World::Rust => dataset_rust(request),
+        svm_supervisor::World::Mujoco => {
+            let args = [
+                "--n".into(),
+                request.images.to_string().into(),
+                "--seed".into(),
+                request.seed.unwrap_or(4_000_000).to_string().into(),
+                "--classes".into(),
+                request.classes.into(),
+            ];
+            run_mujoco_tool("svm-dataset-mujoco", args, request.scenes, request.out)
+        }
+    }
 }
 
 /// Runs one of `.venv/bin`'s MuJoCo tools with `args`, the output folder, the scene file and
@@ -147,13 +157,15 @@ fn run_mujoco_tool(
     Ok(svm_paths::run_venv_tool(tool, args)?)
 }
 
-pub fn dataset(
-    images: usize,
-    seed: u64,
-    classes: &str,
-    scenes: Option<&Path>,
-    out: &Path,
-) -> Result<()> {
+fn dataset_rust(request: &DatasetRequest<'_>) -> Result<()> {
+    let DatasetRequest {
+        images,
+        seed,
+        classes,
+        scenes,
+        out,
+    } = *request;
+    let seed = seed.unwrap_or(1_000_000);
     let classes: Vec<String> = classes
         .split(',')
         .map(|c| c.trim().to_string())
