@@ -824,22 +824,25 @@ impl Task {
         }
     }
 
+    /// A primitive's period: the target it acts on, or, with none, the task fails
+    /// with `missing`.
+    fn primitive_target(
+        &mut self,
+        at: &Period,
+        missing: &str,
+        out: &mut StepOutput,
+    ) -> Option<Point3<f64>> {
+        out.phase = TaskPhase::Primitive;
+        let target = at.target.map(|(p, _)| p);
+        if target.is_none() {
+            self.fail(missing);
+        }
+        target
+    }
+
     /// The `push` step of [`Task::step`]: one control period.
     fn push(&mut self, at: &Period, contact_at: Option<Point3<f64>>, out: &mut StepOutput) {
-        let Period {
-            now_ns,
-            kin,
-            joints,
-            contact,
-            dt,
-            tool,
-            tool_now,
-            target,
-            ..
-        } = *at;
-        out.phase = TaskPhase::Primitive;
-        let Some((p, _)) = target else {
-            self.fail("no target for the push");
+        let Some(p) = self.primitive_target(at, "no target for the push", out) else {
             return;
         };
         let slow = PbvsParams {
@@ -847,16 +850,16 @@ impl Task {
             ..self.pbvs
         };
         match contact_at {
-            None if contact => {
-                self.progress = (f64::INFINITY, now_ns);
+            None if at.contact => {
+                self.progress = (f64::INFINITY, at.now_ns);
                 self.step = Step::Push {
-                    contact_at: Some(tool_now),
+                    contact_at: Some(at.tool_now),
                 };
             }
             None => {
                 // Along the approach axis, through the surface, until contact.
                 let goal = p - self.approach * self.params.push_beyond_m;
-                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                let (v, e) = servo_step(at.kin, &slow, at.joints, &at.tool, &goal, None, at.dt);
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
                 if e < 0.002 {
@@ -864,29 +867,29 @@ impl Task {
                     // travel, a sliding book, a tool sliding along a surface): the
                     // push is over all the same, and what it did is for the truth to
                     // judge.
-                    self.progress = (f64::INFINITY, now_ns);
+                    self.progress = (f64::INFINITY, at.now_ns);
                     self.reason = "pushed the whole stroke: no contact felt".into();
                     self.step = Step::Push {
-                        contact_at: Some(tool_now),
+                        contact_at: Some(at.tool_now),
                     };
-                } else if self.stalled(e, now_ns) {
-                    if (tool_now - p).dot(&self.approach) < 0.0 {
+                } else if self.stalled(e, at.now_ns) {
+                    if (at.tool_now - p).dot(&self.approach) < 0.0 {
                         // Held back past the target's front, under the contact
                         // threshold (a book at the back of its shelf, a rocker at
                         // its stop): the push went as far as it goes.
-                        self.progress = (f64::INFINITY, now_ns);
+                        self.progress = (f64::INFINITY, at.now_ns);
                         self.reason = "pushed until held back".into();
                         self.step = Step::Push {
-                            contact_at: Some(tool_now),
+                            contact_at: Some(at.tool_now),
                         };
                     } else {
                         self.fail("push blocked short of the target: no progress for 2 s");
                     }
                 }
             }
-            Some(at) => {
-                let goal = at + self.approach * self.params.retract_m;
-                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+            Some(contact_point) => {
+                let goal = contact_point + self.approach * self.params.retract_m;
+                let (v, e) = servo_step(at.kin, &slow, at.joints, &at.tool, &goal, None, at.dt);
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
                 if e < 0.003 {
@@ -894,7 +897,7 @@ impl Task {
                     if self.reason.is_empty() {
                         self.reason = "pushed and retracted".into();
                     }
-                } else if self.stalled(e, now_ns) {
+                } else if self.stalled(e, at.now_ns) {
                     // The push is over; a retract that stops short (the last
                     // millimetres inside the base's dead band) ends it too.
                     self.step = Step::Done;
@@ -914,18 +917,7 @@ impl Task {
         since: u64,
         out: &mut StepOutput,
     ) {
-        let Period {
-            now_ns,
-            kin,
-            joints,
-            dt,
-            tool,
-            target,
-            ..
-        } = *at;
-        out.phase = TaskPhase::Primitive;
-        let Some((p, _)) = target else {
-            self.fail("no target for the grasp");
+        let Some(p) = self.primitive_target(at, "no target for the grasp", out) else {
             return;
         };
         use svm_kinematics::Dof;
@@ -933,19 +925,19 @@ impl Task {
         if let Some(goal) = roll {
             wrist.push((
                 Dof::WristRoll,
-                goal - joints.wrist_roll,
+                goal - at.joints.wrist_roll,
                 self.params.roll_gain,
             ));
         }
         if let Some([yaw, pitch]) = square {
             let gain = self.params.square_gain;
-            wrist.push((Dof::WristYaw, yaw - joints.wrist_yaw, gain));
-            wrist.push((Dof::WristPitch, pitch - joints.wrist_pitch, gain));
+            wrist.push((Dof::WristYaw, yaw - at.joints.wrist_yaw, gain));
+            wrist.push((Dof::WristPitch, pitch - at.joints.wrist_pitch, gain));
         }
         let presets: Vec<PresetJoint> = wrist
             .iter()
             .map(|&(dof, error, gain)| {
-                let max = kin.limits().speed[dof as usize] * self.pbvs.speed_fraction;
+                let max = at.kin.limits().speed[dof as usize] * self.pbvs.speed_fraction;
                 PresetJoint {
                     dof: dof as usize,
                     velocity: (gain * error).clamp(-max, max),
@@ -954,20 +946,22 @@ impl Task {
             .collect();
         // The grasp centre holds where the servo settled, or, squaring, moves to the
         // standoff along the surface's normal.
-        let hold = self.standoff_goal(kin, joints, &p);
+        let hold = self.standoff_goal(at.kin, at.joints, &p);
         let pbvs = if square.is_some() {
             self.holding_pointing(self.pbvs.max_tool_speed)
         } else {
             self.pbvs
         };
-        let (v, e) = servo_step_with(kin, &pbvs, joints, &tool, &hold, None, dt, &presets);
-        let opening = gripper - joints.gripper;
+        let (v, e) = servo_step_with(
+            at.kin, &pbvs, at.joints, &at.tool, &hold, None, at.dt, &presets,
+        );
+        let opening = gripper - at.joints.gripper;
         let opened = opening.abs() < 0.02;
         let turned = wrist.iter().all(|&(_, error, _)| error.abs() < 0.03);
         let held = square.is_none() || e < self.params.square_hold_tolerance_m;
-        let preparing_for = now_ns.saturating_sub(since) as f64 * 1e-9;
+        let preparing_for = at.now_ns.saturating_sub(since) as f64 * 1e-9;
         if (turned && opened && held) || preparing_for > self.params.prepare_timeout_s {
-            self.progress = (f64::INFINITY, now_ns);
+            self.progress = (f64::INFINITY, at.now_ns);
             self.step = Step::Grasp {
                 closing_since: None,
             };
@@ -982,21 +976,13 @@ impl Task {
 
     /// The `back_off` step of [`Task::step`]: one control period.
     fn back_off(&mut self, at: &Period, goal: Point3<f64>, out: &mut StepOutput) {
-        let Period {
-            now_ns,
-            kin,
-            joints,
-            dt,
-            tool,
-            ..
-        } = *at;
         out.phase = TaskPhase::Primitive;
         let slow = self.grasp_pbvs();
-        let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+        let (v, e) = servo_step(at.kin, &slow, at.joints, &at.tool, &goal, None, at.dt);
         // Backed off, or as far as it goes (the last millimetre inside a dead band).
-        if e < 0.002 || self.stalled(e, now_ns) {
+        if e < 0.002 || self.stalled(e, at.now_ns) {
             self.step = Step::Grasp {
-                closing_since: Some(now_ns),
+                closing_since: Some(at.now_ns),
             };
         } else {
             out.velocity[..SERVO_DOFS].copy_from_slice(&v);
@@ -1006,20 +992,7 @@ impl Task {
 
     /// The `grasp` step of [`Task::step`]: one control period.
     fn grasp(&mut self, at: &Period, closing_since: Option<u64>, out: &mut StepOutput) {
-        let Period {
-            now_ns,
-            kin,
-            joints,
-            contact,
-            dt,
-            tool,
-            tool_now,
-            target,
-            ..
-        } = *at;
-        out.phase = TaskPhase::Primitive;
-        let Some((p, _)) = target else {
-            self.fail("no target for the grasp");
+        let Some(p) = self.primitive_target(at, "no target for the grasp", out) else {
             return;
         };
         match closing_since {
@@ -1027,26 +1000,26 @@ impl Task {
                 let depth = self.grasp_depth();
                 let goal = p - self.approach * depth;
                 let slow = self.grasp_pbvs();
-                let (v, e) = servo_step(kin, &slow, joints, &tool, &goal, None, dt);
+                let (v, e) = servo_step(at.kin, &slow, at.joints, &at.tool, &goal, None, at.dt);
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
-                if contact && self.params.grasp_backoff_m > 0.0 {
-                    self.progress = (f64::INFINITY, now_ns);
+                if at.contact && self.params.grasp_backoff_m > 0.0 {
+                    self.progress = (f64::INFINITY, at.now_ns);
                     self.step = Step::BackOff {
-                        goal: tool_now + self.approach * self.params.grasp_backoff_m,
+                        goal: at.tool_now + self.approach * self.params.grasp_backoff_m,
                     };
-                } else if e < 0.003 || contact {
+                } else if e < 0.003 || at.contact {
                     self.step = Step::Grasp {
-                        closing_since: Some(now_ns),
+                        closing_since: Some(at.now_ns),
                     };
-                } else if self.stalled(e, now_ns) {
+                } else if self.stalled(e, at.now_ns) {
                     // Held back past the target's front (a fingertip on the door, too
                     // light for the contact threshold): the fingers are as deep as
                     // they go and close there. Short of the front, nothing is between
                     // them.
                     if e < depth {
                         self.step = Step::Grasp {
-                            closing_since: Some(now_ns),
+                            closing_since: Some(at.now_ns),
                         };
                     } else {
                         self.fail("grasp approach blocked: no progress for 2 s");
@@ -1055,21 +1028,21 @@ impl Task {
             }
             Some(since) => {
                 out.velocity[SERVO_DOFS] = -self.params.close_speed;
-                let closing_for = (now_ns - since) as f64 * 1e-9;
+                let closing_for = (at.now_ns - since) as f64 * 1e-9;
                 // Closed, or blocked by the object (the gripper stops moving).
-                if joints.gripper <= self.params.gripper_closed_rad + 0.02
-                    || (closing_for > 0.5 && contact)
+                if at.joints.gripper <= self.params.gripper_closed_rad + 0.02
+                    || (closing_for > 0.5 && at.contact)
                     || closing_for > 2.0
                 {
                     let opening = self.goal.and_then(|g| {
                         Opening::start(
                             &g.opening,
                             &self.params.opening,
-                            kin,
-                            joints,
-                            &tool,
+                            at.kin,
+                            at.joints,
+                            &at.tool,
                             self.params.gripper_closed_rad,
-                            now_ns,
+                            at.now_ns,
                         )
                     });
                     self.step = match opening {
