@@ -9,7 +9,7 @@ use nalgebra::{Point3, UnitQuaternion, Vector3};
 use shm_types::{OpeningHint, OpeningKind};
 use svm_kinematics::{Dof, StretchJoints, StretchKinematics, SERVO_DOFS};
 
-use crate::pbvs::{servo_step_with, PbvsParams, PresetJoint, ToolPoint};
+use crate::pbvs::{servo_step_with, Orientation, PbvsParams, PresetJoint, ToolPoint};
 
 /// How far and how fast to open (part of [`crate::task::TaskParams`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -230,7 +230,16 @@ impl Opening {
             ..*pbvs
         };
         let presets: Vec<PresetJoint> = preset.into_iter().collect();
-        let (v, e) = servo_step_with(kin, &follow, joints, tool, &goal, None, dt, &presets);
+        let (v, e) = servo_step_with(
+            kin,
+            &follow,
+            joints,
+            tool,
+            &goal,
+            Orientation::Free,
+            dt,
+            &presets,
+        );
         OpeningStep::Moving(v, e)
     }
 

@@ -62,7 +62,8 @@ pub fn servo_step(
     look_at: Option<&Point3<f64>>,
     dt: f64,
 ) -> ([f64; SERVO_DOFS], f64) {
-    servo_step_with(kin, params, joints, tool, goal, look_at, dt, &[])
+    let orientation = Orientation::camera_on(look_at);
+    servo_step_with(kin, params, joints, tool, goal, orientation, dt, &[])
 }
 
 /// A joint driven at a set velocity while the servo moves the tool: the other joints make up
@@ -75,7 +76,36 @@ pub struct PresetJoint {
     pub velocity: f64,
 }
 
-/// [`servo_step`] with some joints' velocities set beforehand (`presets`, each joint once).
+/// What the servo's two orientation rows hold, besides the tool's position.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Orientation {
+    /// Nothing: the position rows only.
+    Free,
+    /// The camera's optical axis on a point (odom), so that the target stays in view; weighted
+    /// by [`PbvsParams::pointing_weight`].
+    CameraOn(Point3<f64>),
+    /// A link's x axis turned onto a direction (odom, unit) and kept there, with the same
+    /// weight as the position rows: the gripper pointing into a door while the base turns
+    /// and the wrist's yaw turns back by as much (the reach the arm lacks at its limit).
+    LinkXAlong {
+        /// The link whose x axis points.
+        link: LinkId,
+        /// Where it points.
+        toward: Vector3<f64>,
+        /// Proportional gain on the angle to `toward` (1/s).
+        gain: f64,
+    },
+}
+
+impl Orientation {
+    /// The camera kept on `look_at` where there is one, free otherwise.
+    pub fn camera_on(look_at: Option<&Point3<f64>>) -> Self {
+        look_at.map_or(Self::Free, |p| Self::CameraOn(*p))
+    }
+}
+
+/// [`servo_step`] with the orientation rows `orientation` and some joints' velocities set
+/// beforehand (`presets`, each joint once).
 #[allow(clippy::too_many_arguments)]
 pub fn servo_step_with(
     kin: &StretchKinematics,
@@ -83,7 +113,7 @@ pub fn servo_step_with(
     joints: &StretchJoints,
     tool: &ToolPoint,
     goal: &Point3<f64>,
-    look_at: Option<&Point3<f64>>,
+    orientation: Orientation,
     dt: f64,
     presets: &[PresetJoint],
 ) -> ([f64; SERVO_DOFS], f64) {
@@ -97,33 +127,50 @@ pub fn servo_step_with(
     }
     let jac_tool = kin.jacobian(joints, tool.link, &tool.point);
 
-    // Rows: 3 for the tool position; 2 for the camera's optical axis (angular velocity about
-    // the camera's x and y axes), so that the target stays in view.
+    // Rows: 3 for the tool position; 2 for an orientation (angular velocity about two axes
+    // across the pointing one).
     let mut a = SMatrix::<f64, 5, SERVO_DOFS>::zeros();
     let mut b = SVector::<f64, 5>::zeros();
     a.fixed_view_mut::<3, SERVO_DOFS>(0, 0)
         .copy_from(&jac_tool.fixed_rows::<3>(0));
     b.fixed_rows_mut::<3>(0).copy_from(&v);
-    if let Some(target) = look_at {
-        let camera = kin.odom_from_link(joints, kin.links.camera);
-        let axis = camera.rotation * Vector3::z();
-        let to_target = target.coords - camera.translation.vector;
-        if to_target.norm() > 1e-6 {
-            let want = to_target.normalize();
-            // Rotation that takes the optical axis onto the target direction.
-            let omega = axis.cross(&want) * params.pointing_gain;
-            let jac_cam = kin.jacobian(joints, kin.links.camera, &Point3::origin());
-            let cx = camera.rotation * Vector3::x();
-            let cy = camera.rotation * Vector3::y();
-            let jw = jac_cam.fixed_rows::<3>(3);
-            let w = params.pointing_weight;
+    let pointing = match orientation {
+        Orientation::Free => None,
+        Orientation::CameraOn(target) => {
+            let camera = kin.odom_from_link(joints, kin.links.camera);
+            let to_target = target.coords - camera.translation.vector;
+            (to_target.norm() > 1e-6).then(|| PointingRows {
+                link: kin.links.camera,
+                across: [
+                    camera.rotation * Vector3::x(),
+                    camera.rotation * Vector3::y(),
+                ],
+                // Rotation that takes the optical axis onto the target direction.
+                omega: (camera.rotation * Vector3::z()).cross(&to_target.normalize())
+                    * params.pointing_gain,
+                weight: params.pointing_weight,
+            })
+        }
+        Orientation::LinkXAlong { link, toward, gain } => {
+            let rotation = kin.odom_from_link(joints, link).rotation;
+            Some(PointingRows {
+                link,
+                across: [rotation * Vector3::y(), rotation * Vector3::z()],
+                omega: (rotation * Vector3::x()).cross(&toward) * gain,
+                weight: 1.0,
+            })
+        }
+    };
+    if let Some(rows) = pointing {
+        let jac = kin.jacobian(joints, rows.link, &Point3::origin());
+        let jw = jac.fixed_rows::<3>(3);
+        let w = rows.weight;
+        for (r, across) in rows.across.iter().enumerate() {
             for c in 0..SERVO_DOFS {
                 let col: Vector3<f64> = jw.column(c).into();
-                a[(3, c)] = w * cx.dot(&col);
-                a[(4, c)] = w * cy.dot(&col);
+                a[(3 + r, c)] = w * across.dot(&col);
             }
-            b[3] = w * cx.dot(&omega);
-            b[4] = w * cy.dot(&omega);
+            b[3 + r] = w * across.dot(&rows.omega);
         }
     }
 
@@ -188,6 +235,15 @@ pub fn servo_step_with(
     }
     clamp_to_joint_limits(kin, joints, &mut out, dt);
     (out, distance)
+}
+
+/// Two orientation rows: a link's angular velocity about the axes `across` its pointing one,
+/// wanted at `omega` (odom), weighted against the position rows.
+struct PointingRows {
+    link: LinkId,
+    across: [Vector3<f64>; 2],
+    omega: Vector3<f64>,
+    weight: f64,
 }
 
 /// Whether joint `i` ([`svm_kinematics::Dof::ALL`] order) at `velocity` would leave its
@@ -339,5 +395,47 @@ mod tests {
         }
         assert!(error < 0.002, "remaining error {error}");
         assert!(j.lift <= top + 1e-9, "lift {}", j.lift);
+    }
+
+    #[test]
+    fn a_link_axis_is_turned_onto_a_direction_while_the_tool_holds() {
+        // The gripper turned 35° about the vertical and 10° down, its grasp centre held: the
+        // orientation rows turn it (the wrist's yaw and pitch), the position rows hold it.
+        let k = kin();
+        let tool = grasp_centre(&k);
+        let mut j = start();
+        let rotation = |j: &StretchJoints| k.odom_from_link(j, tool.link).rotation;
+        let held = k.odom_from_link(&j, tool.link) * tool.point;
+        let turn = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::z() * 35f64.to_radians())
+            * nalgebra::UnitQuaternion::from_scaled_axis(Vector3::y() * 10f64.to_radians());
+        let toward = turn * (rotation(&j) * Vector3::x());
+        let orientation = Orientation::LinkXAlong {
+            link: tool.link,
+            toward,
+            gain: 2.0,
+        };
+        let params = PbvsParams::default();
+        let mut error = f64::INFINITY;
+        for _ in 0..600 {
+            let (v, e) = servo_step_with(&k, &params, &j, &tool, &held, orientation, 0.01, &[]);
+            error = e;
+            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|i| v[i] * 0.01);
+            j = StretchKinematics::step(&j, &delta);
+        }
+        let off = (rotation(&j) * Vector3::x()).angle(&toward);
+        assert!(off < 0.01, "{}° off the direction", off.to_degrees());
+        assert!(error < 0.003, "the tool moved {error} m");
+        // Free, the same step leaves the gripper pointing where it pointed.
+        let (v, _) = servo_step_with(
+            &k,
+            &params,
+            &start(),
+            &tool,
+            &held,
+            Orientation::Free,
+            0.01,
+            &[],
+        );
+        assert!(v.iter().all(|v| v.abs() < 1e-9), "{v:?}");
     }
 }

@@ -15,7 +15,8 @@ use svm_kinematics::{StretchJoints, StretchKinematics, SERVO_DOFS};
 
 use crate::opening::{Opening, OpeningParams, OpeningStep};
 use crate::pbvs::{
-    clamp_to_joint_limits, servo_step, servo_step_with, PbvsParams, PresetJoint, ToolPoint,
+    clamp_to_joint_limits, servo_step, servo_step_with, Orientation, PbvsParams, PresetJoint,
+    ToolPoint,
 };
 
 /// Task parameters (`[servo]` in the pipeline config).
@@ -93,8 +94,12 @@ pub struct TaskParams {
     /// normal. Coming in obliquely (the camera's view from above or beside a knob), the
     /// fingertip pads meet the door or the knob's front rim before they reach its sides.
     pub square_min_rad: f64,
-    /// Gain of the wrist's yaw and pitch while squaring (1/s).
+    /// Gain of the gripper's turn while squaring (1/s).
     pub square_gain: f64,
+    /// The arm's extension a squared grasp leaves free at its deepest (m): turned into the
+    /// surface, the gripper reaches less far along the arm, and where the whole turn would
+    /// take the arm past its limit less this, the gripper turns part of the way.
+    pub square_arm_margin_m: f64,
     /// Squaring is over when the grasp centre is this near its hold point again (m).
     pub square_hold_tolerance_m: f64,
     /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on.
@@ -138,6 +143,7 @@ impl Default for TaskParams {
             roll_gain: 3.0,
             square_min_rad: 20f64.to_radians(),
             square_gain: 2.0,
+            square_arm_margin_m: 0.01,
             square_hold_tolerance_m: 0.005,
             prepare_timeout_s: 4.0,
             grasp_margin_m: 0.02,
@@ -160,10 +166,10 @@ enum Step {
     },
     /// Before a grasp the gripper opens wide and the wrist rolls to `roll` (rad) when the
     /// target has a long axis, the grasp centre held still; a grasp on a surface of known
-    /// normal is first squared to it (`square`: the wrist's yaw and pitch, rad).
+    /// normal is first squared to it (`square`: the direction in odom the gripper turns to).
     Prepare {
         roll: Option<f64>,
-        square: Option<[f64; 2]>,
+        square: Option<Vector3<f64>>,
         gripper: f64,
         since: u64,
     },
@@ -221,9 +227,9 @@ pub struct Task {
     committed: bool,
     /// The servo phase's newest distance to its standoff goal (m; infinite before it).
     servo_error_m: f64,
-    /// The grasp was squared to its surface: from then on the wrist's pitch and roll and the
-    /// base's turn hold the gripper's pointing.
-    squared: bool,
+    /// The direction (odom) the grasp was squared to: from then on the servo's orientation
+    /// rows keep the gripper pointing along it and the wrist's roll is held.
+    square_pointing: Option<Vector3<f64>>,
     /// The primitive's best distance to its goal so far and when it was reached: a primitive
     /// that stops making progress (a joint limit, a collision) fails instead of timing out.
     progress: (f64, u64),
@@ -252,7 +258,7 @@ impl Task {
             reason: String::new(),
             committed: false,
             servo_error_m: f64::INFINITY,
-            squared: false,
+            square_pointing: None,
             progress: (f64::INFINITY, 0),
             gripper_correction: None,
         }
@@ -305,7 +311,7 @@ impl Task {
         self.settled_since = None;
         self.reason.clear();
         self.committed = false;
-        self.squared = false;
+        self.square_pointing = None;
         self.servo_error_m = f64::INFINITY;
         self.progress = (f64::INFINITY, now_ns);
         self.gripper_correction = None;
@@ -401,6 +407,11 @@ impl Task {
     /// behind its face). An oblique approach (the camera to one side) goes proportionally
     /// further along itself, up to twice as far.
     fn grasp_depth(&self) -> f64 {
+        self.grasp_depth_along(self.approach)
+    }
+
+    /// [`Task::grasp_depth`] for an approach along `approach` (odom, unit).
+    fn grasp_depth_along(&self, approach: Vector3<f64>) -> f64 {
         let round = self.axis.is_none() && self.size_m[0] > 0.0 && self.size_m[1] > 0.0;
         let wanted = if round {
             let radius = 0.5 * self.size_m[0].min(self.size_m[1]);
@@ -412,7 +423,7 @@ impl Task {
         };
         let across = self
             .normal
-            .map_or(1.0, |n| self.approach.dot(&n).abs().clamp(0.5, 1.0));
+            .map_or(1.0, |n| approach.dot(&n).abs().clamp(0.5, 1.0));
         wanted / across
     }
 
@@ -433,57 +444,106 @@ impl Task {
         if pointing(joints).angle(&into) < self.params.square_min_rad {
             return None;
         }
-        let limits = kin.limits();
-        let (yaw_range, pitch_range) = (limits.wrist_yaw, limits.wrist_pitch);
-        // Gauss-Newton on the pointing axis over the two joints (a few steps converge: the
-        // pointing is smooth in both, and the clamp keeps each step reachable).
-        let mut j = *joints;
-        for _ in 0..12 {
-            let now = pointing(&j);
-            let h = 1e-5;
-            let by_yaw = (pointing(&StretchJoints {
-                wrist_yaw: j.wrist_yaw + h,
-                ..j
-            }) - now)
-                / h;
-            let by_pitch = (pointing(&StretchJoints {
-                wrist_pitch: j.wrist_pitch + h,
-                ..j
-            }) - now)
-                / h;
-            let jacobian = nalgebra::Matrix3x2::from_columns(&[by_yaw, by_pitch]);
-            let step = jacobian.pseudo_inverse(1e-9).ok()? * (into - now);
-            j.wrist_yaw = yaw_range.clamp(j.wrist_yaw + step[0]);
-            j.wrist_pitch = pitch_range.clamp(j.wrist_pitch + step[1]);
+        let full = wrist_pointing_along(kin, joints, into)?;
+        if self.arm_reaches(kin, joints, full) {
+            return Some(full);
         }
-        Some([j.wrist_yaw, j.wrist_pitch])
-    }
-
-    /// The servo's gains for the grasp's approach and back-off: slow, and, once squared, with
-    /// the gripper's pitch and roll and the base's turn held.
-    fn grasp_pbvs(&self) -> PbvsParams {
-        let slow = 0.03;
-        if self.squared {
-            self.holding_pointing(slow)
-        } else {
-            PbvsParams {
-                max_tool_speed: slow,
-                ..self.pbvs
+        // The largest part of the turn the arm reaches, by bisection on the direction.
+        let now = nalgebra::Unit::new_normalize(pointing(joints));
+        let into = nalgebra::Unit::new_normalize(into);
+        let (mut lo, mut hi, mut best) = (0.0, 1.0, None);
+        for _ in 0..8 {
+            let part = 0.5 * (lo + hi);
+            let wanted = now.slerp(&into, part).into_inner();
+            let turned = wrist_pointing_along(kin, joints, wanted)?;
+            if self.arm_reaches(kin, joints, turned) {
+                (lo, best) = (part, Some(turned));
+            } else {
+                hi = part;
             }
         }
+        best
     }
 
-    /// The servo's gains with the base's turn and the wrist's pitch and roll all but held (the
-    /// opening's weight on them), so that the gripper keeps pointing where it points (the
-    /// wrist's presets still turn it). The wrist's yaw stays free: across the arm it is the
-    /// only joint for the last millimetres sideways, which the base's travel cannot make
-    /// inside its dead band.
-    fn holding_pointing(&self, max_tool_speed: f64) -> PbvsParams {
-        use svm_kinematics::Dof;
-        let mut joint_weights = self.pbvs.joint_weights;
-        for dof in [Dof::BaseRotation, Dof::WristPitch, Dof::WristRoll] {
-            joint_weights[dof as usize] = self.params.opening.held_joint_weight;
+    /// Whether the arm reaches the squared grasp with the wrist at `[yaw, pitch]`: at the
+    /// standoff and at the grasp's depth along the normal, with
+    /// [`TaskParams::square_arm_margin_m`] to spare. The base's travel and the lift make the
+    /// rest of the way; along the arm only the arm does.
+    fn arm_reaches(
+        &self,
+        kin: &StretchKinematics,
+        joints: &StretchJoints,
+        wrist: [f64; 2],
+    ) -> bool {
+        let Some((p, _)) = self.target else {
+            return true;
+        };
+        let [wrist_yaw, wrist_pitch] = wrist;
+        let aimed = StretchJoints {
+            wrist_yaw,
+            wrist_pitch,
+            ..*joints
+        };
+        let centre = kin
+            .odom_from_link(&aimed, kin.links.grasp_center)
+            .translation
+            .vector;
+        let jacobian = kin.jacobian(&aimed, kin.links.grasp_center, &Point3::origin());
+        let arm_column: Vector3<f64> = jacobian
+            .fixed_rows::<3>(0)
+            .column(svm_kinematics::Dof::Arm as usize)
+            .into();
+        let Some(along_arm) = arm_column.try_normalize(1e-9) else {
+            return true;
+        };
+        let approach =
+            -(kin.odom_from_link(&aimed, kin.links.grasp_center).rotation * Vector3::x());
+        let deepest = p.coords - approach * self.grasp_depth_along(approach);
+        let standoff = self.standoff_goal_along(kin, &aimed, &p, approach).coords;
+        let most = [deepest, standoff]
+            .iter()
+            .map(|goal| (goal - centre).dot(&along_arm))
+            .fold(f64::NEG_INFINITY, f64::max);
+        joints.arm + most <= kin.limits().arm.max - self.params.square_arm_margin_m
+    }
+
+    /// The servo's gains and orientation rows for the grasp's approach and back-off: slow,
+    /// and, once squared, with the gripper kept pointing where it was squared to.
+    fn grasp_servo(&self, kin: &StretchKinematics) -> (PbvsParams, Orientation) {
+        let slow = 0.03;
+        match self.square_pointing {
+            Some(toward) => (self.holding_roll(slow), self.pointing_along(kin, toward)),
+            None => (
+                PbvsParams {
+                    max_tool_speed: slow,
+                    ..self.pbvs
+                },
+                Orientation::Free,
+            ),
         }
+    }
+
+    /// The orientation rows that turn the gripper onto `toward` (odom) and keep it there. The
+    /// base's turn and the wrist's yaw and pitch are all free under them: with the arm at its
+    /// limit (a squared gripper reaches less far along the arm) the base turns for the reach
+    /// and the wrist turns back by as much. Held by joint weights instead, a free yaw
+    /// carried the sideways part of the approach and turned the open fingers into the door
+    /// (16° in 6 cm at a left-hinged door), and a held one left the grasp short.
+    fn pointing_along(&self, kin: &StretchKinematics, toward: Vector3<f64>) -> Orientation {
+        Orientation::LinkXAlong {
+            link: kin.links.grasp_center,
+            toward,
+            gain: self.params.square_gain,
+        }
+    }
+
+    /// The servo's gains with the wrist's roll all but held (the opening's weight on it),
+    /// so that the fingers keep closing across what they were rolled to (the roll's
+    /// preset still turns it).
+    fn holding_roll(&self, max_tool_speed: f64) -> PbvsParams {
+        let mut joint_weights = self.pbvs.joint_weights;
+        joint_weights[svm_kinematics::Dof::WristRoll as usize] =
+            self.params.opening.held_joint_weight;
         PbvsParams {
             max_tool_speed,
             joint_weights,
@@ -501,11 +561,22 @@ impl Task {
         joints: &StretchJoints,
         p: &Point3<f64>,
     ) -> Point3<f64> {
+        self.standoff_goal_along(kin, joints, p, self.approach)
+    }
+
+    /// [`Task::standoff_goal`] for an approach along `approach` (odom, unit).
+    fn standoff_goal_along(
+        &self,
+        kin: &StretchKinematics,
+        joints: &StretchJoints,
+        p: &Point3<f64>,
+        approach: Vector3<f64>,
+    ) -> Point3<f64> {
         if self.push_task() {
-            return p + self.approach * self.params.push_standoff_m;
+            return p + approach * self.params.push_standoff_m;
         }
         let Some(normal) = self.normal else {
-            return p + self.approach * self.params.grasp_standoff_m;
+            return p + approach * self.params.grasp_standoff_m;
         };
         let centre = kin
             .odom_from_link(joints, kin.links.grasp_center)
@@ -515,8 +586,8 @@ impl Task {
             .into_iter()
             .map(|tip| (centre - kin.odom_from_link(joints, tip).translation.vector).dot(&normal))
             .fold(0.0, f64::max);
-        let across = self.approach.dot(&normal).abs().max(0.3);
-        p + self.approach * (self.params.grasp_standoff_m + lead / across)
+        let across = approach.dot(&normal).abs().max(0.3);
+        p + approach * (self.params.grasp_standoff_m + lead / across)
     }
 
     /// The wrist roll (rad) at which the fingers close across the target's long axis, when
@@ -792,35 +863,47 @@ impl Task {
                         self.step = if self.push_task() {
                             Step::Push { contact_at: None }
                         } else {
-                            let square = self.square_goal(kin, joints);
-                            if let (Some(_), Some(normal)) = (square, self.normal) {
-                                self.approach = normal;
-                                self.squared = true;
-                            }
-                            // The roll for the pose the wrist turns to; pointing into
-                            // the surface, the fingers close along it at any roll, so
-                            // only a long axis asks for one.
-                            let aimed = square.map_or(*joints, |[yaw, pitch]| StretchJoints {
-                                wrist_yaw: yaw,
-                                wrist_pitch: pitch,
-                                ..*joints
-                            });
-                            let roll = match (square, self.axis) {
-                                (Some(_), None) => None,
-                                _ => self.roll_goal(kin, &aimed),
-                            };
-                            Step::Prepare {
-                                roll,
-                                square,
-                                gripper: self.grasp_opening(kin, joints),
-                                since: now_ns,
-                            }
+                            self.prepare_grasp(kin, joints, now_ns)
                         };
                     }
                 } else {
                     self.settled_since = None;
                 }
             }
+        }
+    }
+
+    /// The grasp's `Prepare` step, from the pose the servo settled in: squared to the surface
+    /// where the gripper points far off its normal, rolled across a long axis, opened.
+    fn prepare_grasp(
+        &mut self,
+        kin: &StretchKinematics,
+        joints: &StretchJoints,
+        now_ns: u64,
+    ) -> Step {
+        let square = self.square_goal(kin, joints);
+        // The roll for the pose the wrist turns to. Pointing into the surface, the fingers
+        // close along it at any roll, so only a long axis asks for one; turned part of the
+        // way (the arm short of the whole turn), a round target is rolled too.
+        let aimed = square.map_or(*joints, |[yaw, pitch]| StretchJoints {
+            wrist_yaw: yaw,
+            wrist_pitch: pitch,
+            ..*joints
+        });
+        let roll = self.roll_goal(kin, &aimed);
+        let toward = square
+            .map(|_| kin.odom_from_link(&aimed, kin.links.grasp_center).rotation * Vector3::x());
+        if let Some(pointing) = toward {
+            // In along the gripper: the normal, or part of the way to it where the arm
+            // does not reach the whole turn.
+            self.approach = -pointing;
+            self.square_pointing = toward;
+        }
+        Step::Prepare {
+            roll,
+            square: toward,
+            gripper: self.grasp_opening(kin, joints),
+            since: now_ns,
         }
     }
 
@@ -912,7 +995,7 @@ impl Task {
         &mut self,
         at: &Period,
         roll: Option<f64>,
-        square: Option<[f64; 2]>,
+        square: Option<Vector3<f64>>,
         gripper: f64,
         since: u64,
         out: &mut StepOutput,
@@ -929,11 +1012,6 @@ impl Task {
                 self.params.roll_gain,
             ));
         }
-        if let Some([yaw, pitch]) = square {
-            let gain = self.params.square_gain;
-            wrist.push((Dof::WristYaw, yaw - at.joints.wrist_yaw, gain));
-            wrist.push((Dof::WristPitch, pitch - at.joints.wrist_pitch, gain));
-        }
         let presets: Vec<PresetJoint> = wrist
             .iter()
             .map(|&(dof, error, gain)| {
@@ -947,17 +1025,32 @@ impl Task {
         // The grasp centre holds where the servo settled, or, squaring, moves to the
         // standoff along the surface's normal.
         let hold = self.standoff_goal(at.kin, at.joints, &p);
-        let pbvs = if square.is_some() {
-            self.holding_pointing(self.pbvs.max_tool_speed)
-        } else {
-            self.pbvs
+        let (pbvs, orientation) = match square {
+            Some(toward) => (
+                self.holding_roll(self.pbvs.max_tool_speed),
+                self.pointing_along(at.kin, toward),
+            ),
+            None => (self.pbvs, Orientation::Free),
         };
         let (v, e) = servo_step_with(
-            at.kin, &pbvs, at.joints, &at.tool, &hold, None, at.dt, &presets,
+            at.kin,
+            &pbvs,
+            at.joints,
+            &at.tool,
+            &hold,
+            orientation,
+            at.dt,
+            &presets,
         );
         let opening = gripper - at.joints.gripper;
         let opened = opening.abs() < 0.02;
-        let turned = wrist.iter().all(|&(_, error, _)| error.abs() < 0.03);
+        let pointing = at
+            .kin
+            .odom_from_link(at.joints, at.kin.links.grasp_center)
+            .rotation
+            * Vector3::x();
+        let turned = wrist.iter().all(|&(_, error, _)| error.abs() < 0.03)
+            && square.is_none_or(|toward| pointing.angle(&toward) < 0.03);
         let held = square.is_none() || e < self.params.square_hold_tolerance_m;
         let preparing_for = at.now_ns.saturating_sub(since) as f64 * 1e-9;
         if (turned && opened && held) || preparing_for > self.params.prepare_timeout_s {
@@ -977,8 +1070,17 @@ impl Task {
     /// The `back_off` step of [`Task::step`]: one control period.
     fn back_off(&mut self, at: &Period, goal: Point3<f64>, out: &mut StepOutput) {
         out.phase = TaskPhase::Primitive;
-        let slow = self.grasp_pbvs();
-        let (v, e) = servo_step(at.kin, &slow, at.joints, &at.tool, &goal, None, at.dt);
+        let (slow, orientation) = self.grasp_servo(at.kin);
+        let (v, e) = servo_step_with(
+            at.kin,
+            &slow,
+            at.joints,
+            &at.tool,
+            &goal,
+            orientation,
+            at.dt,
+            &[],
+        );
         // Backed off, or as far as it goes (the last millimetre inside a dead band).
         if e < 0.002 || self.stalled(e, at.now_ns) {
             self.step = Step::Grasp {
@@ -999,8 +1101,17 @@ impl Task {
             None => {
                 let depth = self.grasp_depth();
                 let goal = p - self.approach * depth;
-                let slow = self.grasp_pbvs();
-                let (v, e) = servo_step(at.kin, &slow, at.joints, &at.tool, &goal, None, at.dt);
+                let (slow, orientation) = self.grasp_servo(at.kin);
+                let (v, e) = servo_step_with(
+                    at.kin,
+                    &slow,
+                    at.joints,
+                    &at.tool,
+                    &goal,
+                    orientation,
+                    at.dt,
+                    &[],
+                );
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
                 if at.contact && self.params.grasp_backoff_m > 0.0 {
@@ -1141,6 +1252,41 @@ struct Period<'a> {
 }
 
 /// The vector from the right fingertip to the left one (odom): the closing direction, and
+/// The wrist's yaw and pitch (rad) nearest to pointing the grasp centre's x axis along `into`
+/// (odom, unit) from `joints`, within their limits.
+fn wrist_pointing_along(
+    kin: &StretchKinematics,
+    joints: &StretchJoints,
+    into: Vector3<f64>,
+) -> Option<[f64; 2]> {
+    let pointing =
+        |j: &StretchJoints| kin.odom_from_link(j, kin.links.grasp_center).rotation * Vector3::x();
+    let limits = kin.limits();
+    let (yaw_range, pitch_range) = (limits.wrist_yaw, limits.wrist_pitch);
+    // Gauss-Newton on the pointing axis over the two joints (a few steps converge: the
+    // pointing is smooth in both, and the clamp keeps each step reachable).
+    let mut j = *joints;
+    for _ in 0..12 {
+        let now = pointing(&j);
+        let h = 1e-5;
+        let by_yaw = (pointing(&StretchJoints {
+            wrist_yaw: j.wrist_yaw + h,
+            ..j
+        }) - now)
+            / h;
+        let by_pitch = (pointing(&StretchJoints {
+            wrist_pitch: j.wrist_pitch + h,
+            ..j
+        }) - now)
+            / h;
+        let jacobian = nalgebra::Matrix3x2::from_columns(&[by_yaw, by_pitch]);
+        let step = jacobian.pseudo_inverse(1e-9).ok()? * (into - now);
+        j.wrist_yaw = yaw_range.clamp(j.wrist_yaw + step[0]);
+        j.wrist_pitch = pitch_range.clamp(j.wrist_pitch + step[1]);
+    }
+    Some([j.wrist_yaw, j.wrist_pitch])
+}
+
 /// (beyond its closed length) how wide the gripper is open.
 fn fingertip_span(kin: &StretchKinematics, joints: &StretchJoints) -> Vector3<f64> {
     let at = |link| kin.odom_from_link(joints, link).translation.vector;
@@ -1351,6 +1497,52 @@ mod tests {
         let near = UnitQuaternion::from_scaled_axis(Vector3::z() * 10f64.to_radians());
         assert_eq!(square_for(-(near * pointing), [0.0; 3], knob), None);
         assert_eq!(square_for(normal, [0.0; 3], [0.0; 2]), None);
+    }
+
+    #[test]
+    fn a_squaring_the_arm_cannot_reach_turns_part_of_the_way() {
+        // A knob 6 cm ahead of the grasp centre on a door 50° off the gripper's pointing:
+        // turned into the door, the gripper reaches less far along the arm. With the arm
+        // retracted the whole turn is made; 14 cm short of its limit, part of it (the knob
+        // is 6 cm and the grasp's depth ahead).
+        let k = kin();
+        let turn = UnitQuaternion::from_scaled_axis(Vector3::z() * 50f64.to_radians());
+        let pointing_at =
+            |j: &StretchJoints| k.odom_from_link(j, k.links.grasp_center).rotation * Vector3::x();
+        let squared_off_normal = |arm: f64| {
+            let j = StretchJoints {
+                arm,
+                ..within_reach()
+            };
+            let pointing = pointing_at(&j);
+            let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
+            let normal = -(turn * pointing);
+            let mut task = without_look_around();
+            task.set_goal(&grasp_goal(), 0, &k, &j);
+            task.on_target(&PointTarget {
+                goal_id: 1,
+                capture_ns: 1,
+                status: TargetStatus::Valid.code(),
+                point_odom: (centre + pointing * 0.06).coords.into(),
+                normal_odom: normal.into(),
+                size_m: [0.04, 0.04],
+                ..PointTarget::default()
+            });
+            let Some([wrist_yaw, wrist_pitch]) = task.square_goal(&k, &j) else {
+                panic!("no squaring with the arm at {arm} m")
+            };
+            let squared = StretchJoints {
+                wrist_yaw,
+                wrist_pitch,
+                ..j
+            };
+            assert!(task.arm_reaches(&k, &j, [wrist_yaw, wrist_pitch]));
+            pointing_at(&squared).angle(&-normal).to_degrees()
+        };
+        let retracted = squared_off_normal(0.1);
+        assert!(retracted < 0.1, "{retracted}° off the normal");
+        let short = squared_off_normal(k.limits().arm.max - 0.14);
+        assert!((5.0..45.0).contains(&short), "{short}° off the normal");
     }
 
     #[test]
