@@ -44,8 +44,9 @@ pub struct OpeningParams {
 impl Default for OpeningParams {
     fn default() -> Self {
         Self {
-            // Past the paper's 60° with room for the grasp's give; MOSART planned 90°.
-            door_angle_rad: 70f64.to_radians(),
+            // MOSART's plan: the paper judged 60°, and the door lags the gripper by the
+            // grasp's give (a pull that ended at 70° left a door at 57-59.9°).
+            door_angle_rad: 90f64.to_radians(),
             // Past the paper's 24 cm; MOSART pulled 35 cm.
             drawer_distance_m: 0.30,
             speed_m_s: 0.04,
