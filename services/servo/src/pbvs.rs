@@ -134,33 +134,7 @@ pub fn servo_step_with(
     a.fixed_view_mut::<3, SERVO_DOFS>(0, 0)
         .copy_from(&jac_tool.fixed_rows::<3>(0));
     b.fixed_rows_mut::<3>(0).copy_from(&v);
-    let pointing = match orientation {
-        Orientation::Free => None,
-        Orientation::CameraOn(target) => {
-            let camera = kin.odom_from_link(joints, kin.links.camera);
-            let to_target = target.coords - camera.translation.vector;
-            (to_target.norm() > 1e-6).then(|| PointingRows {
-                link: kin.links.camera,
-                across: [
-                    camera.rotation * Vector3::x(),
-                    camera.rotation * Vector3::y(),
-                ],
-                // Rotation that takes the optical axis onto the target direction.
-                omega: (camera.rotation * Vector3::z()).cross(&to_target.normalize())
-                    * params.pointing_gain,
-                weight: params.pointing_weight,
-            })
-        }
-        Orientation::LinkXAlong { link, toward, gain } => {
-            let rotation = kin.odom_from_link(joints, link).rotation;
-            Some(PointingRows {
-                link,
-                across: [rotation * Vector3::y(), rotation * Vector3::z()],
-                omega: (rotation * Vector3::x()).cross(&toward) * gain,
-                weight: 1.0,
-            })
-        }
-    };
+    let pointing = orientation_rows(kin, params, joints, orientation);
     if let Some(rows) = pointing {
         let jac = kin.jacobian(joints, rows.link, &Point3::origin());
         let jw = jac.fixed_rows::<3>(3);
@@ -235,6 +209,42 @@ pub fn servo_step_with(
     }
     clamp_to_joint_limits(kin, joints, &mut out, dt);
     (out, distance)
+}
+
+/// The orientation rows of `orientation` at `joints`; `None` when it holds nothing.
+fn orientation_rows(
+    kin: &StretchKinematics,
+    params: &PbvsParams,
+    joints: &StretchJoints,
+    orientation: Orientation,
+) -> Option<PointingRows> {
+    match orientation {
+        Orientation::Free => None,
+        Orientation::CameraOn(target) => {
+            let camera = kin.odom_from_link(joints, kin.links.camera);
+            let to_target = target.coords - camera.translation.vector;
+            (to_target.norm() > 1e-6).then(|| PointingRows {
+                link: kin.links.camera,
+                across: [
+                    camera.rotation * Vector3::x(),
+                    camera.rotation * Vector3::y(),
+                ],
+                // Rotation that takes the optical axis onto the target direction.
+                omega: (camera.rotation * Vector3::z()).cross(&to_target.normalize())
+                    * params.pointing_gain,
+                weight: params.pointing_weight,
+            })
+        }
+        Orientation::LinkXAlong { link, toward, gain } => {
+            let rotation = kin.odom_from_link(joints, link).rotation;
+            Some(PointingRows {
+                link,
+                across: [rotation * Vector3::y(), rotation * Vector3::z()],
+                omega: (rotation * Vector3::x()).cross(&toward) * gain,
+                weight: 1.0,
+            })
+        }
+    }
 }
 
 /// Two orientation rows: a link's angular velocity about the axes `across` its pointing one,
