@@ -9,7 +9,9 @@ use nalgebra::{Point3, UnitQuaternion, Vector3};
 use shm_types::{OpeningHint, OpeningKind};
 use svm_kinematics::{Dof, StretchJoints, StretchKinematics, SERVO_DOFS};
 
-use crate::pbvs::{servo_step_with, Orientation, PbvsParams, PresetJoint, ToolPoint};
+use crate::pbvs::{
+    gripper_pointing, servo_step_with, Orientation, PbvsParams, PresetJoint, ToolPoint,
+};
 
 /// How far and how fast to open (part of [`crate::task::TaskParams`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -333,7 +335,7 @@ fn heading(
     joints: &StretchJoints,
     axis: &Vector3<f64>,
 ) -> Option<Vector3<f64>> {
-    let pointing = kin.odom_from_link(joints, kin.links.grasp_center).rotation * Vector3::x();
+    let pointing = gripper_pointing(kin, joints);
     (pointing - axis * pointing.dot(axis)).try_normalize(1e-6)
 }
 

@@ -19,6 +19,8 @@ pub struct PbvsParams {
     pub pointing_weight: f64,
     /// Damping of the least-squares solve.
     pub damping: f64,
+    /// Weight of the rows of [`Orientation::LinkXAlong`] relative to the position rows.
+    pub link_axis_weight: f64,
     /// Joint weights in [`svm_kinematics::Dof::ALL`] order: larger = used less.
     pub joint_weights: [f64; SERVO_DOFS],
     /// Fraction of each joint's speed limit the servo may use.
@@ -32,6 +34,8 @@ impl Default for PbvsParams {
             max_tool_speed: 0.06,
             pointing_gain: 1.0,
             pointing_weight: 0.3,
+            // As much as the position rows: a gripper squared to a door stays squared.
+            link_axis_weight: 1.0,
             damping: 0.01,
             // Prefer the Cartesian joints (base forward, lift, arm); turning the base and the
             // wrist moves the camera off the target.
@@ -39,6 +43,12 @@ impl Default for PbvsParams {
             speed_fraction: 0.8,
         }
     }
+}
+
+/// Where the gripper points (odom, unit): the x axis of `link_grasp_center`, from the wrist
+/// out between the fingers.
+pub fn gripper_pointing(kin: &StretchKinematics, joints: &StretchJoints) -> Vector3<f64> {
+    kin.odom_from_link(joints, kin.links.grasp_center).rotation * Vector3::x()
 }
 
 /// A tool point: a point fixed in a link's frame.
@@ -84,8 +94,8 @@ pub enum Orientation {
     /// The camera's optical axis on a point (odom), so that the target stays in view; weighted
     /// by [`PbvsParams::pointing_weight`].
     CameraOn(Point3<f64>),
-    /// A link's x axis turned onto a direction (odom, unit) and kept there, with the same
-    /// weight as the position rows: the gripper pointing into a door while the base turns
+    /// A link's x axis turned onto a direction (odom, unit) and kept there, weighted by
+    /// [`PbvsParams::link_axis_weight`]: the gripper pointing into a door while the base turns
     /// and the wrist's yaw turns back by as much (the reach the arm lacks at its limit).
     LinkXAlong {
         /// The link whose x axis points.
@@ -134,8 +144,7 @@ pub fn servo_step_with(
     a.fixed_view_mut::<3, SERVO_DOFS>(0, 0)
         .copy_from(&jac_tool.fixed_rows::<3>(0));
     b.fixed_rows_mut::<3>(0).copy_from(&v);
-    let pointing = orientation_rows(kin, params, joints, orientation);
-    if let Some(rows) = pointing {
+    if let Some(rows) = orientation_rows(kin, params, joints, orientation) {
         let jac = kin.jacobian(joints, rows.link, &Point3::origin());
         let jw = jac.fixed_rows::<3>(3);
         let w = rows.weight;
@@ -241,7 +250,7 @@ fn orientation_rows(
                 link,
                 across: [rotation * Vector3::y(), rotation * Vector3::z()],
                 omega: (rotation * Vector3::x()).cross(&toward) * gain,
-                weight: 1.0,
+                weight: params.link_axis_weight,
             })
         }
     }

@@ -15,8 +15,8 @@ use svm_kinematics::{StretchJoints, StretchKinematics, SERVO_DOFS};
 
 use crate::opening::{Opening, OpeningParams, OpeningStep};
 use crate::pbvs::{
-    clamp_to_joint_limits, servo_step, servo_step_with, Orientation, PbvsParams, PresetJoint,
-    ToolPoint,
+    clamp_to_joint_limits, gripper_pointing, servo_step, servo_step_with, Orientation, PbvsParams,
+    PresetJoint, ToolPoint,
 };
 
 /// Task parameters (`[servo]` in the pipeline config).
@@ -100,6 +100,9 @@ pub struct TaskParams {
     /// surface, the gripper reaches less far along the arm, and where the whole turn would
     /// take the arm past its limit less this, the gripper turns part of the way.
     pub square_arm_margin_m: f64,
+    /// The wrist's roll before a grasp, and a squared gripper's pointing, are turned once
+    /// this near their goals (rad).
+    pub turned_tolerance_rad: f64,
     /// Squaring is over when the grasp centre is this near its hold point again (m).
     pub square_hold_tolerance_m: f64,
     /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on.
@@ -109,6 +112,8 @@ pub struct TaskParams {
     pub grasp_margin_m: f64,
     /// …and at least this (m). A target of unknown width gets the widest opening.
     pub grasp_min_gap_m: f64,
+    /// The tool's top speed in a grasp's approach and back-off (m/s).
+    pub grasp_speed_m_s: f64,
     /// After a grasp whose goal carries an opening hint: how the door or drawer is opened.
     pub opening: OpeningParams,
 }
@@ -144,10 +149,12 @@ impl Default for TaskParams {
             square_min_rad: 20f64.to_radians(),
             square_gain: 2.0,
             square_arm_margin_m: 0.01,
+            turned_tolerance_rad: 0.03,
             square_hold_tolerance_m: 0.005,
             prepare_timeout_s: 4.0,
             grasp_margin_m: 0.02,
             grasp_min_gap_m: 0.06,
+            grasp_speed_m_s: 0.03,
             opening: OpeningParams::default(),
         }
     }
@@ -166,10 +173,9 @@ enum Step {
     },
     /// Before a grasp the gripper opens wide and the wrist rolls to `roll` (rad) when the
     /// target has a long axis, the grasp centre held still; a grasp on a surface of known
-    /// normal is first squared to it (`square`: the direction in odom the gripper turns to).
+    /// normal is first squared to it (to [`Task::square_pointing`]).
     Prepare {
         roll: Option<f64>,
-        square: Option<Vector3<f64>>,
         gripper: f64,
         since: u64,
     },
@@ -438,21 +444,20 @@ impl Task {
             return None;
         }
         let into = -self.normal?;
-        let pointing = |j: &StretchJoints| {
-            kin.odom_from_link(j, kin.links.grasp_center).rotation * Vector3::x()
-        };
-        if pointing(joints).angle(&into) < self.params.square_min_rad {
+        if gripper_pointing(kin, joints).angle(&into) < self.params.square_min_rad {
             return None;
         }
         let full = wrist_pointing_along(kin, joints, into)?;
         if self.arm_reaches(kin, joints, full) {
             return Some(full);
         }
-        // The largest part of the turn the arm reaches, by bisection on the direction.
-        let now = nalgebra::Unit::new_normalize(pointing(joints));
+        // The largest part of the turn the arm reaches, by bisection on the direction (to
+        // 1/256 of the turn).
+        const BISECTIONS: usize = 8;
+        let now = nalgebra::Unit::new_normalize(gripper_pointing(kin, joints));
         let into = nalgebra::Unit::new_normalize(into);
         let (mut lo, mut hi, mut best) = (0.0, 1.0, None);
-        for _ in 0..8 {
+        for _ in 0..BISECTIONS {
             let part = 0.5 * (lo + hi);
             let wanted = now.slerp(&into, part).into_inner();
             let turned = wrist_pointing_along(kin, joints, wanted)?;
@@ -484,10 +489,8 @@ impl Task {
             wrist_pitch,
             ..*joints
         };
-        let centre = kin
-            .odom_from_link(&aimed, kin.links.grasp_center)
-            .translation
-            .vector;
+        let grasp = kin.odom_from_link(&aimed, kin.links.grasp_center);
+        let centre = grasp.translation.vector;
         let jacobian = kin.jacobian(&aimed, kin.links.grasp_center, &Point3::origin());
         let arm_column: Vector3<f64> = jacobian
             .fixed_rows::<3>(0)
@@ -496,8 +499,7 @@ impl Task {
         let Some(along_arm) = arm_column.try_normalize(1e-9) else {
             return true;
         };
-        let approach =
-            -(kin.odom_from_link(&aimed, kin.links.grasp_center).rotation * Vector3::x());
+        let approach = -(grasp.rotation * Vector3::x());
         let deepest = p.coords - approach * self.grasp_depth_along(approach);
         let standoff = self.standoff_goal_along(kin, &aimed, &p, approach).coords;
         let most = [deepest, standoff]
@@ -507,20 +509,43 @@ impl Task {
         joints.arm + most <= kin.limits().arm.max - self.params.square_arm_margin_m
     }
 
-    /// The servo's gains and orientation rows for the grasp's approach and back-off: slow,
-    /// and, once squared, with the gripper kept pointing where it was squared to.
-    fn grasp_servo(&self, kin: &StretchKinematics) -> (PbvsParams, Orientation) {
-        let slow = 0.03;
+    /// The servo's gains and orientation rows from the squaring on, at `max_tool_speed`:
+    /// once squared, with the gripper kept pointing where it was squared to and the roll
+    /// held; otherwise the servo's own.
+    fn squared_servo(
+        &self,
+        kin: &StretchKinematics,
+        max_tool_speed: f64,
+    ) -> (PbvsParams, Orientation) {
         match self.square_pointing {
-            Some(toward) => (self.holding_roll(slow), self.pointing_along(kin, toward)),
+            Some(toward) => (
+                self.holding_roll(max_tool_speed),
+                self.pointing_along(kin, toward),
+            ),
             None => (
                 PbvsParams {
-                    max_tool_speed: slow,
+                    max_tool_speed,
                     ..self.pbvs
                 },
                 Orientation::Free,
             ),
         }
+    }
+
+    /// One servo step of the grasp's approach or back-off towards `goal`: slow, and squared
+    /// once the grasp was.
+    fn grasp_step(&self, at: &Period, goal: &Point3<f64>) -> ([f64; SERVO_DOFS], f64) {
+        let (slow, orientation) = self.squared_servo(at.kin, self.params.grasp_speed_m_s);
+        servo_step_with(
+            at.kin,
+            &slow,
+            at.joints,
+            &at.tool,
+            goal,
+            orientation,
+            at.dt,
+            &[],
+        )
     }
 
     /// The orientation rows that turn the gripper onto `toward` (odom) and keep it there. The
@@ -745,10 +770,9 @@ impl Task {
             Step::Push { contact_at } => self.push(&at, contact_at, &mut out),
             Step::Prepare {
                 roll,
-                square,
                 gripper,
                 since,
-            } => self.prepare(&at, roll, square, gripper, since, &mut out),
+            } => self.prepare(&at, roll, gripper, since, &mut out),
             Step::Open(opening) => self.open(opening, kin, joints, &tool, now_ns, dt, &mut out),
             Step::BackOff { goal } => self.back_off(&at, goal, &mut out),
             Step::Grasp { closing_since } => self.grasp(&at, closing_since, &mut out),
@@ -891,17 +915,15 @@ impl Task {
             ..*joints
         });
         let roll = self.roll_goal(kin, &aimed);
-        let toward = square
-            .map(|_| kin.odom_from_link(&aimed, kin.links.grasp_center).rotation * Vector3::x());
-        if let Some(pointing) = toward {
+        if square.is_some() {
             // In along the gripper: the normal, or part of the way to it where the arm
             // does not reach the whole turn.
+            let pointing = gripper_pointing(kin, &aimed);
             self.approach = -pointing;
-            self.square_pointing = toward;
+            self.square_pointing = Some(pointing);
         }
         Step::Prepare {
             roll,
-            square: toward,
             gripper: self.grasp_opening(kin, joints),
             since: now_ns,
         }
@@ -995,7 +1017,6 @@ impl Task {
         &mut self,
         at: &Period,
         roll: Option<f64>,
-        square: Option<Vector3<f64>>,
         gripper: f64,
         since: u64,
         out: &mut StepOutput,
@@ -1003,35 +1024,22 @@ impl Task {
         let Some(p) = self.primitive_target(at, "no target for the grasp", out) else {
             return;
         };
-        use svm_kinematics::Dof;
-        let mut wrist = Vec::with_capacity(3);
-        if let Some(goal) = roll {
-            wrist.push((
-                Dof::WristRoll,
-                goal - at.joints.wrist_roll,
-                self.params.roll_gain,
-            ));
-        }
-        let presets: Vec<PresetJoint> = wrist
-            .iter()
-            .map(|&(dof, error, gain)| {
-                let max = at.kin.limits().speed[dof as usize] * self.pbvs.speed_fraction;
+        let roll_error = roll.map(|goal| goal - at.joints.wrist_roll);
+        let presets: Vec<PresetJoint> = roll_error
+            .map(|error| {
+                let dof = svm_kinematics::Dof::WristRoll as usize;
+                let max = at.kin.limits().speed[dof] * self.pbvs.speed_fraction;
                 PresetJoint {
-                    dof: dof as usize,
-                    velocity: (gain * error).clamp(-max, max),
+                    dof,
+                    velocity: (self.params.roll_gain * error).clamp(-max, max),
                 }
             })
+            .into_iter()
             .collect();
         // The grasp centre holds where the servo settled, or, squaring, moves to the
         // standoff along the surface's normal.
         let hold = self.standoff_goal(at.kin, at.joints, &p);
-        let (pbvs, orientation) = match square {
-            Some(toward) => (
-                self.holding_roll(self.pbvs.max_tool_speed),
-                self.pointing_along(at.kin, toward),
-            ),
-            None => (self.pbvs, Orientation::Free),
-        };
+        let (pbvs, orientation) = self.squared_servo(at.kin, self.pbvs.max_tool_speed);
         let (v, e) = servo_step_with(
             at.kin,
             &pbvs,
@@ -1044,14 +1052,13 @@ impl Task {
         );
         let opening = gripper - at.joints.gripper;
         let opened = opening.abs() < 0.02;
-        let pointing = at
-            .kin
-            .odom_from_link(at.joints, at.kin.links.grasp_center)
-            .rotation
-            * Vector3::x();
-        let turned = wrist.iter().all(|&(_, error, _)| error.abs() < 0.03)
-            && square.is_none_or(|toward| pointing.angle(&toward) < 0.03);
-        let held = square.is_none() || e < self.params.square_hold_tolerance_m;
+        let tolerance = self.params.turned_tolerance_rad;
+        let pointing = gripper_pointing(at.kin, at.joints);
+        let turned = roll_error.is_none_or(|error| error.abs() < tolerance)
+            && self
+                .square_pointing
+                .is_none_or(|toward| pointing.angle(&toward) < tolerance);
+        let held = self.square_pointing.is_none() || e < self.params.square_hold_tolerance_m;
         let preparing_for = at.now_ns.saturating_sub(since) as f64 * 1e-9;
         if (turned && opened && held) || preparing_for > self.params.prepare_timeout_s {
             self.progress = (f64::INFINITY, at.now_ns);
@@ -1070,17 +1077,7 @@ impl Task {
     /// The `back_off` step of [`Task::step`]: one control period.
     fn back_off(&mut self, at: &Period, goal: Point3<f64>, out: &mut StepOutput) {
         out.phase = TaskPhase::Primitive;
-        let (slow, orientation) = self.grasp_servo(at.kin);
-        let (v, e) = servo_step_with(
-            at.kin,
-            &slow,
-            at.joints,
-            &at.tool,
-            &goal,
-            orientation,
-            at.dt,
-            &[],
-        );
+        let (v, e) = self.grasp_step(at, &goal);
         // Backed off, or as far as it goes (the last millimetre inside a dead band).
         if e < 0.002 || self.stalled(e, at.now_ns) {
             self.step = Step::Grasp {
@@ -1101,17 +1098,7 @@ impl Task {
             None => {
                 let depth = self.grasp_depth();
                 let goal = p - self.approach * depth;
-                let (slow, orientation) = self.grasp_servo(at.kin);
-                let (v, e) = servo_step_with(
-                    at.kin,
-                    &slow,
-                    at.joints,
-                    &at.tool,
-                    &goal,
-                    orientation,
-                    at.dt,
-                    &[],
-                );
+                let (v, e) = self.grasp_step(at, &goal);
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
                 if at.contact && self.params.grasp_backoff_m > 0.0 {
@@ -1259,28 +1246,30 @@ fn wrist_pointing_along(
     joints: &StretchJoints,
     into: Vector3<f64>,
 ) -> Option<[f64; 2]> {
-    let pointing =
-        |j: &StretchJoints| kin.odom_from_link(j, kin.links.grasp_center).rotation * Vector3::x();
+    // Gauss-Newton steps, the finite difference (rad) and the pseudo-inverse's tolerance.
+    const STEPS: usize = 12;
+    const H: f64 = 1e-5;
+    const PINV_EPS: f64 = 1e-9;
+    let pointing = |j: &StretchJoints| gripper_pointing(kin, j);
     let limits = kin.limits();
     let (yaw_range, pitch_range) = (limits.wrist_yaw, limits.wrist_pitch);
     // Gauss-Newton on the pointing axis over the two joints (a few steps converge: the
     // pointing is smooth in both, and the clamp keeps each step reachable).
     let mut j = *joints;
-    for _ in 0..12 {
+    for _ in 0..STEPS {
         let now = pointing(&j);
-        let h = 1e-5;
         let by_yaw = (pointing(&StretchJoints {
-            wrist_yaw: j.wrist_yaw + h,
+            wrist_yaw: j.wrist_yaw + H,
             ..j
         }) - now)
-            / h;
+            / H;
         let by_pitch = (pointing(&StretchJoints {
-            wrist_pitch: j.wrist_pitch + h,
+            wrist_pitch: j.wrist_pitch + H,
             ..j
         }) - now)
-            / h;
+            / H;
         let jacobian = nalgebra::Matrix3x2::from_columns(&[by_yaw, by_pitch]);
-        let step = jacobian.pseudo_inverse(1e-9).ok()? * (into - now);
+        let step = jacobian.pseudo_inverse(PINV_EPS).ok()? * (into - now);
         j.wrist_yaw = yaw_range.clamp(j.wrist_yaw + step[0]);
         j.wrist_pitch = pitch_range.clamp(j.wrist_pitch + step[1]);
     }
