@@ -547,7 +547,6 @@ fn uniform(rng: &mut ChaCha8Rng, s: Span) -> f64 {
     }
 }
 
-/// One draw of a start offset (see [`Draw`]).
 /// A family's start ranges: camera distance, target height, wrist pitch and the view's draws.
 fn family_start(spec: &SceneSpec, family: TaskFamily) -> (Span, Span, Span, &FamilyStart) {
     match family {
@@ -671,6 +670,7 @@ impl HingeSide {
     }
 }
 
+/// One draw of a start offset (see [`Draw`]).
 fn draw(rng: &mut ChaCha8Rng, d: Draw) -> f64 {
     match d {
         Draw::Uniform(s) => uniform(rng, s),
@@ -1803,7 +1803,7 @@ impl Scene {
             },
             seed ^ attempt.wrapping_mul(0x9e37_79b9),
         );
-        let arm = uniform(&mut rng, spec.start.arm_m);
+        let arm = uniform(&mut rng, start_draws.arm_m.unwrap_or(spec.start.arm_m));
         let pitch = uniform(&mut rng, pitch_span);
         let gripper = match family.interaction() {
             Interaction::Grasp => rng.random_range(0.35..0.5),

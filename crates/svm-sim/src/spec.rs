@@ -369,6 +369,11 @@ pub struct FamilyStart {
     /// table's `surface_yaw_deg`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hinged: Option<HingedStarts>,
+    /// The arm's extension at the start (m), replacing `[start] arm_m` for this family: a
+    /// start derived from a navigation leg that hands over with the arm retracted (MOSART's
+    /// does) is `[0.0, 0.0]`, since the leg's camera distances are the retracted camera's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arm_m: Option<Span>,
 }
 
 /// The two stances of [`FamilyStart::hinged`] (`[<family>.start.hinged.left]` and `.right]`:
@@ -777,6 +782,9 @@ impl SceneSpec {
             ("toggle-switch", &self.toggle_switch.start),
         ];
         for (family, start) in starts {
+            if let Some(arm) = start.arm_m {
+                span(&format!("{family}.start.arm_m"), arm, 0.0, 0.52)?;
+            }
             let mut draws = vec![
                 ("lateral_m".to_owned(), start.lateral_m, 0.2),
                 ("vertical_m".to_owned(), start.vertical_m, 0.2),

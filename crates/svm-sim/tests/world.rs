@@ -1052,3 +1052,54 @@ fn mosart_starts_stand_each_door_toward_its_hinge() {
         );
     }
 }
+
+/// MOSART hands over with the arm retracted and the wrist level, and the derived camera
+/// distances are that camera's: a grasp family's start in `config/scenes/mosart.toml` keeps
+/// the arm at 0 and the pitch at 0, and the target at the drawn distance, not pushed out by a
+/// start extension; the push families keep the file's `[start] arm_m`.
+#[test]
+fn mosart_grasp_starts_begin_with_the_arm_retracted_and_the_wrist_level() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenes/mosart.toml");
+    let spec = match SceneSpec::load(&path) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let (k, _) = robot();
+    let families = [
+        (TaskFamily::KnobCabinet, 0.30..=0.69),
+        (TaskFamily::KnobDrawer, 0.41..=0.55),
+        (TaskFamily::HandleCabinet, 0.30..=0.69),
+    ];
+    for (family, distances) in families {
+        for seed in 0..12 {
+            let scene = match Scene::generate(&spec, family, seed, &k) {
+                Ok(s) => s,
+                Err(e) => panic!("{family}/{seed}: {e}"),
+            };
+            assert_eq!(
+                scene.start.arm, 0.0,
+                "{family}/{seed}: the arm starts extended"
+            );
+            assert_eq!(
+                scene.start.wrist_pitch, 0.0,
+                "{family}/{seed}: the wrist starts pitched"
+            );
+            let camera = k.odom_from_link(&scene.start, k.links.camera);
+            let ahead = (camera.inverse() * scene.target.point).z;
+            assert!(
+                distances.contains(&ahead),
+                "{family}/{seed}: the target {ahead:.3} m ahead of the retracted camera"
+            );
+        }
+    }
+    let push = match Scene::generate(&spec, TaskFamily::LightButton, 3, &k) {
+        Ok(s) => s,
+        Err(e) => panic!("light-button/3: {e}"),
+    };
+    assert!(
+        push.start.arm > 0.0 && push.start.arm <= spec.start.arm_m.1,
+        "a push starts at {} m of arm",
+        push.start.arm
+    );
+}

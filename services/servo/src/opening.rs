@@ -522,6 +522,63 @@ mod tests {
     }
 
     #[test]
+    fn a_door_swung_toward_the_base_is_followed_by_driving_the_base() {
+        // MOSART's stance at a right-hinged door: the grasp at a quarter of the arm, the hinge
+        // 0.45 m along the door on the side the base backs toward. Swung 90°, the knob comes
+        // nearer than the retracted arm reaches, so only the base's travel can follow it.
+        let kin = kin();
+        let tool = ToolPoint {
+            link: kin.links.grasp_center,
+            point: Point3::origin(),
+        };
+        let mut j = StretchJoints {
+            arm: 0.25,
+            ..joints()
+        };
+        let start = kin.odom_from_link(&j, kin.links.grasp_center) * Point3::origin();
+        let anchor = start - Vector3::new(0.45, 0.0, 0.0);
+        let hint = OpeningHint {
+            kind: OpeningKind::Hinge.code(),
+            axis_point: anchor.coords.into(),
+            axis: [0.0, 0.0, 1.0],
+            ..OpeningHint::default()
+        };
+        let params = OpeningParams::default();
+        let Some(mut opening) = Opening::start(&hint, &params, &kin, &j, &tool, -0.01, 0) else {
+            panic!("a hint")
+        };
+        let dt = 0.01;
+        let mut outcome = OpeningStep::Stalled;
+        for i in 0..6000u64 {
+            match opening.step(
+                &params,
+                &PbvsParams::default(),
+                &kin,
+                &j,
+                &tool,
+                i * 10_000_000,
+                dt,
+            ) {
+                OpeningStep::Moving(v, _) => j = integrate(&j, &v, dt),
+                other => {
+                    outcome = other;
+                    break;
+                }
+            }
+        }
+        assert_eq!(outcome, OpeningStep::Opened, "arm {:.3}", j.arm);
+        let (from, to) = (
+            start - anchor,
+            kin.odom_from_link(&j, kin.links.grasp_center) * Point3::origin() - anchor,
+        );
+        let swung = (from.x * to.y - from.y * to.x)
+            .atan2(from.dot(&to))
+            .to_degrees();
+        assert!(swung > 85.0, "swung {swung:.1}°");
+        assert!(j.base_x < -0.4, "the base drove {:.3} m", j.base_x);
+    }
+
+    #[test]
     fn a_tool_creeping_after_a_goal_that_steps_on_is_a_stall() {
         // As in MuJoCo at the arm's limit: the drawer stays at 229 mm, the wrist creeps the
         // tool 0.5 mm/s, and the goal's lag flickers about the track tolerance as it steps on.
