@@ -356,6 +356,9 @@ pub struct StartSpec {
     pub arm_m: Span,
 }
 
+/// The Stretch arm's travel (m): a start extension must lie within it.
+const ARM_TRAVEL_M: f64 = 0.52;
+
 /// Where a family's target starts in the wrist camera's view (`[<family>.start]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -772,7 +775,7 @@ impl SceneSpec {
                 return Err(invalid(key, format!("{v} must lie in [0, 0.5]")));
             }
         }
-        span("start.arm_m", self.start.arm_m, 0.0, 0.52)?;
+        span("start.arm_m", self.start.arm_m, 0.0, ARM_TRAVEL_M)?;
         let starts = [
             ("knob-cabinet", &self.knob_cabinet.start),
             ("knob-drawer", &self.knob_drawer.start),
@@ -783,7 +786,7 @@ impl SceneSpec {
         ];
         for (family, start) in starts {
             if let Some(arm) = start.arm_m {
-                span(&format!("{family}.start.arm_m"), arm, 0.0, 0.52)?;
+                span(&format!("{family}.start.arm_m"), arm, 0.0, ARM_TRAVEL_M)?;
             }
             let mut draws = vec![
                 ("lateral_m".to_owned(), start.lateral_m, 0.2),

@@ -994,17 +994,22 @@ fn the_label_margin_turns_negative_when_the_camera_looks_at_a_neighbour() {
     assert!(checked >= 5, "only {checked} scenes with two handles");
 }
 
+/// The starts derived from MOSART's navigation leg, as shipped.
+fn mosart_spec() -> SceneSpec {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenes/mosart.toml");
+    match SceneSpec::load(&path) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    }
+}
+
 /// The starts derived from MOSART's navigation leg (`config/scenes/mosart.toml`): a door's
 /// camera stands toward its hinge by its stance's yaw (about 55 degrees for a left-hinged door,
 /// 11 for a right-hinged one), both stances occur, and the target is in view and ahead.
 #[test]
 fn mosart_starts_stand_each_door_toward_its_hinge() {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenes/mosart.toml");
-    let spec = match SceneSpec::load(&path) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let spec = mosart_spec();
     let (k, _) = robot();
     for family in [TaskFamily::KnobCabinet, TaskFamily::HandleCabinet] {
         let (mut left, mut right) = (0, 0);
@@ -1059,12 +1064,7 @@ fn mosart_starts_stand_each_door_toward_its_hinge() {
 /// start extension; the push families keep the file's `[start] arm_m`.
 #[test]
 fn mosart_grasp_starts_begin_with_the_arm_retracted_and_the_wrist_level() {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenes/mosart.toml");
-    let spec = match SceneSpec::load(&path) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let spec = mosart_spec();
     let (k, _) = robot();
     let families = [
         (TaskFamily::KnobCabinet, 0.30..=0.69),

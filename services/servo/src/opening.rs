@@ -365,18 +365,24 @@ mod tests {
         StretchKinematics::step(j, &delta)
     }
 
-    fn run(hint: &OpeningHint, params: &OpeningParams) -> (StretchJoints, Opening, bool) {
+    /// Runs an opening from `j` on an ideal robot for at most `steps` control periods: the
+    /// joints at the end, and the step that ended it with its time (s), if one did.
+    fn run_from(
+        hint: &OpeningHint,
+        params: &OpeningParams,
+        mut j: StretchJoints,
+        steps: u64,
+    ) -> (StretchJoints, Option<(OpeningStep, f64)>) {
         let kin = kin();
         let tool = ToolPoint {
             link: kin.links.grasp_center,
             point: Point3::origin(),
         };
-        let mut j = joints();
         let Some(mut opening) = Opening::start(hint, params, &kin, &j, &tool, -0.01, 0) else {
             panic!("a hint")
         };
         let dt = 0.01;
-        for i in 0..3000u64 {
+        for i in 0..steps {
             match opening.step(
                 params,
                 &PbvsParams::default(),
@@ -387,11 +393,16 @@ mod tests {
                 dt,
             ) {
                 OpeningStep::Moving(v, _) => j = integrate(&j, &v, dt),
-                OpeningStep::Opened => return (j, opening, true),
-                OpeningStep::Stalled | OpeningStep::Slipped => return (j, opening, false),
+                other => return (j, Some((other, i as f64 * dt))),
             }
         }
-        (j, opening, false)
+        (j, None)
+    }
+
+    /// [`run_from`] from the test's joints: the joints at the end, and whether it opened.
+    fn run(hint: &OpeningHint, params: &OpeningParams) -> (StretchJoints, bool) {
+        let (j, outcome) = run_from(hint, params, joints(), 3000);
+        (j, matches!(outcome, Some((OpeningStep::Opened, _))))
     }
 
     #[test]
@@ -408,7 +419,7 @@ mod tests {
             drawer_distance_m: 0.15,
             ..OpeningParams::default()
         };
-        let (j, _, opened) = run(&hint, &params);
+        let (j, opened) = run(&hint, &params);
         assert!(opened, "the pull finishes");
         let end = kin.odom_from_link(&j, kin.links.grasp_center) * Point3::origin();
         let moved = end - start;
@@ -441,7 +452,7 @@ mod tests {
             ..OpeningParams::default()
         };
         let heading0 = heading(&kin, &j0, &Vector3::z());
-        let (j, _, opened) = run(&hint, &params);
+        let (j, opened) = run(&hint, &params);
         assert!(opened, "the door's arc is followed to its end");
         let end = kin.odom_from_link(&j, kin.links.grasp_center) * Point3::origin();
         let radius = (end - anchor).xy().norm();
@@ -470,43 +481,16 @@ mod tests {
     fn a_pull_past_the_arms_retraction_stalls_instead_of_creeping_on() {
         // The arm nearly retracted and the pull along its retraction: the arm reaches its
         // limit, and only the held joints could go on.
-        let kin = kin();
-        let tool = ToolPoint {
-            link: kin.links.grasp_center,
-            point: Point3::origin(),
-        };
         let hint = OpeningHint {
             kind: OpeningKind::Slide.code(),
             axis: [0.0, 1.0, 0.0],
             ..OpeningHint::default()
         };
-        let params = OpeningParams::default();
-        let mut j = StretchJoints {
+        let start = StretchJoints {
             arm: 0.05,
             ..joints()
         };
-        let Some(mut opening) = Opening::start(&hint, &params, &kin, &j, &tool, -0.01, 0) else {
-            panic!("a hint")
-        };
-        let dt = 0.01;
-        let mut outcome = None;
-        for i in 0..3000u64 {
-            match opening.step(
-                &params,
-                &PbvsParams::default(),
-                &kin,
-                &j,
-                &tool,
-                i * 10_000_000,
-                dt,
-            ) {
-                OpeningStep::Moving(v, _) => j = integrate(&j, &v, dt),
-                other => {
-                    outcome = Some((other, i as f64 * dt));
-                    break;
-                }
-            }
-        }
+        let (j, outcome) = run_from(&hint, &OpeningParams::default(), start, 3000);
         let Some((step, t)) = outcome else {
             panic!(
                 "the pull went on for 30 s at the arm's limit (arm {:.3})",
@@ -527,15 +511,11 @@ mod tests {
         // 0.45 m along the door on the side the base backs toward. Swung 90°, the knob comes
         // nearer than the retracted arm reaches, so only the base's travel can follow it.
         let kin = kin();
-        let tool = ToolPoint {
-            link: kin.links.grasp_center,
-            point: Point3::origin(),
-        };
-        let mut j = StretchJoints {
+        let j0 = StretchJoints {
             arm: 0.25,
             ..joints()
         };
-        let start = kin.odom_from_link(&j, kin.links.grasp_center) * Point3::origin();
+        let start = kin.odom_from_link(&j0, kin.links.grasp_center) * Point3::origin();
         let anchor = start - Vector3::new(0.45, 0.0, 0.0);
         let hint = OpeningHint {
             kind: OpeningKind::Hinge.code(),
@@ -543,30 +523,9 @@ mod tests {
             axis: [0.0, 0.0, 1.0],
             ..OpeningHint::default()
         };
-        let params = OpeningParams::default();
-        let Some(mut opening) = Opening::start(&hint, &params, &kin, &j, &tool, -0.01, 0) else {
-            panic!("a hint")
-        };
-        let dt = 0.01;
-        let mut outcome = OpeningStep::Stalled;
-        for i in 0..6000u64 {
-            match opening.step(
-                &params,
-                &PbvsParams::default(),
-                &kin,
-                &j,
-                &tool,
-                i * 10_000_000,
-                dt,
-            ) {
-                OpeningStep::Moving(v, _) => j = integrate(&j, &v, dt),
-                other => {
-                    outcome = other;
-                    break;
-                }
-            }
-        }
-        assert_eq!(outcome, OpeningStep::Opened, "arm {:.3}", j.arm);
+        let (j, outcome) = run_from(&hint, &OpeningParams::default(), j0, 6000);
+        let outcome = outcome.map(|(step, _)| step);
+        assert_eq!(outcome, Some(OpeningStep::Opened), "arm {:.3}", j.arm);
         let (from, to) = (
             start - anchor,
             kin.odom_from_link(&j, kin.links.grasp_center) * Point3::origin() - anchor,
