@@ -9,9 +9,7 @@ use nalgebra::{Point3, UnitQuaternion, Vector3};
 use shm_types::{OpeningHint, OpeningKind};
 use svm_kinematics::{Dof, StretchJoints, StretchKinematics, SERVO_DOFS};
 
-use crate::pbvs::{
-    gripper_pointing, servo_step_with, Orientation, PbvsParams, PresetJoint, ToolPoint,
-};
+use crate::pbvs::{gripper_pointing, servo_step_with, Orientation, PbvsParams, ToolPoint};
 
 /// How far and how fast to open (part of [`crate::task::TaskParams`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -28,10 +26,21 @@ pub struct OpeningParams {
     pub track_tolerance_m: f64,
     /// The opening is done once the goal is at the path's end and the tool this near it (m).
     pub finish_tolerance_m: f64,
-    /// Gain of the wrist yaw that turns the gripper with the door (1/s).
-    pub yaw_gain: f64,
-    /// The servo's weight (see `PbvsParams::joint_weights`) on the base's turn and the
-    /// wrist's pitch and roll while opening: large, so that they all but hold.
+    /// Gain of the orientation rows that turn the gripper with the door (1/s).
+    pub turn_gain: f64,
+    /// The servo's weight on the base's turn while opening (the rest keep their
+    /// `PbvsParams::joint_weights`): the wrist yaw's, a quarter of the approach's, so that
+    /// the two share the gripper's turn with the door from the start and the base's turn
+    /// carries part of the reach. At 0.05 the base took all of the turn, the arm kept its
+    /// pointing and ran out of travel first, and the base then swung round (MuJoCo, mosart
+    /// seed 20002: a slip at 67°).
+    pub base_turn_weight: f64,
+    /// Within this of its retraction limit the arm's weight grows (as the square of this
+    /// over what is left), so that the base turns and drives for it before the arm stops
+    /// (m): a weighted least-norm joint-limit avoidance (Chan & Dubey 1995).
+    pub arm_limit_margin_m: f64,
+    /// The servo's weight (see `PbvsParams::joint_weights`) on the wrist's pitch and roll
+    /// while opening: large, so that they all but hold.
     pub held_joint_weight: f64,
     /// The grasp has slipped off when the gripper, stopped by what it held more than twice
     /// this above its closed position, closes to within this of it (rad).
@@ -54,7 +63,9 @@ impl Default for OpeningParams {
             speed_m_s: 0.04,
             track_tolerance_m: 0.02,
             finish_tolerance_m: 0.005,
-            yaw_gain: 2.0,
+            turn_gain: 2.0,
+            base_turn_weight: 5.0,
+            arm_limit_margin_m: 0.20,
             held_joint_weight: 1.0e4,
             slip_margin_rad: 0.02,
             stall_progress_m: 0.01,
@@ -73,11 +84,11 @@ pub struct Opening {
     axis: Vector3<f64>,
     /// The grasp point when the opening began.
     start: Point3<f64>,
-    /// The axis the gripper's heading is kept about: the hinge's, or the vertical for a slide.
+    /// The axis the gripper is turned about with the door: the hinge's, or the vertical for a
+    /// slide (which keeps its start pointing).
     turn_axis: Vector3<f64>,
-    /// The gripper's heading (its pointing axis, in the plane across `turn_axis`) when the
-    /// opening began.
-    start_heading: Vector3<f64>,
+    /// Where the gripper pointed when the opening began (odom, unit).
+    start_pointing: Vector3<f64>,
     /// How far along its path the goal is (rad for a hinge, m for a slide).
     progress: f64,
     /// Whether the tool still makes progress (the stall check).
@@ -129,7 +140,7 @@ impl Opening {
             axis,
             start,
             turn_axis,
-            start_heading: heading(kin, joints, &turn_axis)?,
+            start_pointing: gripper_pointing(kin, joints),
             progress: 0.0,
             watch: StallWatch::new(now_ns),
             slipped_below: (joints.gripper > closed_rad + 2.0 * params.slip_margin_rad)
@@ -218,70 +229,44 @@ impl Opening {
             return OpeningStep::Stalled;
         }
         let (goal, turn) = self.along(self.progress);
-        let preset = self.yaw_preset(params, pbvs, kin, joints, turn);
-        // A grasp that is turned or tilted on the way twists what it holds out of the
-        // fingers: the wrist's pitch and roll and the base's turn are all but held (the wrist
-        // yaw keeps the heading), and the path is followed with the base's travel, the lift
-        // and the arm.
+        // A grasp that is tilted on the way twists what it holds out of the fingers: the
+        // wrist's pitch and roll are all but held. The gripper turns with the door under
+        // orientation rows, which the wrist's yaw and the base's turn share: the base's
+        // turn is about the hinge's own (vertical) axis, and it alone carries a knob that
+        // comes nearer than the retracted arm reaches (MOSART's plan turns its base too).
         let mut weights = pbvs.joint_weights;
-        for dof in [Dof::BaseRotation, Dof::WristPitch, Dof::WristRoll] {
+        for dof in [Dof::WristPitch, Dof::WristRoll] {
             weights[dof as usize] = params.held_joint_weight;
+        }
+        weights[Dof::BaseRotation as usize] = params.base_turn_weight;
+        let retraction_left = joints.arm - kin.limits().arm.min;
+        let margin = params.arm_limit_margin_m;
+        if retraction_left < margin {
+            let ratio = margin / retraction_left.max(0.01 * margin);
+            weights[Dof::Arm as usize] *= ratio * ratio;
         }
         let follow = PbvsParams {
             max_tool_speed: 1.5 * params.speed_m_s,
             joint_weights: weights,
             ..*pbvs
         };
-        let presets: Vec<PresetJoint> = preset.into_iter().collect();
+        let pointing =
+            UnitQuaternion::from_scaled_axis(self.turn_axis * turn) * self.start_pointing;
         let (v, e) = servo_step_with(
             kin,
             &follow,
             joints,
             tool,
             &goal,
-            Orientation::Free,
+            Orientation::LinkXAlong {
+                link: kin.links.grasp_center,
+                toward: pointing,
+                gain: params.turn_gain,
+            },
             dt,
-            &presets,
+            &[],
         );
         OpeningStep::Moving(v, e)
-    }
-
-    /// The wrist yaw's velocity that keeps the gripper's heading at its start heading turned
-    /// by `turn` about the hinge's axis (a slide keeps its start heading).
-    fn yaw_preset(
-        &self,
-        params: &OpeningParams,
-        pbvs: &PbvsParams,
-        kin: &StretchKinematics,
-        joints: &StretchJoints,
-        turn: f64,
-    ) -> Option<PresetJoint> {
-        let axis = &self.turn_axis;
-        let wanted = UnitQuaternion::from_scaled_axis(axis * turn) * self.start_heading;
-        let now = heading(kin, joints, axis)?;
-        // The heading's error as a turn about the axis.
-        let error = now.cross(&wanted).dot(axis).atan2(now.dot(&wanted));
-        // Which way the wrist's yaw turns the heading about that axis (its sign flips with
-        // the wrist's pitch and roll), by a small step of the joint.
-        let step = 1e-3;
-        let turned = heading(
-            kin,
-            &StretchJoints {
-                wrist_yaw: joints.wrist_yaw + step,
-                ..*joints
-            },
-            axis,
-        )?;
-        let per_rad = now.cross(&turned).dot(axis) / step;
-        if per_rad.abs() < 0.2 {
-            return None; // the wrist's yaw barely turns the gripper about this axis
-        }
-        let dof = Dof::WristYaw as usize;
-        let max = kin.limits().speed[dof] * pbvs.speed_fraction;
-        Some(PresetJoint {
-            dof,
-            velocity: (params.yaw_gain * error / per_rad).clamp(-max, max),
-        })
     }
 }
 
@@ -329,19 +314,19 @@ impl StallWatch {
     }
 }
 
-/// The gripper's pointing axis (`link_grasp_center`'s x) in the plane across `axis`, unit.
-fn heading(
-    kin: &StretchKinematics,
-    joints: &StretchJoints,
-    axis: &Vector3<f64>,
-) -> Option<Vector3<f64>> {
-    let pointing = gripper_pointing(kin, joints);
-    (pointing - axis * pointing.dot(axis)).try_normalize(1e-6)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The gripper's pointing axis in the plane across `axis`, unit.
+    fn heading(
+        kin: &StretchKinematics,
+        joints: &StretchJoints,
+        axis: &Vector3<f64>,
+    ) -> Option<Vector3<f64>> {
+        let pointing = gripper_pointing(kin, joints);
+        (pointing - axis * pointing.dot(axis)).try_normalize(1e-6)
+    }
 
     fn kin() -> StretchKinematics {
         match StretchKinematics::load_default() {
@@ -478,9 +463,9 @@ mod tests {
     }
 
     #[test]
-    fn a_pull_past_the_arms_retraction_stalls_instead_of_creeping_on() {
-        // The arm nearly retracted and the pull along its retraction: the arm reaches its
-        // limit, and only the held joints could go on.
+    fn a_pull_past_the_arms_retraction_is_carried_on_by_the_base_turning() {
+        // The arm nearly retracted and the pull along its retraction: the base turns (the
+        // wrist turning back) until its own travel is along the pull, and drives.
         let hint = OpeningHint {
             kind: OpeningKind::Slide.code(),
             axis: [0.0, 1.0, 0.0],
@@ -490,15 +475,44 @@ mod tests {
             arm: 0.05,
             ..joints()
         };
+        let (j, outcome) = run_from(&hint, &OpeningParams::default(), start, 6000);
+        let outcome = outcome.map(|(step, _)| step);
+        assert_eq!(
+            outcome,
+            Some(OpeningStep::Opened),
+            "arm {:.3}, base turned {:.2} rad",
+            j.arm,
+            j.base_theta
+        );
+        assert!(
+            j.base_theta.abs() > 0.3,
+            "the base turned {:.2} rad",
+            j.base_theta
+        );
+    }
+
+    #[test]
+    fn a_pull_past_every_joints_reach_stalls_instead_of_creeping_on() {
+        // Straight down with the lift near its bottom: the lift stops, and only the held
+        // wrist pitch could go on.
+        let hint = OpeningHint {
+            kind: OpeningKind::Slide.code(),
+            axis: [0.0, 0.0, -1.0],
+            ..OpeningHint::default()
+        };
+        let start = StretchJoints {
+            lift: 0.03,
+            ..joints()
+        };
         let (j, outcome) = run_from(&hint, &OpeningParams::default(), start, 3000);
         let Some((step, t)) = outcome else {
             panic!(
-                "the pull went on for 30 s at the arm's limit (arm {:.3})",
-                j.arm
+                "the pull went on for 30 s at the lift's limit (lift {:.3})",
+                j.lift
             )
         };
         assert_eq!(step, OpeningStep::Stalled);
-        assert!(j.arm < 0.01, "the arm retracted fully first: {:.3}", j.arm);
+        assert!(j.lift < 0.01, "the lift went down first: {:.3}", j.lift);
         assert!(
             t < 10.0,
             "stalled within a few seconds of the limit: {t:.1} s"
@@ -535,6 +549,57 @@ mod tests {
             .to_degrees();
         assert!(swung > 85.0, "swung {swung:.1}°");
         assert!(j.base_x < -0.4, "the base drove {:.3} m", j.base_x);
+    }
+
+    #[test]
+    fn a_door_that_swings_into_the_bases_line_is_followed_by_turning_the_base() {
+        // As MuJoCo's right-hinged knob door at mosart seed 20004: the grasp at 0.18 m of
+        // arm, the hinge 0.50 m back along a door turned 16° from the base's heading. The
+        // knob comes toward the base's line faster than the arm can retract: with the base's
+        // turn held the pull stalls near 20°; turned, the base backs round the hinge.
+        let kin = kin();
+        let j0 = StretchJoints {
+            arm: 0.18,
+            ..joints()
+        };
+        let start = kin.odom_from_link(&j0, kin.links.grasp_center) * Point3::origin();
+        let anchor = start - Vector3::new(0.484, -0.138, 0.0);
+        let hint = OpeningHint {
+            kind: OpeningKind::Hinge.code(),
+            axis_point: anchor.coords.into(),
+            axis: [0.0, 0.0, 1.0],
+            ..OpeningHint::default()
+        };
+        let swung = |j: &StretchJoints| {
+            let (from, to) = (
+                start - anchor,
+                kin.odom_from_link(j, kin.links.grasp_center) * Point3::origin() - anchor,
+            );
+            (from.x * to.y - from.y * to.x)
+                .atan2(from.dot(&to))
+                .to_degrees()
+        };
+        let (j, outcome) = run_from(&hint, &OpeningParams::default(), j0, 8000);
+        assert_eq!(
+            outcome.map(|(step, _)| step),
+            Some(OpeningStep::Opened),
+            "swung {:.1}°",
+            swung(&j)
+        );
+        assert!(swung(&j) > 85.0, "swung {:.1}°", swung(&j));
+        let held = OpeningParams {
+            base_turn_weight: OpeningParams::default().held_joint_weight,
+            arm_limit_margin_m: 0.0,
+            ..OpeningParams::default()
+        };
+        let (j, outcome) = run_from(&hint, &held, j0, 8000);
+        assert_eq!(
+            outcome.map(|(step, _)| step),
+            Some(OpeningStep::Stalled),
+            "swung {:.1}° with the base's turn held",
+            swung(&j)
+        );
+        assert!(swung(&j) < 40.0, "swung {:.1}°", swung(&j));
     }
 
     #[test]
