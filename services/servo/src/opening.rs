@@ -74,6 +74,11 @@ impl Default for OpeningParams {
     }
 }
 
+/// The arm's weight near its retraction limit grows at most by the square of this: the
+/// travel left is floored at the margin over it, so the arm at its very limit keeps a finite
+/// weight.
+const ARM_WEIGHT_RATIO_MAX: f64 = 100.0;
+
 /// Where an opening is.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Opening {
@@ -242,7 +247,7 @@ impl Opening {
         let retraction_left = joints.arm - kin.limits().arm.min;
         let margin = params.arm_limit_margin_m;
         if retraction_left < margin {
-            let ratio = margin / retraction_left.max(0.01 * margin);
+            let ratio = margin / retraction_left.max(margin / ARM_WEIGHT_RATIO_MAX);
             weights[Dof::Arm as usize] *= ratio * ratio;
         }
         let follow = PbvsParams {
