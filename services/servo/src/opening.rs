@@ -234,25 +234,11 @@ impl Opening {
             return OpeningStep::Stalled;
         }
         let (goal, turn) = self.along(self.progress);
-        // A grasp that is tilted on the way twists what it holds out of the fingers: the
-        // wrist's pitch and roll are all but held. The gripper turns with the door under
-        // orientation rows, which the wrist's yaw and the base's turn share: the base's
-        // turn is about the hinge's own (vertical) axis, and it alone carries a knob that
-        // comes nearer than the retracted arm reaches (MOSART's plan turns its base too).
-        let mut weights = pbvs.joint_weights;
-        for dof in [Dof::WristPitch, Dof::WristRoll] {
-            weights[dof as usize] = params.held_joint_weight;
-        }
-        weights[Dof::BaseRotation as usize] = params.base_turn_weight;
-        let retraction_left = joints.arm - kin.limits().arm.min;
-        let margin = params.arm_limit_margin_m;
-        if retraction_left < margin {
-            let ratio = margin / retraction_left.max(margin / ARM_WEIGHT_RATIO_MAX);
-            weights[Dof::Arm as usize] *= ratio * ratio;
-        }
+        // The gripper turns with the door under orientation rows, which the wrist's yaw and
+        // the base's turn share (`following_weights`).
         let follow = PbvsParams {
             max_tool_speed: 1.5 * params.speed_m_s,
-            joint_weights: weights,
+            joint_weights: following_weights(params, pbvs, kin, joints),
             ..*pbvs
         };
         let pointing =
@@ -273,6 +259,31 @@ impl Opening {
         );
         OpeningStep::Moving(v, e)
     }
+}
+
+/// The servo's joint weights while opening. A grasp that is tilted on the way twists what it
+/// holds out of the fingers: the wrist's pitch and roll are all but held. The base's turn is
+/// about the hinge's own (vertical) axis, and it alone carries a knob that comes nearer than
+/// the retracted arm reaches (MOSART's plan turns its base too); the arm grows dearer near its
+/// retraction limit, so that the turn takes over before the arm stops.
+fn following_weights(
+    params: &OpeningParams,
+    pbvs: &PbvsParams,
+    kin: &StretchKinematics,
+    joints: &StretchJoints,
+) -> [f64; SERVO_DOFS] {
+    let mut weights = pbvs.joint_weights;
+    for dof in [Dof::WristPitch, Dof::WristRoll] {
+        weights[dof as usize] = params.held_joint_weight;
+    }
+    weights[Dof::BaseRotation as usize] = params.base_turn_weight;
+    let retraction_left = joints.arm - kin.limits().arm.min;
+    let margin = params.arm_limit_margin_m;
+    if retraction_left < margin {
+        let ratio = margin / retraction_left.max(margin / ARM_WEIGHT_RATIO_MAX);
+        weights[Dof::Arm as usize] *= ratio * ratio;
+    }
+    weights
 }
 
 /// The opening's stall check: the last time the tool went `stall_progress_m` further along
@@ -387,6 +398,33 @@ mod tests {
             }
         }
         (j, None)
+    }
+
+    /// A vertical hinge `hinge_from_grasp` away from the grasp point at `j0` (odom): the
+    /// door's hint, and how far the grasp at some joints has swung round it (degrees).
+    fn door_at(
+        j0: &StretchJoints,
+        hinge_from_grasp: Vector3<f64>,
+    ) -> (OpeningHint, impl Fn(&StretchJoints) -> f64) {
+        let kin = kin();
+        let grasp = move |j: &StretchJoints| {
+            kin.odom_from_link(j, kin.links.grasp_center) * Point3::origin()
+        };
+        let start = grasp(j0);
+        let anchor = start + hinge_from_grasp;
+        let hint = OpeningHint {
+            kind: OpeningKind::Hinge.code(),
+            axis_point: anchor.coords.into(),
+            axis: [0.0, 0.0, 1.0],
+            ..OpeningHint::default()
+        };
+        let swung = move |j: &StretchJoints| {
+            let (from, to) = (start - anchor, grasp(j) - anchor);
+            (from.x * to.y - from.y * to.x)
+                .atan2(from.dot(&to))
+                .to_degrees()
+        };
+        (hint, swung)
     }
 
     /// [`run_from`] from the test's joints: the joints at the end, and whether it opened.
@@ -529,29 +567,15 @@ mod tests {
         // MOSART's stance at a right-hinged door: the grasp at a quarter of the arm, the hinge
         // 0.45 m along the door on the side the base backs toward. Swung 90°, the knob comes
         // nearer than the retracted arm reaches, so only the base's travel can follow it.
-        let kin = kin();
         let j0 = StretchJoints {
             arm: 0.25,
             ..joints()
         };
-        let start = kin.odom_from_link(&j0, kin.links.grasp_center) * Point3::origin();
-        let anchor = start - Vector3::new(0.45, 0.0, 0.0);
-        let hint = OpeningHint {
-            kind: OpeningKind::Hinge.code(),
-            axis_point: anchor.coords.into(),
-            axis: [0.0, 0.0, 1.0],
-            ..OpeningHint::default()
-        };
+        let (hint, swung) = door_at(&j0, Vector3::new(-0.45, 0.0, 0.0));
         let (j, outcome) = run_from(&hint, &OpeningParams::default(), j0, 6000);
         let outcome = outcome.map(|(step, _)| step);
         assert_eq!(outcome, Some(OpeningStep::Opened), "arm {:.3}", j.arm);
-        let (from, to) = (
-            start - anchor,
-            kin.odom_from_link(&j, kin.links.grasp_center) * Point3::origin() - anchor,
-        );
-        let swung = (from.x * to.y - from.y * to.x)
-            .atan2(from.dot(&to))
-            .to_degrees();
+        let swung = swung(&j);
         assert!(swung > 85.0, "swung {swung:.1}°");
         assert!(j.base_x < -0.4, "the base drove {:.3} m", j.base_x);
     }
@@ -561,29 +585,12 @@ mod tests {
         // As MuJoCo's right-hinged knob door at mosart seed 20004: the grasp at 0.18 m of
         // arm, the hinge 0.50 m back along a door turned 16° from the base's heading. The
         // knob comes toward the base's line faster than the arm can retract: with the base's
-        // turn held the pull stalls near 20°; turned, the base backs round the hinge.
-        let kin = kin();
+        // turn held the pull stalls near 24°; turned, the base backs round the hinge.
         let j0 = StretchJoints {
             arm: 0.18,
             ..joints()
         };
-        let start = kin.odom_from_link(&j0, kin.links.grasp_center) * Point3::origin();
-        let anchor = start - Vector3::new(0.484, -0.138, 0.0);
-        let hint = OpeningHint {
-            kind: OpeningKind::Hinge.code(),
-            axis_point: anchor.coords.into(),
-            axis: [0.0, 0.0, 1.0],
-            ..OpeningHint::default()
-        };
-        let swung = |j: &StretchJoints| {
-            let (from, to) = (
-                start - anchor,
-                kin.odom_from_link(j, kin.links.grasp_center) * Point3::origin() - anchor,
-            );
-            (from.x * to.y - from.y * to.x)
-                .atan2(from.dot(&to))
-                .to_degrees()
-        };
+        let (hint, swung) = door_at(&j0, Vector3::new(-0.484, 0.138, 0.0));
         let (j, outcome) = run_from(&hint, &OpeningParams::default(), j0, 8000);
         assert_eq!(
             outcome.map(|(step, _)| step),
