@@ -14,7 +14,7 @@ Both are set against the arm's 0.52 m. The geometry is the shipped URDF's, read 
 (link_wrist_yaw and link_grasp_center, arm retracted, wrist level).
 
 Usage: .venv/bin/python scripts/start_reach.py [--svm target/release/svm]
-       [--scenes config/scenes/mosart.toml] [--seed 30000] [--episodes 100]
+       [--scenes config/scenes/default.toml] [--seed 30000] [--episodes 100]
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def needs(description: dict[str, Any]) -> tuple[float, float, str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--svm", default="target/release/svm")
-    parser.add_argument("--scenes", default="config/scenes/mosart.toml")
+    parser.add_argument("--scenes", default="config/scenes/default.toml")
     parser.add_argument("--seed", type=int, default=30000)
     parser.add_argument("--episodes", type=int, default=100)
     args = parser.parse_args()

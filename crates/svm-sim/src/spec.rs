@@ -1128,6 +1128,9 @@ impl SceneSpec {
 mod tests {
     use super::*;
 
+    /// Version 3, the default before the derived grasp starts.
+    const V3_SPEC_TOML: &str = include_str!("../../../config/scenes/v3.toml");
+
     #[test]
     fn shipped_spec_is_valid() {
         let spec = SceneSpec::from_toml_str(DEFAULT_SPEC_TOML, Path::new("default.toml"));
@@ -1220,7 +1223,8 @@ mod tests {
 
     #[test]
     fn a_start_mean_goes_with_a_sigma_and_a_hinge_with_a_door() {
-        let default = include_str!("../../../config/scenes/default.toml");
+        // v3 has no hinged stances of its own, so the test adds them.
+        let default = V3_SPEC_TOML;
         let with = |from: &str, to: &str| default.replacen(from, to, 1);
         let yaw = "surface_yaw_deg = { sigma = 6.0, clip = 15.0 }";
         let mean = with(
@@ -1301,32 +1305,65 @@ mod tests {
     }
 
     #[test]
-    fn v2_spec_is_the_default_with_the_earlier_rocker() {
+    fn v2_spec_is_v3_with_the_earlier_rocker() {
         let text = include_str!("../../../config/scenes/v2.toml");
         let spec = SceneSpec::from_toml_str(text, Path::new("v2.toml"));
         let Ok(mut spec) = spec else {
             panic!("{spec:?}")
         };
         assert!(!spec.toggle_switch.pushed_half_out);
+        let v3 = SceneSpec::from_toml_str(V3_SPEC_TOML, Path::new("v3.toml"));
+        let Ok(v3) = v3 else { panic!("{v3:?}") };
+        assert!(v3.toggle_switch.pushed_half_out);
+        spec.toggle_switch.pushed_half_out = true;
+        assert_eq!(spec, v3, "v2.toml differs from v3.toml in the rocker only");
+    }
+
+    #[test]
+    fn the_default_is_v3_with_the_grasp_starts_derived() {
+        let v3 = SceneSpec::from_toml_str(V3_SPEC_TOML, Path::new("v3.toml"));
+        let Ok(mut v3) = v3 else { panic!("{v3:?}") };
         let Ok(default) = SceneSpec::default_spec() else {
             panic!("the default spec")
         };
-        assert!(default.toggle_switch.pushed_half_out);
-        spec.toggle_switch.pushed_half_out = true;
+        for (derived, v3_start) in [
+            (&default.knob_cabinet.start, &v3.knob_cabinet.start),
+            (&default.knob_drawer.start, &v3.knob_drawer.start),
+            (&default.handle_cabinet.start, &v3.handle_cabinet.start),
+        ] {
+            assert_ne!(derived, v3_start, "a grasp family's start is derived");
+            assert_eq!(
+                derived.arm_m,
+                Some(Span(0.0, 0.0)),
+                "MOSART hands over retracted"
+            );
+        }
+        assert!(default.knob_cabinet.start.hinged.is_some());
+        assert!(default.handle_cabinet.start.hinged.is_some());
+        // A derived start hands over at the leg's distance with the wrist level.
+        v3.knob_cabinet.distance_m = default.knob_cabinet.distance_m;
+        v3.knob_cabinet.wrist_pitch_rad = default.knob_cabinet.wrist_pitch_rad;
+        v3.knob_cabinet.start = default.knob_cabinet.start.clone();
+        v3.knob_drawer.distance_m = default.knob_drawer.distance_m;
+        v3.knob_drawer.wrist_pitch_rad = default.knob_drawer.wrist_pitch_rad;
+        v3.knob_drawer.start = default.knob_drawer.start.clone();
+        v3.handle_cabinet.distance_m = default.handle_cabinet.distance_m;
+        v3.handle_cabinet.wrist_pitch_rad = default.handle_cabinet.wrist_pitch_rad;
+        v3.handle_cabinet.start = default.handle_cabinet.start.clone();
         assert_eq!(
-            spec, default,
-            "v2.toml differs from the default in the rocker only"
+            v3, default,
+            "the default differs from v3 in the grasp starts only"
         );
     }
 
     #[test]
     fn a_start_draw_must_be_well_formed() {
-        let broken = DEFAULT_SPEC_TOML.replacen(
+        let broken = V3_SPEC_TOML.replacen(
             "lateral_m = { sigma = 0.04, abs_min = 0.02, abs_max = 0.10 }",
             "lateral_m = { abs_min = 0.02 }",
             1,
         );
-        assert_ne!(broken, DEFAULT_SPEC_TOML);
+        assert_ne!(broken, V3_SPEC_TOML);
         let err = SceneSpec::from_toml_str(&broken, Path::new("x.toml"))
             .err()
             .map(|e| e.to_string())

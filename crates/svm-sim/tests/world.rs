@@ -23,6 +23,16 @@ fn spec() -> SceneSpec {
     }
 }
 
+/// Version 3 (`config/scenes/v3.toml`): every family starts from DESIGN §5.2's near starts,
+/// which the tests of the start view and of a squared grasp's geometry are written for.
+fn v3_spec() -> SceneSpec {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenes/v3.toml");
+    match SceneSpec::load(&path) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    }
+}
+
 fn robot() -> (Arc<StretchKinematics>, Arc<GripperModel>) {
     let k = match StretchKinematics::load_default() {
         Ok(k) => Arc::new(k),
@@ -36,7 +46,11 @@ fn robot() -> (Arc<StretchKinematics>, Arc<GripperModel>) {
 }
 
 fn world(family: TaskFamily, seed: u64, perfect: bool) -> World {
-    let spec = spec();
+    world_from(&spec(), family, seed, perfect)
+}
+
+fn world_from(spec: &SceneSpec, family: TaskFamily, seed: u64, perfect: bool) -> World {
+    let spec = spec.clone();
     let (k, g) = robot();
     let result = if perfect {
         Scene::generate(&spec, family, seed, &k)
@@ -468,12 +482,12 @@ fn scenes_are_deterministic_per_seed() {
     }
 }
 
-/// Over many seeds (version 2 starts): the start pose puts the target 25–50 cm ahead of the camera,
+/// Over many seeds (§5.2's starts, version 3): the start pose puts the target 25–50 cm ahead of the camera,
 /// in view and at least 2 cm to the side (base travel), and the target is what the camera sees
 /// at its pixel unless the fingers hide it.
 #[test]
 fn start_pose_shows_the_target() {
-    let spec = spec();
+    let spec = v3_spec();
     let (k, g) = robot();
     for family in TaskFamily::ALL {
         let mut visible = 0;
@@ -829,7 +843,8 @@ fn pushing_beside_the_target_fails() {
 }
 
 /// The robot's own grasp pose judged by each grasp family's rule: at the target with the
-/// fingertips past it succeeds; beside it across the fingers, or short of it, fails.
+/// fingertips past it succeeds; beside it across the fingers, or short of it, fails (from a
+/// §5.2 start, where the arm reaches the target with the fingers into the surface).
 #[test]
 fn grasps_are_judged_by_the_family_rule() {
     for family in [
@@ -837,7 +852,7 @@ fn grasps_are_judged_by_the_family_rule() {
         TaskFamily::KnobDrawer,
         TaskFamily::HandleCabinet,
     ] {
-        let mut w = world(family, 5, true);
+        let mut w = world_from(&v3_spec(), family, 5, true);
         let k = w.robot.kinematics().clone();
         let region = w.scene.target.region;
         let needed = match w.scene.target.rule {
@@ -994,22 +1009,20 @@ fn the_label_margin_turns_negative_when_the_camera_looks_at_a_neighbour() {
     assert!(checked >= 5, "only {checked} scenes with two handles");
 }
 
-/// The starts derived from MOSART's navigation leg, as shipped.
-fn mosart_spec() -> SceneSpec {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenes/mosart.toml");
-    match SceneSpec::load(&path) {
+/// The shipped default, whose grasp starts are derived from MOSART's navigation leg.
+fn derived_starts_spec() -> SceneSpec {
+    match SceneSpec::default_spec() {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     }
 }
 
-/// The starts derived from MOSART's navigation leg (`config/scenes/mosart.toml`): a door's
+/// The starts derived from MOSART's navigation leg (the default, `config/scenes/default.toml`): a door's
 /// camera stands toward its hinge by its stance's yaw (about 55 degrees for a left-hinged door,
 /// 11 for a right-hinged one), both stances occur, and the target is in view and ahead.
 #[test]
-fn mosart_starts_stand_each_door_toward_its_hinge() {
-    let spec = mosart_spec();
+fn derived_starts_stand_each_door_toward_its_hinge() {
+    let spec = derived_starts_spec();
     let (k, _) = robot();
     for family in [TaskFamily::KnobCabinet, TaskFamily::HandleCabinet] {
         let (mut left, mut right) = (0, 0);
@@ -1059,12 +1072,12 @@ fn mosart_starts_stand_each_door_toward_its_hinge() {
 }
 
 /// MOSART hands over with the arm retracted and the wrist level, and the derived camera
-/// distances are that camera's: a grasp family's start in `config/scenes/mosart.toml` keeps
+/// distances are that camera's: a grasp family's start in `config/scenes/default.toml` keeps
 /// the arm at 0 and the pitch at 0, and the target at the drawn distance, not pushed out by a
 /// start extension; the push families keep the file's `[start] arm_m`.
 #[test]
-fn mosart_grasp_starts_begin_with_the_arm_retracted_and_the_wrist_level() {
-    let spec = mosart_spec();
+fn derived_grasp_starts_begin_with_the_arm_retracted_and_the_wrist_level() {
+    let spec = derived_starts_spec();
     let (k, _) = robot();
     let families = [
         (TaskFamily::KnobCabinet, 0.30..=0.69),
