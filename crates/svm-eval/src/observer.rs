@@ -281,9 +281,15 @@ impl<'a> EpisodeObserver<'a> {
         }
     }
 
-    /// A robot state: recorded, and watched for the deadline stop after a killed servo.
+    /// A robot state: recorded, and watched for the deadline stop after a killed servo. The
+    /// oracle's targets take the newest one of this scene only: a state still queued from
+    /// before the reset holds the previous episode's pose, and a target moved by its belief
+    /// against this scene's truth lay tens of centimetres off (the servo took its approach
+    /// direction from that first target).
     pub fn on_state(&mut self, s: &RobotState) {
-        self.latest_state = Some(*s);
+        if !self.scene.of_previous_scene(s.stamp_ns) {
+            self.latest_state = Some(*s);
+        }
         if let Some(r) = self.recorder.as_mut() {
             r.add_state(s);
         }
@@ -1318,5 +1324,55 @@ mod tests {
         observer.on_inpainted(&inpainted);
         let goal = observer.on_frame(&frame(4, 2100)).expect("frame");
         assert!(goal.is_some_and(|g| g.goal_id == 9 && g.click_frame_sequence == 4));
+    }
+
+    #[test]
+    fn after_a_reset_the_oracle_moves_its_target_by_this_scenes_state_only() {
+        let opts = EpisodeOptions {
+            method: Method::Oracle,
+            ..options()
+        };
+        let world = world();
+        let reset = SimReset {
+            episode: 4,
+            scene_seed: 3,
+            family: TaskFamily::LightButton.code(),
+            ..SimReset::default()
+        };
+        let start = EpisodeStart {
+            goal_id: 9,
+            reset: Some(reset),
+        };
+        let mut observer =
+            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
+        let state_at = |stamp_ns: u64, base_x: f64| {
+            let mut joints = world.robot.true_joints();
+            joints.base_x += base_x;
+            RobotState {
+                stamp_ns,
+                position: svm_state::positions(&joints),
+                ..RobotState::default()
+            }
+        };
+        // The previous episode's last state, queued behind the reset: the base 40 cm away.
+        observer.on_state(&state_at(1500, 0.4));
+        observer.on_truth(&truth(&world, 4, 2000));
+        let mut inpainted: Box<InpaintedFrame> = bytemuck::zeroed_box();
+        inpainted.header = frame(3, 2000).header;
+        observer.on_inpainted(&inpainted);
+        assert!(observer.on_frame(&frame(4, 2100)).expect("frame").is_some());
+        let header = frame(5, 2100).header;
+        assert!(
+            observer.oracle_target(&header).is_none(),
+            "no state of this scene yet"
+        );
+        observer.on_state(&state_at(2100, 0.0));
+        let Some(target) = observer.oracle_target(&header) else {
+            panic!("a state and a truth of this scene")
+        };
+        let point = nalgebra::Point3::from(nalgebra::Vector3::from(target.point_odom));
+        let off = (point - world.scene.target.point).norm();
+        // Moved by the robot's own errors (centimetres), not by the stale base's 40 cm.
+        assert!(off < 0.05, "the oracle's target {off:.3} m off the truth");
     }
 }

@@ -302,25 +302,21 @@ impl Task {
             return;
         }
         let origin = kin.odom_from_link(joints, kin.links.grasp_center) * Point3::origin();
-        self.goal = Some(*goal);
-        self.step = Step::LookAround {
-            waypoint: 0,
-            origin,
+        // Everything else starts afresh: a field the previous goal left behind leaks into
+        // this one (its approach direction did, and a push or a grasp of the next episode
+        // went in along the previous scene's approach).
+        *self = Self {
+            goal: Some(*goal),
+            step: Step::LookAround {
+                waypoint: 0,
+                origin,
+            },
+            started_ns: now_ns,
+            last_valid_ns: now_ns,
+            last_any_ns: now_ns,
+            progress: (f64::INFINITY, now_ns),
+            ..Self::new(self.params, self.pbvs)
         };
-        self.started_ns = now_ns;
-        self.target = None;
-        self.axis = None;
-        self.normal = None;
-        self.size_m = [0.0; 2];
-        self.last_valid_ns = now_ns;
-        self.last_any_ns = now_ns;
-        self.settled_since = None;
-        self.reason.clear();
-        self.committed = false;
-        self.square_pointing = None;
-        self.servo_error_m = f64::INFINITY;
-        self.progress = (f64::INFINITY, now_ns);
-        self.gripper_correction = None;
     }
 
     /// Takes a 3D target from the lifter.
@@ -863,6 +859,12 @@ impl Task {
                     self.approach = Vector3::new(back.x, back.y, 0.0)
                         .try_normalize(1e-9)
                         .unwrap_or(Vector3::x());
+                    tracing::debug!(
+                        camera = ?camera.translation.vector.as_slice(),
+                        target = ?p.coords.as_slice(),
+                        approach = ?self.approach.as_slice(),
+                        "approach from the first target"
+                    );
                 }
                 let goal = self.standoff_goal(kin, joints, &p);
                 // The camera is kept on the target on the way only: near the goal the
@@ -1486,6 +1488,33 @@ mod tests {
         let near = UnitQuaternion::from_scaled_axis(Vector3::z() * 10f64.to_radians());
         assert_eq!(square_for(-(near * pointing), [0.0; 3], knob), None);
         assert_eq!(square_for(normal, [0.0; 3], [0.0; 2]), None);
+    }
+
+    #[test]
+    fn a_new_goal_takes_nothing_from_the_previous_one() {
+        // The previous episode's grasp went in along a door 50° off; the next goal's approach
+        // comes from its own first target, not from that one.
+        let k = kin();
+        let j = within_reach();
+        let mut task = grasping_seen(&k, &j, PointTarget::default());
+        let turned = UnitQuaternion::from_scaled_axis(Vector3::z() * 50f64.to_radians());
+        task.approach = turned * Vector3::x();
+        task.square_pointing = Some(-task.approach);
+        task.committed = true;
+        let next = TaskGoal {
+            goal_id: 2,
+            ..grasp_goal()
+        };
+        task.set_goal(&next, 5, &k, &j);
+        assert_eq!(task.goal_id(), 2);
+        assert_eq!(
+            task.approach,
+            Vector3::zeros(),
+            "the approach is drawn afresh"
+        );
+        assert_eq!(task.square_pointing, None);
+        assert!(!task.committed);
+        assert_eq!(task.started_ns, 5);
     }
 
     #[test]
