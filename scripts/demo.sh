@@ -8,10 +8,10 @@
 # Usage: scripts/demo.sh [SEED] [OUT_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# Seed 1 by default: its episodes succeed in every run we made (light-button 4 of 4, knob 2 of
-# 2). Seed 0's button is a marginal case for svm+tool+click (pushed the plate 18–24 mm off in 3
-# of 4 runs; the pipeline's timing differs from run to run), a fair picture of a failure.
-seed="${1:-1}"
+# Seed 3 by default: both its episodes succeeded in our runs. With the grasp starts derived
+# from the paper's protocol (the default scene file since issue 35) the knob episode of seeds 1,
+# 2, 4 and 5 fails (on seed 1 the grasp closes beside the knob), a fair picture of a failure.
+seed="${1:-3}"
 out="${2:-out/demo}"
 
 mkdir -p "$(dirname "$out")"
