@@ -1289,9 +1289,11 @@ mod tests {
         assert_eq!(observer.pixel_errors.len(), 2);
     }
 
-    #[test]
-    fn after_a_reset_no_frame_of_the_previous_scene_is_clicked() {
-        let (opts, world) = (options(), world());
+    /// The reset to episode 4 and an observer of goal 9 that starts with it.
+    fn observer_after_reset<'a>(
+        opts: &'a EpisodeOptions,
+        world: &'a World,
+    ) -> (EpisodeObserver<'a>, SimReset) {
         let reset = SimReset {
             episode: 4,
             scene_seed: 3,
@@ -1302,8 +1304,15 @@ mod tests {
             goal_id: 9,
             reset: Some(reset),
         };
-        let mut observer =
-            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
+        let observer =
+            EpisodeObserver::new(opts, world, Vec::new(), servo(), start).expect("observer");
+        (observer, reset)
+    }
+
+    #[test]
+    fn after_a_reset_no_frame_of_the_previous_scene_is_clicked() {
+        let (opts, world) = (options(), world());
+        let (mut observer, reset) = observer_after_reset(&opts, &world);
         assert_eq!(observer.first_reset(), Some(reset));
         // The previous episode's truth and frames are ignored.
         observer.on_truth(&truth(&world, 3, 1000));
@@ -1333,18 +1342,7 @@ mod tests {
             ..options()
         };
         let world = world();
-        let reset = SimReset {
-            episode: 4,
-            scene_seed: 3,
-            family: TaskFamily::LightButton.code(),
-            ..SimReset::default()
-        };
-        let start = EpisodeStart {
-            goal_id: 9,
-            reset: Some(reset),
-        };
-        let mut observer =
-            EpisodeObserver::new(&opts, &world, Vec::new(), servo(), start).expect("observer");
+        let (mut observer, _) = observer_after_reset(&opts, &world);
         let state_at = |stamp_ns: u64, base_x: f64| {
             let mut joints = world.robot.true_joints();
             joints.base_x += base_x;

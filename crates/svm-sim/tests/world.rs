@@ -50,14 +50,13 @@ fn world(family: TaskFamily, seed: u64, perfect: bool) -> World {
 }
 
 fn world_from(spec: &SceneSpec, family: TaskFamily, seed: u64, perfect: bool) -> World {
-    let spec = spec.clone();
     let (k, g) = robot();
     let result = if perfect {
-        Scene::generate(&spec, family, seed, &k)
+        Scene::generate(spec, family, seed, &k)
             .map_err(svm_sim::world::WorldError::from)
-            .and_then(|scene| World::with_scene(&spec, scene, Imperfections::none(), k, g))
+            .and_then(|scene| World::with_scene(spec, scene, Imperfections::none(), k, g))
     } else {
-        World::new(&spec, family, seed, k, g)
+        World::new(spec, family, seed, k, g)
     };
     match result {
         Ok(w) => w,
@@ -1009,20 +1008,12 @@ fn the_label_margin_turns_negative_when_the_camera_looks_at_a_neighbour() {
     assert!(checked >= 5, "only {checked} scenes with two handles");
 }
 
-/// The shipped default, whose grasp starts are derived from MOSART's navigation leg.
-fn derived_starts_spec() -> SceneSpec {
-    match SceneSpec::default_spec() {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    }
-}
-
 /// The starts derived from MOSART's navigation leg (the default, `config/scenes/default.toml`): a door's
 /// camera stands toward its hinge by its stance's yaw (about 55 degrees for a left-hinged door,
 /// 11 for a right-hinged one), both stances occur, and the target is in view and ahead.
 #[test]
 fn derived_starts_stand_each_door_toward_its_hinge() {
-    let spec = derived_starts_spec();
+    let spec = spec();
     let (k, _) = robot();
     for family in [TaskFamily::KnobCabinet, TaskFamily::HandleCabinet] {
         let (mut left, mut right) = (0, 0);
@@ -1077,7 +1068,7 @@ fn derived_starts_stand_each_door_toward_its_hinge() {
 /// start extension; the push families keep the file's `[start] arm_m`.
 #[test]
 fn derived_grasp_starts_begin_with_the_arm_retracted_and_the_wrist_level() {
-    let spec = derived_starts_spec();
+    let spec = spec();
     let (k, _) = robot();
     let families = [
         (TaskFamily::KnobCabinet, 0.30..=0.69),
