@@ -105,7 +105,9 @@ pub struct TaskParams {
     pub turned_tolerance_rad: f64,
     /// Squaring is over when the grasp centre is this near its hold point again (m).
     pub square_hold_tolerance_m: f64,
-    /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on.
+    /// The time limit (s) of opening and rolling before a grasp: after it the grasp goes on
+    /// (a squared grasp once its grasp centre is on the normal's line, or stopped gaining on
+    /// it for 2 s).
     pub prepare_timeout_s: f64,
     /// The gap between the fingertips before a grasp: the target's width across them plus
     /// this on each side (m)…
@@ -1061,8 +1063,15 @@ impl Task {
                 .square_pointing
                 .is_none_or(|toward| pointing.angle(&toward) < tolerance);
         let held = self.square_pointing.is_none() || e < self.params.square_hold_tolerance_m;
+        // The timeout does not cut short a squared grasp's move onto the normal's line while
+        // it still gains on it: from there the approach went in diagonally, and the open
+        // fingers swept into the knob from its side (from a stance 60-75° off a left-hinged
+        // door the settled standoff lies 10-30 cm aside).
+        let lining_up = !held && !self.stalled(e, at.now_ns);
         let preparing_for = at.now_ns.saturating_sub(since) as f64 * 1e-9;
-        if (turned && opened && held) || preparing_for > self.params.prepare_timeout_s {
+        if (turned && opened && held)
+            || (preparing_for > self.params.prepare_timeout_s && !lining_up)
+        {
             self.progress = (f64::INFINITY, at.now_ns);
             self.step = Step::Grasp {
                 closing_since: None,
@@ -1561,6 +1570,66 @@ mod tests {
         assert!(retracted < 0.1, "{retracted}° off the normal");
         let short = squared_off_normal(k.limits().arm.max - 0.14);
         assert!((5.0..45.0).contains(&short), "{short}° off the normal");
+    }
+
+    #[test]
+    fn a_squared_grasp_lines_up_on_the_normal_before_it_goes_in() {
+        // A knob on a door 70° off the camera's line (a stance beside a left-hinged door):
+        // the standoff the servo settles at lies on the camera's line, far aside of the
+        // normal's. The move onto the normal's line outlasts the preparation's time limit,
+        // and the approach waits for it instead of going in diagonally.
+        let k = kin();
+        let (_, mut j, p) = grasp_from_rest(&k);
+        let mut task = Task::new(
+            TaskParams {
+                look_around_m: 0.0,
+                prepare_timeout_s: 0.3,
+                ..TaskParams::default()
+            },
+            PbvsParams::default(),
+        );
+        task.set_goal(
+            &TaskGoal {
+                goal_id: 4,
+                interaction: Interaction::Grasp.code(),
+                ..TaskGoal::default()
+            },
+            0,
+            &k,
+            &j,
+        );
+        let camera = k.odom_from_link(&j, k.links.camera).translation.vector;
+        let towards_camera = Vector3::new(camera.x - p.x, camera.y - p.y, 0.0).normalize();
+        let normal =
+            UnitQuaternion::from_scaled_axis(Vector3::z() * 70f64.to_radians()) * towards_camera;
+        let mut squared = false;
+        for i in 1..3000u64 {
+            let now = i * 10_000_000;
+            task.on_target(&PointTarget {
+                goal_id: 4,
+                capture_ns: now,
+                status: TargetStatus::Valid.code(),
+                point_odom: p.coords.into(),
+                normal_odom: normal.into(),
+                size_m: [0.03, 0.03],
+                ..PointTarget::default()
+            });
+            let out = task.step(now, &k, &j, false, 0.01);
+            squared |= task.square_pointing.is_some();
+            if matches!(task.step, Step::Grasp { .. }) {
+                let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
+                let off = centre - p;
+                let aside = (off - task.approach * off.dot(&task.approach)).norm();
+                assert!(squared, "the grasp was not squared");
+                assert!(aside < 0.01, "the approach begins {aside} m off its line");
+                return;
+            }
+            assert!(out.phase != TaskPhase::Failed, "{out:?}");
+            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
+            j = StretchKinematics::step(&j, &delta);
+            j.gripper += out.velocity[SERVO_DOFS] * 0.01;
+        }
+        panic!("the grasp never began: {:?}", task.step);
     }
 
     #[test]
