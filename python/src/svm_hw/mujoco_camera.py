@@ -102,7 +102,9 @@ class MujocoCameraStage:
             if self.view is not None:
                 self.view.close()
             self.view = View(scene, key)
-            log.info("episode %d: rendering %s", key[0], scene.description["id"])
+            # Blocking, between two heartbeats: config/mujoco.toml's heartbeat timeout allows it.
+            log.info("episode %d: rendering %s (its model and renderer made in %.2f s)", key[0],
+                     scene.description["id"], time.perf_counter() - started)
         rgb, depth = self.view.capture(truth)
         self.last_stamp = truth.stamp_ns
         self.sequence += 1

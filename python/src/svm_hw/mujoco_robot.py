@@ -105,6 +105,8 @@ class MujocoRobotStage:
             self.episode.write_trace(self.trace_dir)
 
     def start(self, family: str, seed: int, number: int) -> None:
+        # Blocking, between two heartbeats: config/mujoco.toml's heartbeat timeout allows it.
+        started = time.perf_counter()
         description = describe(self.svm, family, seed, self.scenes)
         robot = MujocoRobot(build(description))
         if len(robot.qpos()) > MAX_SIM_QPOS:
@@ -112,7 +114,8 @@ class MujocoRobotStage:
                              f"sim/world carries ({MAX_SIM_QPOS})")
         self.finish()
         self.episode = Episode(robot, number, family, seed)
-        log.info("episode %d: %s in MuJoCo", number, description["id"])
+        log.info("episode %d: %s in MuJoCo (its model made in %.2f s)", number, description["id"],
+                 time.perf_counter() - started)
 
     def on_command(self) -> None:
         episode = self.episode
