@@ -1328,7 +1328,6 @@ mod tests {
         }
     }
 
-    /// A task whose look-around has zero amplitude (it ends after one period per waypoint).
     /// A task with a grasp goal that has seen one valid target at (1, 0, 0.8) with `seen`'s
     /// normal, axis and size.
     fn grasping_seen(k: &StretchKinematics, j: &StretchJoints, seen: PointTarget) -> Task {
@@ -1344,6 +1343,26 @@ mod tests {
         task
     }
 
+    /// Goal 4's valid target at `p`, captured at `now`, with `seen`'s normal, axis and size.
+    fn goal_4_target(now: u64, p: &Point3<f64>, seen: PointTarget) -> PointTarget {
+        PointTarget {
+            goal_id: 4,
+            capture_ns: now,
+            status: TargetStatus::Valid.code(),
+            point_odom: p.coords.into(),
+            ..seen
+        }
+    }
+
+    /// The joints of an ideal robot after one 10 ms period of the task's command.
+    fn moved_by(j: &StretchJoints, out: &StepOutput) -> StretchJoints {
+        let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
+        let mut moved = StretchKinematics::step(j, &delta);
+        moved.gripper += out.velocity[SERVO_DOFS] * 0.01;
+        moved
+    }
+
+    /// A task whose look-around has zero amplitude (it ends after one period per waypoint).
     fn without_look_around() -> Task {
         Task::new(
             TaskParams {
@@ -1605,15 +1624,12 @@ mod tests {
         let mut squared = false;
         for i in 1..3000u64 {
             let now = i * 10_000_000;
-            task.on_target(&PointTarget {
-                goal_id: 4,
-                capture_ns: now,
-                status: TargetStatus::Valid.code(),
-                point_odom: p.coords.into(),
+            let seen = PointTarget {
                 normal_odom: normal.into(),
                 size_m: [0.03, 0.03],
                 ..PointTarget::default()
-            });
+            };
+            task.on_target(&goal_4_target(now, &p, seen));
             let out = task.step(now, &k, &j, false, 0.01);
             squared |= task.square_pointing.is_some();
             if matches!(task.step, Step::Grasp { .. }) {
@@ -1625,9 +1641,7 @@ mod tests {
                 return;
             }
             assert!(out.phase != TaskPhase::Failed, "{out:?}");
-            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
-            j = StretchKinematics::step(&j, &delta);
-            j.gripper += out.velocity[SERVO_DOFS] * 0.01;
+            j = moved_by(&j, &out);
         }
         panic!("the grasp never began: {:?}", task.step);
     }
@@ -1639,13 +1653,7 @@ mod tests {
         let mut touched_at = None;
         for i in 1..3000u64 {
             let now = i * 10_000_000;
-            task.on_target(&PointTarget {
-                goal_id: 4,
-                capture_ns: now,
-                status: TargetStatus::Valid.code(),
-                point_odom: p.coords.into(),
-                ..PointTarget::default()
-            });
+            task.on_target(&goal_4_target(now, &p, PointTarget::default()));
             let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
             // A door 1 cm short of the grasp's depth: felt once the grasp centre is there.
             let approaching = matches!(
@@ -1674,9 +1682,7 @@ mod tests {
                 return;
             }
             assert!(out.phase != TaskPhase::Failed, "{out:?}");
-            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
-            j = StretchKinematics::step(&j, &delta);
-            j.gripper += out.velocity[SERVO_DOFS] * 0.01;
+            j = moved_by(&j, &out);
         }
         panic!("the grasp never began to close: {:?}", task.step);
     }
@@ -1941,14 +1947,11 @@ mod tests {
         let mut drift: f64 = 0.0;
         for i in 1..3000u64 {
             let now = i * 10_000_000;
-            task.on_target(&PointTarget {
-                goal_id: 4,
-                capture_ns: now,
-                status: TargetStatus::Valid.code(),
-                point_odom: p.coords.into(),
+            let seen = PointTarget {
                 axis_odom: axis,
                 ..PointTarget::default()
-            });
+            };
+            task.on_target(&goal_4_target(now, &p, seen));
             let out = task.step(now, &k, &j, false, 0.01);
             let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
             if let Step::Prepare { .. } = task.step {
@@ -1964,9 +1967,7 @@ mod tests {
                 return (j, drift);
             }
             assert!(out.phase != TaskPhase::Failed, "{out:?}");
-            let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
-            j = StretchKinematics::step(&j, &delta);
-            j.gripper += out.velocity[SERVO_DOFS] * 0.01;
+            j = moved_by(&j, &out);
         }
         panic!("the grasp never began to close: {:?}", task.step);
     }
