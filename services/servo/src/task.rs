@@ -1354,11 +1354,11 @@ mod tests {
         }
     }
 
-    /// The joints of an ideal robot after one 10 ms period of the task's command.
-    fn moved_by(j: &StretchJoints, out: &StepOutput) -> StretchJoints {
-        let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * 0.01);
+    /// The joints of an ideal robot after `dt` seconds of the task's command.
+    fn moved_by(j: &StretchJoints, out: &StepOutput, dt: f64) -> StretchJoints {
+        let delta: [f64; SERVO_DOFS] = std::array::from_fn(|d| out.velocity[d] * dt);
         let mut moved = StretchKinematics::step(j, &delta);
-        moved.gripper += out.velocity[SERVO_DOFS] * 0.01;
+        moved.gripper += out.velocity[SERVO_DOFS] * dt;
         moved
     }
 
@@ -1598,37 +1598,20 @@ mod tests {
         // normal's. The move onto the normal's line outlasts the preparation's time limit,
         // and the approach waits for it instead of going in diagonally.
         let k = kin();
-        let (_, mut j, p) = grasp_from_rest(&k);
-        let mut task = Task::new(
-            TaskParams {
-                look_around_m: 0.0,
-                prepare_timeout_s: 0.3,
-                ..TaskParams::default()
-            },
-            PbvsParams::default(),
-        );
-        task.set_goal(
-            &TaskGoal {
-                goal_id: 4,
-                interaction: Interaction::Grasp.code(),
-                ..TaskGoal::default()
-            },
-            0,
-            &k,
-            &j,
-        );
+        let (mut task, mut j, p) = grasp_from_rest(&k);
+        task.params.prepare_timeout_s = 0.3;
         let camera = k.odom_from_link(&j, k.links.camera).translation.vector;
         let towards_camera = Vector3::new(camera.x - p.x, camera.y - p.y, 0.0).normalize();
         let normal =
             UnitQuaternion::from_scaled_axis(Vector3::z() * 70f64.to_radians()) * towards_camera;
+        let seen = PointTarget {
+            normal_odom: normal.into(),
+            size_m: [0.03, 0.03],
+            ..PointTarget::default()
+        };
         let mut squared = false;
         for i in 1..3000u64 {
             let now = i * 10_000_000;
-            let seen = PointTarget {
-                normal_odom: normal.into(),
-                size_m: [0.03, 0.03],
-                ..PointTarget::default()
-            };
             task.on_target(&goal_4_target(now, &p, seen));
             let out = task.step(now, &k, &j, false, 0.01);
             squared |= task.square_pointing.is_some();
@@ -1641,7 +1624,7 @@ mod tests {
                 return;
             }
             assert!(out.phase != TaskPhase::Failed, "{out:?}");
-            j = moved_by(&j, &out);
+            j = moved_by(&j, &out, 0.01);
         }
         panic!("the grasp never began: {:?}", task.step);
     }
@@ -1682,7 +1665,7 @@ mod tests {
                 return;
             }
             assert!(out.phase != TaskPhase::Failed, "{out:?}");
-            j = moved_by(&j, &out);
+            j = moved_by(&j, &out, 0.01);
         }
         panic!("the grasp never began to close: {:?}", task.step);
     }
@@ -1945,12 +1928,12 @@ mod tests {
         let (mut task, mut j, p) = grasp_from_rest(&k);
         let mut settled_at = None;
         let mut drift: f64 = 0.0;
+        let seen = PointTarget {
+            axis_odom: axis,
+            ..PointTarget::default()
+        };
         for i in 1..3000u64 {
             let now = i * 10_000_000;
-            let seen = PointTarget {
-                axis_odom: axis,
-                ..PointTarget::default()
-            };
             task.on_target(&goal_4_target(now, &p, seen));
             let out = task.step(now, &k, &j, false, 0.01);
             let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
@@ -1967,7 +1950,7 @@ mod tests {
                 return (j, drift);
             }
             assert!(out.phase != TaskPhase::Failed, "{out:?}");
-            j = moved_by(&j, &out);
+            j = moved_by(&j, &out, 0.01);
         }
         panic!("the grasp never began to close: {:?}", task.step);
     }
