@@ -780,7 +780,7 @@ impl<'a> EpisodeObserver<'a> {
     /// The truth's judgement of the end: the region rule from the true poses and the last
     /// contact; where the world moves the target's part (its truth carries the
     /// articulation), what the part did decides instead, and the region rule's verdict is
-    /// kept beside it.
+    /// kept beside it (a grasp's from the poses when the opening began).
     fn judge(&self, t: &SimWorld) -> (svm_sim::Judgement, Option<PhysicalOutcome>) {
         let contact = (t.contacts > 0).then(|| Contact {
             point: nalgebra::Point3::from(t.last_contact_point),
@@ -801,6 +801,9 @@ impl<'a> EpisodeObserver<'a> {
         if !t.articulation.is_finite() {
             return (region, None);
         }
+        // A grasp is judged where it pulled from: by the end the door has carried the
+        // gripper (or the gripper has let go) wherever it went.
+        let region = self.region_at_grasp.clone().unwrap_or(region);
         let a = &self.world.scene.articulation;
         let peak = self.articulation_peak.max(t.articulation);
         let judged = if a.kind.judged_at_peak() {
@@ -1138,10 +1141,14 @@ mod tests {
     }
 
     fn world() -> World {
+        world_of(TaskFamily::LightButton)
+    }
+
+    fn world_of(task: TaskFamily) -> World {
         let kinematics = Arc::new(StretchKinematics::load_default().expect("URDF"));
         let gripper = Arc::new(GripperModel::load(&kinematics).expect("meshes"));
         let spec = SceneSpec::default_spec().expect("scenes");
-        World::new(&spec, TaskFamily::LightButton, 3, kinematics, gripper).expect("world")
+        World::new(&spec, task, 3, kinematics, gripper).expect("world")
     }
 
     fn truth(world: &World, episode: u64, stamp_ns: u64) -> SimWorld {
@@ -1210,6 +1217,41 @@ mod tests {
             None,
             "one goal"
         );
+    }
+
+    #[test]
+    fn a_grasp_in_a_world_with_physics_keeps_the_region_verdict_of_its_pull() {
+        let opts = EpisodeOptions {
+            task: TaskFamily::KnobCabinet,
+            ..options()
+        };
+        let world = world_of(TaskFamily::KnobCabinet);
+        let (mut observer, goal) = observer_with_goal(&opts, &world, 7);
+        let mut end = truth(&world, 0, 5000);
+        end.articulation = 0.2;
+        // The robot at rest is nowhere near the knob: the end's region rule fails…
+        let (_, outcome) = observer.judge(&end);
+        assert!(outcome.is_some_and(|o| !o.region_success));
+        // …but the verdict comes from the poses when the opening began.
+        observer.on_status(&TaskStatus {
+            goal_id: goal.goal_id,
+            phase: TaskPhase::Opening.code(),
+            stamp_ns: 1000,
+            ..TaskStatus::default()
+        });
+        let Some(at_grasp) = observer.region_at_grasp.as_mut() else {
+            panic!("the opening's start is judged from the truth at its stamp")
+        };
+        assert!(!at_grasp.success, "the same rest pose");
+        at_grasp.success = true;
+        at_grasp.reason = "grasped the knob".into();
+        let (judgement, outcome) = observer.judge(&end);
+        let Some(outcome) = outcome else {
+            panic!("an articulated truth")
+        };
+        assert!(outcome.region_success);
+        assert_eq!(outcome.region_judgement, "grasped the knob");
+        assert!(!judgement.success, "the door opened 11°, not the 60° needed");
     }
 
     /// An observer of goal `goal_id` that has seen a truth and made its goal on frame 2.
