@@ -1251,7 +1251,10 @@ mod tests {
         };
         assert!(outcome.region_success);
         assert_eq!(outcome.region_judgement, "grasped the knob");
-        assert!(!judgement.success, "the door opened 11°, not the 60° needed");
+        assert!(
+            !judgement.success,
+            "the door opened 11°, not the 60° needed"
+        );
     }
 
     /// An observer of goal `goal_id` that has seen a truth and made its goal on frame 2.

@@ -111,7 +111,9 @@ pub fn categorize(
 }
 
 /// [`categorize`] in a world with physics: a failed outcome whose geometry the region rule
-/// accepted is a slip; otherwise the region rule's verdict says where the tool went.
+/// accepted (a grasp's when its pull began) is a slip; otherwise the region rule's verdict
+/// says where the tool went, even where the servo felt the grasp go (a grasp the rule
+/// rejects was not on the target to slip from).
 pub fn categorize_outcome(
     task: TaskFamily,
     failure_reason: &str,
@@ -125,7 +127,11 @@ pub fn categorize_outcome(
     let finished = failure_reason.starts_with("imprecise");
     // The servo's own word for a grasp that slipped during the opening.
     let lost_grasp = failure_reason.starts_with("opening lost the grasp");
-    if outcome.is_some_and(|o| o.region_success) && finished || lost_grasp {
+    let slip = match outcome {
+        Some(o) => o.region_success && (finished || lost_grasp),
+        None => lost_grasp,
+    };
+    if slip {
         FailureCategory::Slip
     } else if failure_reason.contains("joint limit") {
         FailureCategory::JointLimit
@@ -850,13 +856,16 @@ mod tests {
             c("timeout: the servo reported no end", outcome(true)),
             FailureCategory::Timeout
         );
+        let lost = "opening lost the grasp: the gripper closed on nothing";
+        assert_eq!(c(lost, outcome(true)), FailureCategory::Slip);
         assert_eq!(
-            c(
-                "opening lost the grasp: the gripper closed on nothing",
-                outcome(false)
-            ),
-            FailureCategory::Slip,
-            "the servo felt the grasp go"
+            c(lost, outcome(false)),
+            FailureCategory::Collision,
+            "felt going, but the rule says it never held the target"
+        );
+        assert_eq!(
+            c("grasp closed on nothing: the fingers met", outcome(false)),
+            FailureCategory::Collision
         );
     }
 

@@ -45,6 +45,11 @@ pub struct OpeningParams {
     /// The grasp has slipped off when the gripper, stopped by what it held more than twice
     /// this above its closed position, closes to within this of it (rad).
     pub slip_margin_rad: f64,
+    /// The fingers have met each other, with nothing between them, when the gripper reads
+    /// more than this past its closed position (rad). The SG3's servo squeezes past the stop
+    /// (MuJoCo's fingers read −0.019 rad on nothing, 0.06 on a 2 cm bar); a gripper that
+    /// stops at its stop (the Rust world's) never reads past it and is not judged.
+    pub empty_past_closed_rad: f64,
     /// The opening has stalled when the tool has neither gone this much further along its
     /// path nor come this much nearer to its goal (m)…
     pub stall_progress_m: f64,
@@ -68,6 +73,7 @@ impl Default for OpeningParams {
             arm_limit_margin_m: 0.20,
             held_joint_weight: 1.0e4,
             slip_margin_rad: 0.02,
+            empty_past_closed_rad: 0.005,
             stall_progress_m: 0.01,
             stall_timeout_s: 2.0,
         }
@@ -101,6 +107,9 @@ pub struct Opening {
     /// The gripper position below which the grasp has slipped off (rad), when the gripper
     /// stopped on what it holds (a gripper that closed fully holds nothing it can tell).
     slipped_below: Option<f64>,
+    /// Below this gripper position the fingers have met (rad): see
+    /// [`OpeningParams::empty_past_closed_rad`].
+    empty_below: f64,
 }
 
 /// What one period of the opening did.
@@ -115,6 +124,8 @@ pub enum OpeningStep {
     Stalled,
     /// The gripper closed on nothing: what it held slipped out of the fingers.
     Slipped,
+    /// The fingers met each other: the grasp closed on nothing from the start.
+    Empty,
 }
 
 impl Opening {
@@ -150,6 +161,7 @@ impl Opening {
             watch: StallWatch::new(now_ns),
             slipped_below: (joints.gripper > closed_rad + 2.0 * params.slip_margin_rad)
                 .then_some(closed_rad + params.slip_margin_rad),
+            empty_below: closed_rad - params.empty_past_closed_rad,
         })
     }
 
@@ -212,6 +224,9 @@ impl Opening {
             .is_some_and(|below| joints.gripper < below)
         {
             return OpeningStep::Slipped;
+        }
+        if joints.gripper < self.empty_below {
+            return OpeningStep::Empty;
         }
         let (length, rate) = self.extent(params);
         let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
@@ -691,6 +706,13 @@ mod tests {
         };
         let step = opening.step(&params, &pbvs, &kin, &closed, &tool, 0, 0.01);
         assert!(matches!(step, OpeningStep::Moving(..)), "{step:?}");
+        // Fingers that squeezed past their stop met each other (MuJoCo's, on nothing).
+        let met = StretchJoints {
+            gripper: -0.019,
+            ..closed
+        };
+        let step = opening.step(&params, &pbvs, &kin, &met, &tool, 10_000_000, 0.01);
+        assert_eq!(step, OpeningStep::Empty);
     }
 
     #[test]

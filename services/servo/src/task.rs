@@ -1214,6 +1214,7 @@ impl Task {
             OpeningStep::Slipped => {
                 self.fail("opening lost the grasp: the gripper closed on nothing")
             }
+            OpeningStep::Empty => self.fail("grasp closed on nothing: the fingers met"),
         }
     }
 
