@@ -46,9 +46,11 @@ pub struct OpeningParams {
     /// this above its closed position, closes to within this of it (rad).
     pub slip_margin_rad: f64,
     /// The fingers have met each other, with nothing between them, when the gripper reads
-    /// more than this past its closed position (rad). The SG3's servo squeezes past the stop
-    /// (MuJoCo's fingers read −0.019 rad on nothing, 0.06 on a 2 cm bar); a gripper that
-    /// stops at its stop (the Rust world's) never reads past it and is not judged.
+    /// more than this past its closed position (rad): a slip if it had stopped on something
+    /// at the start (more than `slip_margin_rad` above closed), an empty grasp if not. The
+    /// SG3's servo squeezes past the stop (MuJoCo: −0.019 rad on nothing, 0.025 on a knob
+    /// held off-centre); a gripper that stops at its stop (the Rust world's) never reads past
+    /// it and is not judged.
     pub empty_past_closed_rad: f64,
     /// The opening has stalled when the tool has neither gone this much further along its
     /// path nor come this much nearer to its goal (m)…
@@ -109,7 +111,9 @@ pub struct Opening {
     slipped_below: Option<f64>,
     /// Below this gripper position the fingers have met (rad): see
     /// [`OpeningParams::empty_past_closed_rad`].
-    empty_below: f64,
+    met_below: f64,
+    /// The gripper had stopped on something when the opening began.
+    held_at_start: bool,
 }
 
 /// What one period of the opening did.
@@ -161,7 +165,8 @@ impl Opening {
             watch: StallWatch::new(now_ns),
             slipped_below: (joints.gripper > closed_rad + 2.0 * params.slip_margin_rad)
                 .then_some(closed_rad + params.slip_margin_rad),
-            empty_below: closed_rad - params.empty_past_closed_rad,
+            met_below: closed_rad - params.empty_past_closed_rad,
+            held_at_start: joints.gripper > closed_rad + params.slip_margin_rad,
         })
     }
 
@@ -225,8 +230,12 @@ impl Opening {
         {
             return OpeningStep::Slipped;
         }
-        if joints.gripper < self.empty_below {
-            return OpeningStep::Empty;
+        if joints.gripper < self.met_below {
+            return if self.held_at_start {
+                OpeningStep::Slipped
+            } else {
+                OpeningStep::Empty
+            };
         }
         let (length, rate) = self.extent(params);
         let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
@@ -706,13 +715,26 @@ mod tests {
         };
         let step = opening.step(&params, &pbvs, &kin, &closed, &tool, 0, 0.01);
         assert!(matches!(step, OpeningStep::Moving(..)), "{step:?}");
-        // Fingers that squeezed past their stop met each other (MuJoCo's, on nothing).
+        // Fingers that squeezed past their stop met each other (MuJoCo's, on nothing)…
         let met = StretchJoints {
             gripper: -0.019,
             ..closed
         };
         let step = opening.step(&params, &pbvs, &kin, &met, &tool, 10_000_000, 0.01);
         assert_eq!(step, OpeningStep::Empty);
+        // …or had held a knob off-centre, too near closed for the slip rule above.
+        let off_centre = StretchJoints {
+            gripper: 0.025,
+            ..holding
+        };
+        let Some(mut opening) = Opening::start(&hint, &params, &kin, &off_centre, &tool, -0.01, 0)
+        else {
+            panic!("a hint")
+        };
+        let step = opening.step(&params, &pbvs, &kin, &off_centre, &tool, 0, 0.01);
+        assert!(matches!(step, OpeningStep::Moving(..)), "{step:?}");
+        let step = opening.step(&params, &pbvs, &kin, &met, &tool, 10_000_000, 0.01);
+        assert_eq!(step, OpeningStep::Slipped);
     }
 
     #[test]

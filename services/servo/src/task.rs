@@ -1154,6 +1154,7 @@ impl Task {
                             at.now_ns,
                         )
                     });
+                    tracing::debug!(gripper = at.joints.gripper, ?opening, "grasp closed");
                     self.step = match opening {
                         Some(o) => Step::Open(o),
                         None => Step::Done,
