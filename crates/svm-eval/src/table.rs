@@ -863,10 +863,6 @@ mod tests {
             FailureCategory::Collision,
             "felt going, but the rule says it never held the target"
         );
-        assert_eq!(
-            c("grasp closed on nothing: the fingers met", outcome(false)),
-            FailureCategory::Collision
-        );
     }
 
     #[test]

@@ -45,12 +45,11 @@ pub struct OpeningParams {
     /// The grasp has slipped off when the gripper, stopped by what it held more than twice
     /// this above its closed position, closes to within this of it (rad).
     pub slip_margin_rad: f64,
-    /// The fingers have met each other, with nothing between them, when the gripper reads
-    /// more than this past its closed position (rad): a slip if it had stopped on something
-    /// at the start (more than `slip_margin_rad` above closed), an empty grasp if not. The
-    /// SG3's servo squeezes past the stop (MuJoCo: −0.019 rad on nothing, 0.025 on a knob
-    /// held off-centre); a gripper that stops at its stop (the Rust world's) never reads past
-    /// it and is not judged.
+    /// The fingers have met each other when the gripper reads more than this past its closed
+    /// position (rad): a slip if it had stopped on something at the start (more than
+    /// `slip_margin_rad` above closed). The SG3's servo squeezes past the stop (MuJoCo:
+    /// −0.019 rad on nothing, 0.025 on a knob held off-centre); a gripper that stops at its
+    /// stop (the Rust world's) never reads past it.
     pub empty_past_closed_rad: f64,
     /// The opening has stalled when the tool has neither gone this much further along its
     /// path nor come this much nearer to its goal (m)…
@@ -128,8 +127,6 @@ pub enum OpeningStep {
     Stalled,
     /// The gripper closed on nothing: what it held slipped out of the fingers.
     Slipped,
-    /// The fingers met each other: the grasp closed on nothing from the start.
-    Empty,
 }
 
 impl Opening {
@@ -230,15 +227,14 @@ impl Opening {
         {
             return OpeningStep::Slipped;
         }
-        if joints.gripper < self.met_below {
-            return if self.held_at_start {
-                OpeningStep::Slipped
-            } else {
-                OpeningStep::Empty
-            };
+        let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
+        // Fingers that met without having stopped on anything are not judged: they still
+        // pull by a knob's head when they close round its stem (MuJoCo oracle 24012 opened
+        // 55° so, ended as "empty" by a rule that was tried).
+        if self.held_at_start && joints.gripper < self.met_below {
+            return OpeningStep::Slipped;
         }
         let (length, rate) = self.extent(params);
-        let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
         let (goal_now, _) = self.along(self.progress);
         let lag = (goal_now - tool_now).norm();
         let advancing = lag < params.track_tolerance_m && self.progress < length;
@@ -715,14 +711,18 @@ mod tests {
         };
         let step = opening.step(&params, &pbvs, &kin, &closed, &tool, 0, 0.01);
         assert!(matches!(step, OpeningStep::Moving(..)), "{step:?}");
-        // Fingers that squeezed past their stop met each other (MuJoCo's, on nothing)…
+        // Fingers that squeezed past their stop without having stopped on anything: a
+        // mushroom knob's stem, or nothing…
         let met = StretchJoints {
             gripper: -0.019,
             ..closed
         };
         let step = opening.step(&params, &pbvs, &kin, &met, &tool, 10_000_000, 0.01);
-        assert_eq!(step, OpeningStep::Empty);
-        // …or had held a knob off-centre, too near closed for the slip rule above.
+        assert!(
+            matches!(step, OpeningStep::Moving(..)),
+            "not judged: {step:?}"
+        );
+        // …but a knob held off-centre, too near closed for the slip rule above, has slipped.
         let off_centre = StretchJoints {
             gripper: 0.025,
             ..holding

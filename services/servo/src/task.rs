@@ -1215,7 +1215,6 @@ impl Task {
             OpeningStep::Slipped => {
                 self.fail("opening lost the grasp: the gripper closed on nothing")
             }
-            OpeningStep::Empty => self.fail("grasp closed on nothing: the fingers met"),
         }
     }
 
