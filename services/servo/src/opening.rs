@@ -45,11 +45,12 @@ pub struct OpeningParams {
     /// The grasp has slipped off when the gripper, stopped by what it held more than twice
     /// this above its closed position, closes to within this of it (rad).
     pub slip_margin_rad: f64,
-    /// The fingers have met each other when the gripper reads more than this past its closed
-    /// position (rad): a slip if it had stopped on something at the start (more than
-    /// `slip_margin_rad` above closed). The SG3's servo squeezes past the stop (MuJoCo:
-    /// −0.019 rad on nothing, 0.025 on a knob held off-centre); a gripper that stops at its
-    /// stop (the Rust world's) never reads past it.
+    /// A gripper stopped less than twice but more than once `slip_margin_rad` above closed
+    /// has slipped when it reads more than this past its closed position (rad): its fingers
+    /// met. The SG3's servo squeezes past the stop (MuJoCo: −0.019 rad with the fingers
+    /// together, 0.025 on a knob held off-centre); a gripper that stops at its stop (the
+    /// Rust world's) never reads past it. Fingers that never stopped on anything are not
+    /// judged: closed round a knob's stem they still pull by its head.
     pub empty_past_closed_rad: f64,
     /// The opening has stalled when the tool has neither gone this much further along its
     /// path nor come this much nearer to its goal (m)…
@@ -81,6 +82,20 @@ impl Default for OpeningParams {
     }
 }
 
+/// The gripper position below which a grasp that began with the gripper at `gripper` has
+/// slipped (rad), if it stopped on anything: see [`OpeningParams::slip_margin_rad`] and
+/// [`OpeningParams::empty_past_closed_rad`].
+fn slip_threshold(gripper: f64, closed_rad: f64, params: &OpeningParams) -> Option<f64> {
+    let above = gripper - closed_rad;
+    if above > 2.0 * params.slip_margin_rad {
+        Some(closed_rad + params.slip_margin_rad)
+    } else if above > params.slip_margin_rad {
+        Some(closed_rad - params.empty_past_closed_rad)
+    } else {
+        None
+    }
+}
+
 /// The arm's weight near its retraction limit grows at most by the square of this: the
 /// travel left is floored at the margin over it, so the arm at its very limit keeps a finite
 /// weight.
@@ -108,11 +123,6 @@ pub struct Opening {
     /// The gripper position below which the grasp has slipped off (rad), when the gripper
     /// stopped on what it holds (a gripper that closed fully holds nothing it can tell).
     slipped_below: Option<f64>,
-    /// Below this gripper position the fingers have met (rad): see
-    /// [`OpeningParams::empty_past_closed_rad`].
-    met_below: f64,
-    /// The gripper had stopped on something when the opening began.
-    held_at_start: bool,
 }
 
 /// What one period of the opening did.
@@ -160,10 +170,7 @@ impl Opening {
             start_pointing: gripper_pointing(kin, joints),
             progress: 0.0,
             watch: StallWatch::new(now_ns),
-            slipped_below: (joints.gripper > closed_rad + 2.0 * params.slip_margin_rad)
-                .then_some(closed_rad + params.slip_margin_rad),
-            met_below: closed_rad - params.empty_past_closed_rad,
-            held_at_start: joints.gripper > closed_rad + params.slip_margin_rad,
+            slipped_below: slip_threshold(joints.gripper, closed_rad, params),
         })
     }
 
@@ -227,14 +234,8 @@ impl Opening {
         {
             return OpeningStep::Slipped;
         }
-        let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
-        // Fingers that met without having stopped on anything are not judged: they still
-        // pull by a knob's head when they close round its stem (MuJoCo oracle 24012 opened
-        // 55° so, ended as "empty" by a rule that was tried).
-        if self.held_at_start && joints.gripper < self.met_below {
-            return OpeningStep::Slipped;
-        }
         let (length, rate) = self.extent(params);
+        let tool_now = kin.odom_from_link(joints, tool.link) * tool.point;
         let (goal_now, _) = self.along(self.progress);
         let lag = (goal_now - tool_now).norm();
         let advancing = lag < params.track_tolerance_m && self.progress < length;
