@@ -405,30 +405,35 @@ impl Task {
         hi
     }
 
-    /// How far along the approach behind the target's front the grasp centre goes: deep
-    /// enough that it lies [`TaskParams::grasp_depth_m`] behind the front across the mounting
-    /// surface, and for a round target past its radius (a mushroom cap's equator is a radius
-    /// behind its face). An oblique approach (the camera to one side) goes proportionally
-    /// further along itself, up to twice as far.
+    /// How far behind the target's front the grasp centre goes, across the mounting
+    /// surface: [`TaskParams::grasp_depth_m`], and for a round target past its radius (a
+    /// mushroom cap's equator is a radius behind its face).
     fn grasp_depth(&self) -> f64 {
-        self.grasp_depth_along(self.approach)
-    }
-
-    /// [`Task::grasp_depth`] for an approach along `approach` (odom, unit).
-    fn grasp_depth_along(&self, approach: Vector3<f64>) -> f64 {
         let round = self.axis.is_none() && self.size_m[0] > 0.0 && self.size_m[1] > 0.0;
-        let wanted = if round {
+        if round {
             let radius = 0.5 * self.size_m[0].min(self.size_m[1]);
             self.params
                 .grasp_depth_m
                 .max(radius + self.params.grasp_past_radius_m)
         } else {
             self.params.grasp_depth_m
-        };
-        let across = self
-            .normal
-            .map_or(1.0, |n| approach.dot(&n).abs().clamp(0.5, 1.0));
-        wanted / across
+        }
+    }
+
+    /// Where the grasp centre closes on a target whose front is at `p`, approached along
+    /// `approach` (odom, unit, from the target back towards the gripper):
+    /// [`Task::grasp_depth`] behind the front on the target's own axis, the surface's
+    /// normal through its front, whichever way the gripper comes in. Gone that depth along
+    /// an oblique approach instead (the arm too far out to square the gripper to the door),
+    /// the grasp centre ended beside the knob: MuJoCo oracle seed 24018 came in 58° off
+    /// the normal and closed 3.9 cm off the knob's axis, on nothing. With no surface known
+    /// the grasp goes in along the approach.
+    fn grasp_goal_along(&self, p: &Point3<f64>, approach: Vector3<f64>) -> Point3<f64> {
+        let depth = self.grasp_depth();
+        match self.normal {
+            Some(normal) => p - normal * depth,
+            None => p - approach * depth,
+        }
     }
 
     /// The wrist yaw and pitch (rad) that point the gripper into the surface a grasped
@@ -498,7 +503,7 @@ impl Task {
             return true;
         };
         let approach = -(grasp.rotation * Vector3::x());
-        let deepest = p.coords - approach * self.grasp_depth_along(approach);
+        let deepest = self.grasp_goal_along(&p, approach).coords;
         let standoff = self.standoff_goal_along(kin, &aimed, &p, approach).coords;
         let most = [deepest, standoff]
             .iter()
@@ -1072,6 +1077,15 @@ impl Task {
         if (turned && opened && held)
             || (preparing_for > self.params.prepare_timeout_s && !lining_up)
         {
+            tracing::debug!(
+                turned,
+                opened,
+                held,
+                e,
+                preparing_for,
+                arm = at.joints.arm,
+                "prepared"
+            );
             self.progress = (f64::INFINITY, at.now_ns);
             self.step = Step::Grasp {
                 closing_since: None,
@@ -1107,8 +1121,9 @@ impl Task {
         };
         match closing_since {
             None => {
-                let depth = self.grasp_depth();
-                let goal = p - self.approach * depth;
+                let goal = self.grasp_goal_along(&p, self.approach);
+                // How far the goal lies behind the target's front.
+                let depth = (goal - p).norm();
                 let (v, e) = self.grasp_step(at, &goal);
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
@@ -1118,10 +1133,12 @@ impl Task {
                         goal: at.tool_now + self.approach * self.params.grasp_backoff_m,
                     };
                 } else if e < 0.003 || at.contact {
+                    tracing::debug!(e, contact = at.contact, arm = at.joints.arm, "grasp in");
                     self.step = Step::Grasp {
                         closing_since: Some(at.now_ns),
                     };
                 } else if self.stalled(e, at.now_ns) {
+                    tracing::debug!(e, depth, arm = at.joints.arm, "grasp approach stalled");
                     // Held back past the target's front (a fingertip on the door, too
                     // light for the contact threshold): the fingers are as deep as
                     // they go and close there. Short of the front, nothing is between
@@ -1425,6 +1442,46 @@ mod tests {
             task.set_goal(&TaskGoal { goal_id: 3, ..goal }, 0, &k, &j);
             assert_eq!(at(&task), nominal, "a new goal starts from the URDF's tool");
         }
+    }
+
+    #[test]
+    fn an_oblique_grasp_closes_on_the_targets_axis() {
+        let k = kin();
+        let j = within_reach();
+        // A knob 2.6 cm across on a door facing +x, approached 58° off its normal (MuJoCo
+        // oracle seed 24018's, the arm too far out to square the gripper).
+        let normal = Vector3::x();
+        let task = grasping_seen(
+            &k,
+            &j,
+            PointTarget {
+                normal_odom: normal.into(),
+                size_m: [0.026, 0.026],
+                ..PointTarget::default()
+            },
+        );
+        let front = Point3::new(1.0, 0.0, 0.8);
+        let oblique = Vector3::new(58f64.to_radians().cos(), 58f64.to_radians().sin(), 0.0);
+        let goal = task.grasp_goal_along(&front, oblique);
+        let behind = (front - goal).dot(&normal);
+        let off_axis = ((goal - front) + normal * behind).norm();
+        assert!(
+            off_axis < 1e-9,
+            "the grasp centre {off_axis:.4} m off the knob's axis"
+        );
+        let depth = task
+            .params
+            .grasp_depth_m
+            .max(0.013 + task.params.grasp_past_radius_m);
+        assert!(
+            (behind - depth).abs() < 1e-9,
+            "{behind:.4} m behind the front"
+        );
+        // With no surface known, the grasp goes in along the approach.
+        let unknown = grasping_seen(&k, &j, PointTarget::default());
+        let along = unknown.grasp_goal_along(&front, oblique);
+        let expected = front - oblique * unknown.params.grasp_depth_m;
+        assert!((along - expected).norm() < 1e-9, "{along:?}");
     }
 
     #[test]
