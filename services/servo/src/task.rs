@@ -1122,8 +1122,7 @@ impl Task {
         match closing_since {
             None => {
                 let goal = self.grasp_goal_along(&p, self.approach);
-                // How far the goal lies behind the target's front.
-                let depth = (goal - p).norm();
+                let depth = self.grasp_depth();
                 let (v, e) = self.grasp_step(at, &goal);
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
