@@ -69,6 +69,11 @@ pub struct TaskParams {
     /// closes (m): closing with a pad pressed on the door drags the gripper sideways off the
     /// knob.
     pub grasp_backoff_m: f64,
+    /// A grasp approach held back past the target's front without a contact felt (the
+    /// fingertips pressed on the door, under the robot's contact threshold) backs off this
+    /// far before it centres on the target's axis and closes (m): enough to lift the pads off
+    /// the door, not so far that they come out from behind a mushroom cap.
+    pub grasp_release_m: f64,
     /// Gripper closing speed (rad/s).
     pub close_speed: f64,
     /// Gripper position that counts as closed (rad).
@@ -139,6 +144,7 @@ impl Default for TaskParams {
             grasp_depth_m: 0.025,
             grasp_past_radius_m: 0.008,
             grasp_backoff_m: 0.005,
+            grasp_release_m: 0.002,
             close_speed: 0.6,
             gripper_closed_rad: -0.01,
             timeout_s: 60.0,
@@ -185,9 +191,11 @@ enum Step {
     Grasp {
         closing_since: Option<u64>,
     },
-    /// The approach met a contact: the grasp centre backs off to `goal` before the squeeze.
+    /// The approach was held back (a contact, or fingertips pressed on the door): the grasp
+    /// centre backs off to `depth` behind the target's front, onto its axis, before the
+    /// squeeze.
     BackOff {
-        goal: Point3<f64>,
+        depth: f64,
     },
     /// After the grasp: the door or drawer pulled open along the goal's estimate.
     Open(Opening),
@@ -434,6 +442,31 @@ impl Task {
             Some(normal) => p - normal * depth,
             None => p - approach * depth,
         }
+    }
+
+    /// How deep behind the target's front `p` a grasp held back (a contact, or fingertips
+    /// pressed on the door) closes: `backoff_m` less deep than the grasp centre at
+    /// `tool_now` reached, on the target's axis ([`Task::backed_off_goal`]).
+    /// Backed off along the approach instead, the gripper kept the sideways error it had
+    /// when it stopped: MuJoCo oracle seeds 24012 and 24017 stalled with the fingertips on
+    /// the door 4–7 mm off a 1.7 cm knob's axis, one finger met the knob first, the
+    /// compliant wrist gave and the door slipped out.
+    fn backoff_depth(&self, p: &Point3<f64>, tool_now: &Point3<f64>, backoff_m: f64) -> f64 {
+        (p - tool_now).dot(&self.out_of_surface()) - backoff_m
+    }
+
+    /// The backed-off grasp's goal: `depth` behind the newest target `p` on its axis. Read
+    /// from each period's target, not fixed when the grasp stopped: a wrist that gave
+    /// under the press springs back when it is released, and the target (seen from the
+    /// wrist's camera, or the oracle's) moves by as much in the servo's belief.
+    fn backed_off_goal(&self, p: &Point3<f64>, depth: f64) -> Point3<f64> {
+        p - self.out_of_surface() * depth
+    }
+
+    /// The target's axis out of its surface: the fitted normal, or the approach when no
+    /// surface is known.
+    fn out_of_surface(&self) -> Vector3<f64> {
+        self.normal.unwrap_or(self.approach)
     }
 
     /// The wrist yaw and pitch (rad) that point the gripper into the surface a grasped
@@ -777,7 +810,7 @@ impl Task {
                 since,
             } => self.prepare(&at, roll, gripper, since, &mut out),
             Step::Open(opening) => self.open(opening, kin, joints, &tool, now_ns, dt, &mut out),
-            Step::BackOff { goal } => self.back_off(&at, goal, &mut out),
+            Step::BackOff { depth } => self.back_off(&at, depth, &mut out),
             Step::Grasp { closing_since } => self.grasp(&at, closing_since, &mut out),
         }
         self.finish(out)
@@ -1100,11 +1133,14 @@ impl Task {
     }
 
     /// The `back_off` step of [`Task::step`]: one control period.
-    fn back_off(&mut self, at: &Period, goal: Point3<f64>, out: &mut StepOutput) {
-        out.phase = TaskPhase::Primitive;
-        let (v, e) = self.grasp_step(at, &goal);
+    fn back_off(&mut self, at: &Period, depth: f64, out: &mut StepOutput) {
+        let Some(p) = self.primitive_target(at, "no target for the grasp", out) else {
+            return;
+        };
+        let (v, e) = self.grasp_step(at, &self.backed_off_goal(&p, depth));
         // Backed off, or as far as it goes (the last millimetre inside a dead band).
         if e < 0.002 || self.stalled(e, at.now_ns) {
+            tracing::debug!(e, arm = at.joints.arm, "grasp backed off");
             self.step = Step::Grasp {
                 closing_since: Some(at.now_ns),
             };
@@ -1129,10 +1165,10 @@ impl Task {
                 if at.contact && self.params.grasp_backoff_m > 0.0 {
                     self.progress = (f64::INFINITY, at.now_ns);
                     self.step = Step::BackOff {
-                        goal: at.tool_now + self.approach * self.params.grasp_backoff_m,
+                        depth: self.backoff_depth(&p, &at.tool_now, self.params.grasp_backoff_m),
                     };
                 } else if e < 0.003 || at.contact {
-                    tracing::debug!(e, contact = at.contact, arm = at.joints.arm, "grasp in");
+                    tracing::debug!(e, depth, contact = at.contact, arm = at.joints.arm, "grasp in");
                     self.step = Step::Grasp {
                         closing_since: Some(at.now_ns),
                     };
@@ -1140,11 +1176,20 @@ impl Task {
                     tracing::debug!(e, depth, arm = at.joints.arm, "grasp approach stalled");
                     // Held back past the target's front (a fingertip on the door, too
                     // light for the contact threshold): the fingers are as deep as
-                    // they go and close there. Short of the front, nothing is between
-                    // them.
+                    // they go. Pressed on the door they cannot slide onto the axis, so
+                    // they back off, centre and close there. Short of the front,
+                    // nothing is between them.
                     if e < depth {
-                        self.step = Step::Grasp {
-                            closing_since: Some(at.now_ns),
+                        self.progress = (f64::INFINITY, at.now_ns);
+                        let release = self.params.grasp_release_m;
+                        self.step = if release > 0.0 {
+                            Step::BackOff {
+                                depth: self.backoff_depth(&p, &at.tool_now, release),
+                            }
+                        } else {
+                            Step::Grasp {
+                                closing_since: Some(at.now_ns),
+                            }
                         };
                     } else {
                         self.fail("grasp approach blocked: no progress for 2 s");
@@ -1723,6 +1768,68 @@ mod tests {
             }
             assert!(out.phase != TaskPhase::Failed, "{out:?}");
             j = moved_by(&j, &out, 0.01);
+        }
+        panic!("the grasp never began to close: {:?}", task.step);
+    }
+
+    #[test]
+    fn a_grasp_held_back_off_the_axis_centres_before_it_closes() {
+        let k = kin();
+        let (mut task, mut j, mut p) = grasp_from_rest(&k);
+        // Followed to the end, as the oracle's truth is (a committed estimate holds).
+        if let Some(goal) = task.goal.as_mut() {
+            goal.flags |= GOAL_FLAG_ORACLE;
+        }
+        let aside_of = |task: &Task, j: &StretchJoints, p: &Point3<f64>| {
+            let off = k.odom_from_link(j, k.links.grasp_center) * Point3::origin() - p;
+            (off - task.approach * off.dot(&task.approach)).norm()
+        };
+        let mut held_aside = None;
+        let mut sprung_back = false;
+        for i in 1..3000u64 {
+            let now = i * 10_000_000;
+            task.on_target(&goal_4_target(now, &p, PointTarget::default()));
+            let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
+            let approaching = matches!(
+                task.step,
+                Step::Grasp {
+                    closing_since: None
+                }
+            );
+            // Fingertips on a door 1 cm behind the front, too light to be felt: the grasp
+            // centre stops there, pushed 6 mm off the axis, and goes no further.
+            if approaching && held_aside.is_none() && (centre - p).dot(&task.approach) < -0.01 {
+                j.lift += 0.006;
+                held_aside = Some(aside_of(&task, &j, &p));
+            }
+            // Released, the wrist springs back: the target moves 4 mm in the servo's belief.
+            if matches!(task.step, Step::BackOff { .. }) && !sprung_back {
+                sprung_back = true;
+                p += task.approach.cross(&Vector3::z()).normalize() * 0.004;
+            }
+            let out = task.step(now, &k, &j, false, 0.01);
+            assert!(out.phase != TaskPhase::Failed, "{out:?}");
+            match task.step {
+                Step::Grasp {
+                    closing_since: Some(_),
+                } => {
+                    let Some(before) = held_aside else {
+                        panic!("closed before it was held back")
+                    };
+                    let after = aside_of(&task, &j, &p);
+                    assert!(sprung_back, "closed without backing off");
+                    assert!(before > 0.004, "held only {before} m off the axis");
+                    assert!(
+                        after < 0.002,
+                        "closed {after} m off the axis ({before} m held)"
+                    );
+                    return;
+                }
+                Step::Grasp {
+                    closing_since: None,
+                } if held_aside.is_some() => {}
+                _ => j = moved_by(&j, &out, 0.01),
+            }
         }
         panic!("the grasp never began to close: {:?}", task.step);
     }
