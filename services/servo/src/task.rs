@@ -1168,7 +1168,13 @@ impl Task {
                         depth: self.backoff_depth(&p, &at.tool_now, self.params.grasp_backoff_m),
                     };
                 } else if e < 0.003 || at.contact {
-                    tracing::debug!(e, depth, contact = at.contact, arm = at.joints.arm, "grasp in");
+                    tracing::debug!(
+                        e,
+                        depth,
+                        contact = at.contact,
+                        arm = at.joints.arm,
+                        "grasp in"
+                    );
                     self.step = Step::Grasp {
                         closing_since: Some(at.now_ns),
                     };
