@@ -437,36 +437,39 @@ impl Task {
     /// the normal and closed 3.9 cm off the knob's axis, on nothing. With no surface known
     /// the grasp goes in along the approach.
     fn grasp_goal_along(&self, p: &Point3<f64>, approach: Vector3<f64>) -> Point3<f64> {
-        let depth = self.grasp_depth();
-        match self.normal {
-            Some(normal) => p - normal * depth,
-            None => p - approach * depth,
-        }
+        p - self.out_of_surface(approach) * self.grasp_depth()
     }
 
     /// How deep behind the target's front `p` a grasp held back (a contact, or fingertips
     /// pressed on the door) closes: `backoff_m` less deep than the grasp centre at
-    /// `tool_now` reached, on the target's axis ([`Task::backed_off_goal`]).
+    /// `tool_now` reached, on the target's axis (the goal of [`Task::back_off`]).
     /// Backed off along the approach instead, the gripper kept the sideways error it had
     /// when it stopped: MuJoCo oracle seeds 24012 and 24017 stalled with the fingertips on
     /// the door 4–7 mm off a 1.7 cm knob's axis, one finger met the knob first, the
     /// compliant wrist gave and the door slipped out.
     fn backoff_depth(&self, p: &Point3<f64>, tool_now: &Point3<f64>, backoff_m: f64) -> f64 {
-        (p - tool_now).dot(&self.out_of_surface()) - backoff_m
+        (p - tool_now).dot(&self.out_of_surface(self.approach)) - backoff_m
     }
 
-    /// The backed-off grasp's goal: `depth` behind the newest target `p` on its axis. Read
-    /// from each period's target, not fixed when the grasp stopped: a wrist that gave
-    /// under the press springs back when it is released, and the target (seen from the
-    /// wrist's camera, or the oracle's) moves by as much in the servo's belief.
-    fn backed_off_goal(&self, p: &Point3<f64>, depth: f64) -> Point3<f64> {
-        p - self.out_of_surface() * depth
-    }
-
-    /// The target's axis out of its surface: the fitted normal, or the approach when no
+    /// The target's axis out of its surface: the fitted normal, or `approach` when no
     /// surface is known.
-    fn out_of_surface(&self) -> Vector3<f64> {
-        self.normal.unwrap_or(self.approach)
+    fn out_of_surface(&self, approach: Vector3<f64>) -> Vector3<f64> {
+        self.normal.unwrap_or(approach)
+    }
+
+    /// A held-back grasp backs off `backoff_m` onto the target's axis before it closes
+    /// ([`Step::BackOff`]), or closes where it is when `backoff_m` is zero.
+    fn hold_back(&mut self, at: &Period, p: &Point3<f64>, backoff_m: f64) {
+        self.progress = (f64::INFINITY, at.now_ns);
+        self.step = if backoff_m > 0.0 {
+            Step::BackOff {
+                depth: self.backoff_depth(p, &at.tool_now, backoff_m),
+            }
+        } else {
+            Step::Grasp {
+                closing_since: Some(at.now_ns),
+            }
+        };
     }
 
     /// The wrist yaw and pitch (rad) that point the gripper into the surface a grasped
@@ -1137,7 +1140,11 @@ impl Task {
         let Some(p) = self.primitive_target(at, "no target for the grasp", out) else {
             return;
         };
-        let (v, e) = self.grasp_step(at, &self.backed_off_goal(&p, depth));
+        // Read from each period's target, not fixed when the grasp stopped: a wrist that gave
+        // under the press springs back when released, and the target (seen from the wrist's
+        // camera, or the oracle's) moves by as much in the servo's belief.
+        let goal = p - self.out_of_surface(self.approach) * depth;
+        let (v, e) = self.grasp_step(at, &goal);
         // Backed off, or as far as it goes (the last millimetre inside a dead band).
         if e < 0.002 || self.stalled(e, at.now_ns) {
             tracing::debug!(e, arm = at.joints.arm, "grasp backed off");
@@ -1162,19 +1169,11 @@ impl Task {
                 let (v, e) = self.grasp_step(at, &goal);
                 out.velocity[..SERVO_DOFS].copy_from_slice(&v);
                 out.error_m = e;
-                if at.contact && self.params.grasp_backoff_m > 0.0 {
-                    self.progress = (f64::INFINITY, at.now_ns);
-                    self.step = Step::BackOff {
-                        depth: self.backoff_depth(&p, &at.tool_now, self.params.grasp_backoff_m),
-                    };
-                } else if e < 0.003 || at.contact {
-                    tracing::debug!(
-                        e,
-                        depth,
-                        contact = at.contact,
-                        arm = at.joints.arm,
-                        "grasp in"
-                    );
+                if at.contact {
+                    tracing::debug!(e, depth, arm = at.joints.arm, "grasp felt a contact");
+                    self.hold_back(at, &p, self.params.grasp_backoff_m);
+                } else if e < 0.003 {
+                    tracing::debug!(e, depth, arm = at.joints.arm, "grasp in");
                     self.step = Step::Grasp {
                         closing_since: Some(at.now_ns),
                     };
@@ -1186,17 +1185,7 @@ impl Task {
                     // they back off, centre and close there. Short of the front,
                     // nothing is between them.
                     if e < depth {
-                        self.progress = (f64::INFINITY, at.now_ns);
-                        let release = self.params.grasp_release_m;
-                        self.step = if release > 0.0 {
-                            Step::BackOff {
-                                depth: self.backoff_depth(&p, &at.tool_now, release),
-                            }
-                        } else {
-                            Step::Grasp {
-                                closing_since: Some(at.now_ns),
-                            }
-                        };
+                        self.hold_back(at, &p, self.params.grasp_release_m);
                     } else {
                         self.fail("grasp approach blocked: no progress for 2 s");
                     }
@@ -1747,12 +1736,7 @@ mod tests {
             task.on_target(&goal_4_target(now, &p, PointTarget::default()));
             let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
             // A door 1 cm short of the grasp's depth: felt once the grasp centre is there.
-            let approaching = matches!(
-                task.step,
-                Step::Grasp {
-                    closing_since: None
-                }
-            );
+            let approaching = approaching(&task);
             let contact = approaching && (centre - p).dot(&task.approach) < -0.01;
             if contact {
                 touched_at.get_or_insert(centre);
@@ -1796,12 +1780,7 @@ mod tests {
             let now = i * 10_000_000;
             task.on_target(&goal_4_target(now, &p, PointTarget::default()));
             let centre = k.odom_from_link(&j, k.links.grasp_center) * Point3::origin();
-            let approaching = matches!(
-                task.step,
-                Step::Grasp {
-                    closing_since: None
-                }
-            );
+            let approaching = approaching(&task);
             // Fingertips on a door 1 cm behind the front, too light to be felt: the grasp
             // centre stops there, pushed 6 mm off the axis, and goes no further.
             if approaching && held_aside.is_none() && (centre - p).dot(&task.approach) < -0.01 {
@@ -2073,6 +2052,16 @@ mod tests {
 
     /// Goal 4, a grasp, set on a task at rest with the arm out and the lift up; returns the
     /// task, the joints and a target 25 cm ahead of the camera.
+    /// The grasp's approach is under way: not yet closing.
+    fn approaching(task: &Task) -> bool {
+        matches!(
+            task.step,
+            Step::Grasp {
+                closing_since: None
+            }
+        )
+    }
+
     fn grasp_from_rest(k: &StretchKinematics) -> (Task, StretchJoints, Point3<f64>) {
         let mut task = without_look_around();
         let j = StretchJoints {
