@@ -232,6 +232,7 @@ pub struct Task {
     /// The normal of the surface the target is mounted on (odom), when the lifter fitted one.
     normal: Option<Vector3<f64>>,
     size_m: [f64; 2],
+    /// Capture stamp of the newest valid target of this goal (the goal's start before one).
     last_valid_ns: u64,
     /// Capture stamp of the newest target of this goal, valid or not.
     last_any_ns: u64,
@@ -329,6 +330,13 @@ impl Task {
         };
     }
 
+    /// A valid target captured at `capture_ns`. The newest stamp is kept: a target of the
+    /// click's own frame, captured before the goal reached the servo (seconds before, with
+    /// the machine loaded), is not a track lost for that long.
+    fn saw_valid(&mut self, capture_ns: u64) {
+        self.last_valid_ns = self.last_valid_ns.max(capture_ns);
+    }
+
     /// Takes a 3D target from the lifter.
     pub fn on_target(&mut self, t: &PointTarget) {
         if self.goal.is_none() || t.goal_id != self.goal_id() {
@@ -351,7 +359,7 @@ impl Task {
         {
             if let Some((_, stamp)) = self.target.as_mut() {
                 *stamp = t.capture_ns;
-                self.last_valid_ns = t.capture_ns;
+                self.last_valid_ns = self.last_valid_ns.max(t.capture_ns);
                 if self.servo_error_m < self.params.commit_hidden_within_m {
                     self.committed = true;
                 }
@@ -375,14 +383,14 @@ impl Task {
             if let Some((_, stamp)) = self.target.as_mut() {
                 *stamp = t.capture_ns;
             }
-            self.last_valid_ns = t.capture_ns;
+            self.saw_valid(t.capture_ns);
             return;
         }
         self.target = Some((Point3::from(t.point_odom), t.capture_ns));
         self.axis = Vector3::from(t.axis_odom).try_normalize(1e-6);
         self.normal = Vector3::from(t.normal_odom).try_normalize(1e-6);
         self.size_m = t.size_m;
-        self.last_valid_ns = t.capture_ns;
+        self.saw_valid(t.capture_ns);
     }
 
     /// The gripper position for the grasp: the fingertips' gap (from the URDF, by bisection)
@@ -1946,6 +1954,41 @@ mod tests {
         });
         let out = lost.step(4 * s + 1000, &k, &j, false, 0.01);
         assert_eq!(out.phase, TaskPhase::Failed, "{out:?}");
+        assert!(out.reason.contains("track lost"), "{out:?}");
+    }
+
+    #[test]
+    fn a_target_of_the_click_frame_older_than_the_goal_is_no_lost_track() {
+        let k = kin();
+        let j = within_reach();
+        let s = 1_000_000_000u64;
+        let mut task = Task::new(TaskParams::default(), PbvsParams::default());
+        // The goal reaches the servo 10 s in; the tracker's first target is of the click's
+        // frame, captured 4 s before that (a loaded machine), then the newer frames follow.
+        task.set_goal(&grasp_goal(), 10 * s, &k, &j);
+        let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
+        let valid = |capture_ns| PointTarget {
+            goal_id: 1,
+            capture_ns,
+            status: TargetStatus::Valid.code(),
+            point_odom: p.coords.into(),
+            ..PointTarget::default()
+        };
+        task.on_target(&valid(6 * s));
+        task.on_target(&PointTarget {
+            capture_ns: 10 * s,
+            status: TargetStatus::Lost.code(),
+            ..valid(0)
+        });
+        let out = task.step(10 * s + 200_000_000, &k, &j, false, 0.01);
+        assert_eq!(out.phase, TaskPhase::LookAround, "{out:?}");
+        // Lost for longer than the lost timeout after the goal began: now it is lost.
+        task.on_target(&PointTarget {
+            capture_ns: 13 * s + 500_000_000,
+            status: TargetStatus::Lost.code(),
+            ..valid(0)
+        });
+        let out = task.step(13 * s + 600_000_000, &k, &j, false, 0.01);
         assert!(out.reason.contains("track lost"), "{out:?}");
     }
 
