@@ -357,12 +357,13 @@ impl Task {
         if TargetStatus::try_from(t.status).ok() == Some(TargetStatus::Occluded)
             && t.point_odom == [0.0; 3]
         {
-            if let Some((_, stamp)) = self.target.as_mut() {
-                *stamp = t.capture_ns;
-                self.last_valid_ns = self.last_valid_ns.max(t.capture_ns);
-                if self.servo_error_m < self.params.commit_hidden_within_m {
-                    self.committed = true;
-                }
+            let Some((_, stamp)) = self.target.as_mut() else {
+                return;
+            };
+            *stamp = t.capture_ns;
+            self.saw_valid(t.capture_ns);
+            if self.servo_error_m < self.params.commit_hidden_within_m {
+                self.committed = true;
             }
             return;
         }
@@ -1408,6 +1409,14 @@ mod tests {
         task
     }
 
+    /// A valid target of goal 1 ([`grasp_goal`]) at `p`, captured at `now`.
+    fn goal_1_target(now: u64, p: &Point3<f64>) -> PointTarget {
+        PointTarget {
+            goal_id: 1,
+            ..goal_4_target(now, p, PointTarget::default())
+        }
+    }
+
     /// Goal 4's valid target at `p`, captured at `now`, with `seen`'s normal, axis and size.
     fn goal_4_target(now: u64, p: &Point3<f64>, seen: PointTarget) -> PointTarget {
         PointTarget {
@@ -1882,13 +1891,7 @@ mod tests {
         // The target one standoff in front of the tool, along the approach the servo takes.
         let p = tool_now - approach * task.params.grasp_standoff_m;
         let ms = 1_000_000u64;
-        let target = |capture_ns| PointTarget {
-            goal_id: 1,
-            capture_ns,
-            status: TargetStatus::Valid.code(),
-            point_odom: p.coords.into(),
-            ..PointTarget::default()
-        };
+        let target = |capture_ns| goal_1_target(capture_ns, &p);
         // Through the (zero-amplitude) look-around; the settle starts on a fresh target.
         task.on_target(&target(ms));
         for i in 1..=8 {
@@ -1919,13 +1922,7 @@ mod tests {
         let j = within_reach();
         let goal = grasp_goal();
         let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
-        let valid = PointTarget {
-            goal_id: 1,
-            capture_ns: 1_000_000,
-            status: TargetStatus::Valid.code(),
-            point_odom: p.coords.into(),
-            ..PointTarget::default()
-        };
+        let valid = goal_1_target(1_000_000, &p);
         let s = 1_000_000_000u64;
         // No target at all for 5 s (a stage being restarted): holding, not failed.
         // Through the (zero-amplitude) look-around into the servo phase.
@@ -1967,13 +1964,7 @@ mod tests {
         // frame, captured 4 s before that (a loaded machine), then the newer frames follow.
         task.set_goal(&grasp_goal(), 10 * s, &k, &j);
         let p = k.odom_from_link(&j, k.links.camera) * Point3::new(0.0, 0.0, 0.3);
-        let valid = |capture_ns| PointTarget {
-            goal_id: 1,
-            capture_ns,
-            status: TargetStatus::Valid.code(),
-            point_odom: p.coords.into(),
-            ..PointTarget::default()
-        };
+        let valid = |capture_ns| goal_1_target(capture_ns, &p);
         task.on_target(&valid(6 * s));
         task.on_target(&PointTarget {
             capture_ns: 10 * s,
@@ -2093,8 +2084,6 @@ mod tests {
         }
     }
 
-    /// Goal 4, a grasp, set on a task at rest with the arm out and the lift up; returns the
-    /// task, the joints and a target 25 cm ahead of the camera.
     /// The grasp's approach is under way: not yet closing.
     fn approaching(task: &Task) -> bool {
         matches!(
@@ -2105,6 +2094,8 @@ mod tests {
         )
     }
 
+    /// Goal 4, a grasp, set on a task at rest with the arm out and the lift up; returns the
+    /// task, the joints and a target 25 cm ahead of the camera.
     fn grasp_from_rest(k: &StretchKinematics) -> (Task, StretchJoints, Point3<f64>) {
         let mut task = without_look_around();
         let j = StretchJoints {
